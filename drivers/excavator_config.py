@@ -53,7 +53,8 @@ SCHEMA = {
                   "meter_in_max_m2": _per_joint(NZ), "meter_out_head_max_m2": _per_joint(NZ),
                   "meter_out_rod_max_m2": _per_joint(NZ),
                   "bypass_max_m2": NZ, "makeup_m2": NZ, "area_exponent": Num(0.5, 4.0),
-                  "arm_confluence_frac": Num(0.0, 2.0), "boom_confluence_frac": Num(0.0, 2.0)},
+                  "arm_confluence_frac": Num(0.0, 2.0), "boom_confluence_frac": Num(0.0, 2.0),
+                  "arm_confluence_priority_orifice_m2": Num(0.0, 1e-2)},
         "eppr": {"threshold_current_a": Num(0.0, 2.0), "full_current_a": Num(0.01, 3.0),
                  "max_pressure_pa": Num(1e5, 1e7), "tau_s": Num(1e-4, 1.0)},
         "spool": {"crack_pressure_pa": POS, "full_pressure_pa": Num(1e4, 1e7),
@@ -75,7 +76,7 @@ SCHEMA = {
                    "distance_m": Num(0.01, 10.0), "duration_s": Num(0.1, 120.0), "ramp_s": Num(0.0, 60.0),
                    "bucket_attitude_deg": Num(-360.0, 360.0), "hold_after_s": Num(0.0, 60.0)},
     "controller": {
-        "period_s": Num(0.0005, 0.1), "law": Choice(("tdcsa_iss",)),
+        "period_s": Num(0.0005, 0.1), "law": Choice(("tdc", "tdcsa_pdss", "tdcsa_iss")),
         **_per_joint(_GAINS),
         "deadzone_band": Num(1e-4, 0.5), "lag_comp_release_m_s": Num(1e-4, 1.0),
         "lag_comp_decay_s": Num(1e-3, 10.0),

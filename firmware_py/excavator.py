@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 from drivers.geometry import FrontGeometry
 from firmware_py.control.compensators import LagCompensator, deadzone_comp
-from firmware_py.control.tdcsa import AxisGains, TdcsaIss
+from firmware_py.control.tdcsa import AxisGains, make_law
 from firmware_py.trajectory.straight_line import StraightLine
 
 BOOT, WAIT_SENSORS, READY, RUN, DONE, STOPPING, FAULT = 0, 1, 2, 3, 4, 5, 15
@@ -55,7 +55,7 @@ class ExcavatorController:
         self.line = StraightLine(self.geo, cfg["trajectory"])
         self.hold_after_s = cfg["trajectory"]["hold_after_s"]
         self.table = self.line.piston_table(self.period_s, extra_s=self.hold_after_s)
-        self.law = TdcsaIss(tuple(AxisGains.from_config(c[a]) for a in AXES), self.period_s)
+        self.law = make_law(c["law"], tuple(AxisGains.from_config(c[a]) for a in AXES), self.period_s)
         self.deadzone = tuple(c[a]["deadzone"] for a in AXES)
         self.dz_band = c["deadzone_band"]
         self.lag = tuple(LagCompensator(c[a]["lag_comp"], c["lag_comp_release_m_s"], c["lag_comp_decay_s"],
@@ -81,6 +81,9 @@ class ExcavatorController:
         self.overruns_in_row = 0
         self.ld_prev = [0.0, 0.0, 0.0]
         self.accel = [0.0, 0.0, 0.0]
+        self.u_last = None            # spool command of the previous RUN cycle
+        self.du_sum = [0.0, 0.0, 0.0]
+        self.du_cycles = 0
         self.transitions: list = []   # (cycle, state, reason)
 
     # ---- helpers ------------------------------------------------------------------------
@@ -109,6 +112,10 @@ class ExcavatorController:
             elif uj < -1e-6:
                 out[2 * j + 1] = min(self.crack_ma - uj * span, self.max_ma)
         return out
+
+    def chatter(self) -> list:
+        """Mean |change of the spool command| per cycle over RUN, per axis: how hard the valves work."""
+        return [d / max(self.du_cycles, 1) for d in self.du_sum]
 
     def _sensors_live(self, inp: Inputs) -> str:
         """'' if every required message is fresh, else the name of the first stale one."""
@@ -206,6 +213,11 @@ class ExcavatorController:
             self.fault(F_NON_FINITE, "non-finite control output")
             return self._safe(False)
         self.law.applied([u[j] - comp1[j] - comp2[j] for j in range(3)])
+        if self.u_last is not None:
+            for j in range(3):
+                self.du_sum[j] += abs(u[j] - self.u_last[j])
+            self.du_cycles += 1
+        self.u_last = u
         currents = self.spool_to_currents(u)
         tx, ty = self.geo.tip(q[0], q[1], q[2])
         t_run = self.k_run * T

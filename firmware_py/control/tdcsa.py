@@ -1,15 +1,17 @@
-"""Time-delay control with switching action on an integral sliding surface (TDCSA-ISS).
+"""Time-delay control and its switching-action variants (Lee & Chang 2002), per axis i in
+piston-displacement space (l in m, u dimensionless spool command in [-1, 1]):
 
-Lee & Chang (2002), per axis i in piston-displacement space (l in m, u dimensionless spool
-command in [-1, 1]):
+  TDC (6):        u(t) = Mbar [l_dd_d + Kv e_d + Kp e] + u(t-L) - Mbar l_dd(t-L)
+  TDCSA (9, 15):  u(t) = <TDC> + Kw sat(s/phi)                     sat of Eq. 14
+    PD surface:        s = e_d + lambda e                            (section 3.1.4)
+    integral surface:  s = e_d + Kv e + Kp int_0^t e - e_d(0) - Kv e(0)   (11)
+  Kv = 2 zeta omega, Kp = omega^2                                   (30)
 
-  u_tdcsa(t) = Mbar [l_dd_d + Kv e_d + Kp e] + u_tdcsa(t-L) - Mbar l_dd(t-L) + Kw sat(s/phi)   (15)
-  s(t)       = e_d + Kv e + Kp int_0^t e - e_d(0) - Kv e(0)                                      (11)
-  Kv = 2 zeta omega, Kp = omega^2                                                               (30)
-
-with e = l_d - l and L = one control period.  u_tdcsa(t-L) is the TDCSA part that actually
+with e = l_d - l and L = one control period.  u(t-L) is the law's part of what actually
 reached the valve (total after clamping minus the compensators), so a saturated output does
-not wind the time-delay estimate up.  Pure maths: no I/O, no clock, plain floats.
+not wind the time-delay estimate up.  The PD surface's slope is lambda = Kv, so the two
+surfaces differ only by the integral term and share Kw and phi, as in the paper's comparison.
+Pure maths: no I/O, no clock, plain floats.
 """
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ class AxisGains:
     kv: float        # 1/s
     kp: float        # 1/s^2
     kw: float        # switching gain (spool fraction)
-    phi: float       # boundary layer of sat(), in units of s (m/s)
+    phi: float       # boundary layer of sat(), in the units of s (m/s)
 
     @staticmethod
     def from_config(axis: dict) -> "AxisGains":
@@ -35,38 +37,88 @@ def sat(x: float) -> float:
     return -1.0 if x < -1.0 else (1.0 if x > 1.0 else x)
 
 
-class TdcsaIss:
+class Tdc:
+    """Eq. 6: no switching action (s is kept at 0 for the logs)."""
+    name = "tdc"
+
     def __init__(self, gains: tuple, period_s: float):
         self.gains = tuple(gains)
         self.period_s = period_s
-        n = len(self.gains)
-        self.u_prev = [0.0] * n          # u_tdcsa(t - L) as applied
-        self.integral = [0.0] * n        # int_0^t e
-        self.s0 = [0.0] * n              # e_d(0) + Kv e(0)
-        self.s = [0.0] * n
-        self.started = False
+        self.reset()
 
     def reset(self) -> None:
         n = len(self.gains)
-        self.u_prev, self.integral, self.s0, self.s = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
+        self.u_prev = [0.0] * n          # u(t - L) as applied
+        self.s = [0.0] * n
         self.started = False
 
+    def _surface(self, i: int, g: AxisGains, e: float, e_dot: float) -> float:
+        return 0.0
+
+    def _switching(self, g: AxisGains, s: float) -> float:
+        return 0.0
+
+    def _start(self, e: list, e_dot: list) -> None:
+        pass
+
+    def _advance(self, e: list) -> None:
+        pass
+
     def update(self, e: list, e_dot: list, l_dd_ref: list, l_dd_prev: list) -> list:
-        """One control step; returns u_tdcsa per axis.  Call applied() with what reached the valves."""
+        """One control step; returns u per axis.  Call applied() with what reached the valves."""
         if not self.started:
-            for i, g in enumerate(self.gains):
-                self.s0[i] = e_dot[i] + g.kv * e[i]
+            self._start(e, e_dot)
             self.started = True
         out = []
-        T = self.period_s
         for i, g in enumerate(self.gains):
-            s = e_dot[i] + g.kv * e[i] + g.kp * self.integral[i] - self.s0[i]
+            s = self._surface(i, g, e[i], e_dot[i])
             self.s[i] = s
-            u = g.mbar * (l_dd_ref[i] + g.kv * e_dot[i] + g.kp * e[i]) + self.u_prev[i] \
-                - g.mbar * l_dd_prev[i] + g.kw * sat(s / g.phi)
-            out.append(u)
-            self.integral[i] += e[i] * T
+            out.append(g.mbar * (l_dd_ref[i] + g.kv * e_dot[i] + g.kp * e[i]) + self.u_prev[i]
+                       - g.mbar * l_dd_prev[i] + self._switching(g, s))
+        self._advance(e)
         return out
 
-    def applied(self, u_tdcsa_applied: list) -> None:
-        self.u_prev = list(u_tdcsa_applied)
+    def applied(self, u_applied: list) -> None:
+        self.u_prev = list(u_applied)
+
+
+class TdcsaPdss(Tdc):
+    """Eq. 9 with Eq. 14's saturation on the PD-type surface s = e_d + lambda e, lambda = Kv."""
+    name = "tdcsa_pdss"
+
+    def _surface(self, i, g, e, e_dot):
+        return e_dot + g.kv * e
+
+    def _switching(self, g, s):
+        return g.kw * sat(s / g.phi)
+
+
+class TdcsaIss(TdcsaPdss):
+    """Eqs. 11 and 15: the integral surface, zero at the start, whose derivative is the desired
+    error dynamics."""
+    name = "tdcsa_iss"
+
+    def reset(self) -> None:
+        super().reset()
+        n = len(self.gains)
+        self.integral = [0.0] * n        # int_0^t e
+        self.s0 = [0.0] * n              # e_d(0) + Kv e(0)
+
+    def _start(self, e, e_dot):
+        for i, g in enumerate(self.gains):
+            self.s0[i] = e_dot[i] + g.kv * e[i]
+
+    def _surface(self, i, g, e, e_dot):
+        return e_dot + g.kv * e + g.kp * self.integral[i] - self.s0[i]
+
+    def _advance(self, e):
+        T = self.period_s
+        for i in range(len(self.gains)):
+            self.integral[i] += e[i] * T
+
+
+LAWS = {cls.name: cls for cls in (Tdc, TdcsaPdss, TdcsaIss)}
+
+
+def make_law(name: str, gains: tuple, period_s: float):
+    return LAWS[name](gains, period_s)

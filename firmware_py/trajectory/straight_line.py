@@ -43,6 +43,7 @@ class StraightLine:
         self.normal_x, self.normal_y = -self.dir_y, self.dir_x  # unit normal, + away from the surface side
         if self.normal_y < 0:
             self.normal_x, self.normal_y = -self.normal_x, -self.normal_y
+        self.cos_incline = math.cos(a)
         self.attitude_rad = math.radians(traj["bucket_attitude_deg"])
         self.profile = SpeedProfile(traj["distance_m"], traj["duration_s"], traj["ramp_s"])
         self.duration_s = traj["duration_s"]
@@ -58,6 +59,11 @@ class StraightLine:
     def normal_error_m(self, tip_x_m: float, tip_y_m: float) -> float:
         """Signed distance of a tip position from the line, normal to the task surface (+ above)."""
         return (tip_x_m - self.start_x_m) * self.normal_x + (tip_y_m - self.start_y_m) * self.normal_y
+
+    def vertical_error_m(self, tip_x_m: float, tip_y_m: float) -> float:
+        """Signed vertical (plumb) distance of the tip above the line, as the paper's figures plot it;
+        equal to the normal distance on the level line, 1/cos(incline) times it on a slope."""
+        return self.normal_error_m(tip_x_m, tip_y_m) / self.cos_incline
 
     def piston_table(self, period_s: float, extra_s: float = 0.0, dt_s: float = 1e-3):
         """Per-cycle piston reference [(l, l_dot, l_ddot) per joint] for k = 0 .. (duration+extra)/T.

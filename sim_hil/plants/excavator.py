@@ -69,6 +69,7 @@ class Params:
     a_makeup: float
     area_exp: float
     arm_conf: float
+    arm_prio_inv2: float         # 1/A^2 of the arm-2 priority orifice (0: none)
     boom_conf: float
     i_th: float
     i_full: float
@@ -119,6 +120,8 @@ class Params:
             a_out_rod=tuple(v["meter_out_rod_max_m2"][j] for j in JOINTS),
             a_bypass=v["bypass_max_m2"], a_makeup=v["makeup_m2"], area_exp=v["area_exponent"],
             arm_conf=v["arm_confluence_frac"], boom_conf=v["boom_confluence_frac"],
+            arm_prio_inv2=(1.0 / v["arm_confluence_priority_orifice_m2"] ** 2
+                           if v["arm_confluence_priority_orifice_m2"] > 0.0 else 0.0),
             i_th=e["threshold_current_a"], i_full=e["full_current_a"], p_eppr_max=e["max_pressure_pa"],
             tau_eppr=e["tau_s"], p_crack=sp["crack_pressure_pa"], p_full=sp["full_pressure_pa"],
             wn=sp["natural_freq_rad_s"], zeta=sp["damping"],
@@ -238,24 +241,24 @@ def _evaluate(x, u, p: Params, extras):
         opening = _clamp01((s_abs - ov) * inv_open) ** p.area_exp
         closed = p.bypass_closed_ext[j] if s > 0.0 else p.bypass_closed_ret[j]
         bp = p.a_bypass * max(1.0 - s_abs / closed, 1e-3) ** p.bypass_exp
-        if j == 0:
-            boom_up_open = opening if s > 0.0 else 0.0
         pa, pb = x[P0 + 2 * j], x[P0 + 2 * j + 1]
         # feeding pump(s): boom, bucket on pump 1 (index 0), arm on pump 2; confluence sections
         # (boom-2 on pump 2 for boom up, arm-2 on pump 1) add the other pump's flow.  Boom
-        # priority: arm-2 closes as the boom-up spool opens, so an overrunning arm (head side
-        # near tank pressure) cannot starve the boom on pump 1
+        # priority: the arm-2 section is fed through a fixed orifice in pump 1's parallel line,
+        # so a lightly loaded arm cannot take all of pump 1 away from a boom that lifts
         if j == 0:
-            feeds = ((0, 1.0), (1, p.boom_conf)) if s > 0.0 and p.boom_conf > 0.0 else ((0, 1.0),)
+            feeds = ((0, 1.0, False), (1, p.boom_conf, False)) if s > 0.0 and p.boom_conf > 0.0 else ((0, 1.0, False),)
         elif j == 1:
-            feeds = ((1, 1.0), (0, p.arm_conf * (1.0 - boom_up_open))) if p.arm_conf > 0.0 else ((1, 1.0),)
+            feeds = ((1, 1.0, False), (0, p.arm_conf, True)) if p.arm_conf > 0.0 else ((1, 1.0, False),)
         else:
-            feeds = ((0, 1.0),)
+            feeds = ((0, 1.0, False),)
         qa = qb = 0.0
-        for pump, scale in feeds:
+        for pump, scale, prio in feeds:
             pp = pump_p2 if pump == 1 else pump_p1
             bypass_inv2[pump] += 1.0 / (bp * bp)
             a_in = p.a_in[j] * opening * scale
+            if prio and p.arm_prio_inv2 > 0.0 and a_in > 0.0:
+                a_in = 1.0 / math.sqrt(1.0 / (a_in * a_in) + p.arm_prio_inv2)   # in series
             if s > 0.0:
                 q_in = orifice(a_in, pp - pa) if pp > pa else 0.0   # load check
                 qa += q_in

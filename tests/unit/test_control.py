@@ -4,7 +4,7 @@ import math
 import pytest
 
 from firmware_py.control.compensators import LagCompensator, deadzone_comp
-from firmware_py.control.tdcsa import AxisGains, TdcsaIss, sat
+from firmware_py.control.tdcsa import AxisGains, Tdc, TdcsaIss, TdcsaPdss, make_law, sat
 
 
 def test_gains_from_eq_30():
@@ -62,3 +62,52 @@ def test_lag_compensator_pressure_release():
     lag.start(1.0)
     assert lag.update(0.0, supply_ready=False) == pytest.approx(0.2)
     assert lag.update(0.0, supply_ready=True) == pytest.approx(0.2 * math.exp(-0.1))   # pump caught up
+
+
+def test_tdc_eq_6_two_steps_by_hand():
+    g = AxisGains(mbar=0.02, kv=8.0, kp=25.0, kw=0.1, phi=0.05)   # Kw, phi unused by TDC
+    law = Tdc((g,), period_s=0.01)
+    # u = 0.02*(0.3 + 8*0.02 + 25*0.01) + 0 - 0.02*0.1 = 0.0122
+    u1 = law.update([0.01], [0.02], [0.3], [0.1])[0]
+    assert u1 == pytest.approx(0.0122)
+    law.applied([0.0100])                      # what reached the valve (e.g. clamped)
+    # u = 0.02*(0.2 + 8*0.01 + 25*0.012) + 0.0100 - 0.02*0.5 = 0.0116 + 0.01 - 0.01 = 0.0116
+    u2 = law.update([0.012], [0.01], [0.2], [0.5])[0]
+    assert u2 == pytest.approx(0.0116)
+
+
+def test_tdcsa_pdss_eq_9_two_steps_by_hand():
+    g = AxisGains(mbar=0.02, kv=8.0, kp=25.0, kw=0.1, phi=0.05)
+    law = TdcsaPdss((g,), period_s=0.01)
+    # s = e_dot + lambda e with lambda = Kv = 8: 0.02 + 0.08 = 0.1 > phi -> sat = 1
+    # u = 0.0142 + 0 - 0.002 + 0.1*1 = 0.1122
+    u1 = law.update([0.01], [0.02], [0.3], [0.1])[0]
+    assert law.s[0] == pytest.approx(0.1)
+    assert u1 == pytest.approx(0.1122)
+    law.applied([u1])
+    # s = -0.03 + 8*0.002 = -0.014 -> sat = -0.28;  u = 0.02*(0.2 + 8*-0.03 + 25*0.002) + 0.1122
+    #   - 0.02*0.5 + 0.1*(-0.28) = 0.0002 + 0.1122 - 0.01 - 0.028 = 0.0744
+    u2 = law.update([0.002], [-0.03], [0.2], [0.5])[0]
+    assert law.s[0] == pytest.approx(-0.014)
+    assert u2 == pytest.approx(0.0744)
+
+
+def test_pdss_keeps_a_constant_error_the_iss_integrates_away():
+    """Eq. 22 vs Eq. 21: at a constant error with e_dot = 0 the PD surface is constant, while
+    the integral surface keeps growing, so only the ISS law keeps pushing."""
+    g = AxisGains(mbar=0.0, kv=2.0, kp=4.0, kw=0.1, phi=10.0)
+    pd, iss = TdcsaPdss((g,), 0.01), TdcsaIss((g,), 0.01)
+    for law in (pd, iss):
+        law.update([0.0], [0.0], [0.0], [0.0])
+    for _ in range(100):   # 1 s of e = 0.05
+        pd.update([0.05], [0.0], [0.0], [0.0])
+        iss.update([0.05], [0.0], [0.0], [0.0])
+    s_pd, s_iss = pd.s[0], iss.s[0]
+    assert s_pd == pytest.approx(2.0 * 0.05)
+    # s = Kv e + Kp int e - s0 = 0.1 + 4 * (99 * 0.01 * 0.05) - 0 = 0.298
+    assert s_iss == pytest.approx(0.1 + 4.0 * 0.99 * 0.05)
+
+
+def test_make_law_names():
+    g = (AxisGains(0.01, 1.0, 1.0, 0.0, 1.0),)
+    assert [type(make_law(n, g, 0.01)) for n in ("tdc", "tdcsa_pdss", "tdcsa_iss")] == [Tdc, TdcsaPdss, TdcsaIss]

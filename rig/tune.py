@@ -1,0 +1,114 @@
+"""Gain search for the excavator controller in lockstep (python -m rig.tune --help).
+
+A (1+lambda) evolution strategy with the 1/5 success rule, in log space for the positive gains,
+minimising the worst case over a set of cells (inclines x timer phases x plant variants):
+    J = max |vertical error| (cm) + 0.5 * mean RMS (cm) + chatter penalty.
+Each candidate's cells run in a worker process (one per core).  The search is how the gains in
+config/excavator.yaml were chosen; it is a tool, not part of the controller.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+from drivers import excavator_config
+from firmware_py.excavator import DONE
+from rig.cells import ROOT, run_cell, with_overrides
+
+AXES = ("boom", "arm", "bucket")
+LOG_KEYS = ("mbar_s2_m", "omega_rad_s", "kw", "phi")
+LIN_KEYS = {"deadzone": (0.0, 0.45), "lag_comp": (0.0, 0.3)}
+
+
+def decode(vec: list, names: list) -> dict:
+    out = {}
+    for v, (axis, key) in zip(vec, names):
+        if key in LOG_KEYS:
+            out[f"controller.{axis}.{key}"] = round(math.exp(v), 6)
+        else:
+            lo, hi = LIN_KEYS[key]
+            out[f"controller.{axis}.{key}"] = round(min(max(v, lo), hi), 6)
+    return out
+
+
+def objective(args) -> tuple:
+    base, gains, cells, chatter_limit = args
+    worst, rms, penalty, detail = 0.0, [], 0.0, []
+    for cell in cells:
+        try:
+            cfg = with_overrides(base, {**gains, **cell["overrides"]})
+        except Exception as exc:  # a gain outside the schema range
+            return 1e3, [str(exc)]
+        r = run_cell(cfg, phase_s=cell["phase_s"])
+        if not r["ran"] or r["final_state"] != DONE:
+            return 1e3, [f"{cell['name']}: {r['reason']}"]
+        worst = max(worst, r["max_abs_m"] * 100)
+        rms.append(r["rms_m"] * 100)
+        penalty += sum(max(0.0, c - chatter_limit) for c in r["chatter"]) * 100
+        detail.append(f"{cell['name']} {r['max_abs_m'] * 100:.2f}")
+    return worst + 0.5 * sum(rms) / len(rms) + penalty, detail
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m rig.tune")
+    ap.add_argument("--config", default=str(ROOT / "config" / "excavator.yaml"))
+    ap.add_argument("--inclines", default="-30,0,30")
+    ap.add_argument("--phases", default="0.002,0.007")
+    ap.add_argument("--variants", default="", help="comma-separated plant variant names to include")
+    ap.add_argument("--set", action="append", default=[], help="fixed override key=value (YAML value)")
+    ap.add_argument("--evals", type=int, default=100)
+    ap.add_argument("--sigma", type=float, default=0.15)
+    ap.add_argument("--chatter-limit", type=float, default=0.02)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--out", default="logs/tune.json")
+    a = ap.parse_args(argv)
+    import yaml
+    base = excavator_config.load(a.config)
+    fixed = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
+    base = with_overrides(base, fixed)
+    cells = []
+    variants = [""] + [v for v in a.variants.split(",") if v]
+    for inc in (float(x) for x in a.inclines.split(",")):
+        for ph in (float(x) for x in a.phases.split(",")):
+            for var in variants:
+                ov = {"trajectory.incline_deg": inc}
+                if var:
+                    ov.update(base["plant_variants"][var])
+                cells.append({"name": f"{inc:+.0f}/{ph}/{var or 'nominal'}", "phase_s": ph, "overrides": ov})
+    names = [(ax, k) for ax in AXES for k in LOG_KEYS + tuple(LIN_KEYS) if not (ax == "bucket" and k == "lag_comp")]
+    c = base["controller"]
+    x = [math.log(c[ax][k]) if k in LOG_KEYS else c[ax][k] for ax, k in names]
+    rng = random.Random(a.seed)
+    sigma = a.sigma
+    t0 = time.monotonic()
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        best, detail = pool.submit(objective, (base, decode(x, names), cells, a.chatter_limit)).result()
+        print(f"start J={best:.3f} {detail}", flush=True)
+        n = 1
+        while n < a.evals:
+            cands = []
+            for _ in range(2):
+                y = [xi + sigma * rng.gauss(0.0, 1.0) * (1.0 if k in LOG_KEYS else 0.1) for xi, (_, k) in zip(x, names)]
+                cands.append(y)
+            results = list(pool.map(objective, [(base, decode(y, names), cells, a.chatter_limit) for y in cands]))
+            n += len(cands)
+            j_best = min(range(len(cands)), key=lambda i: results[i][0])
+            if results[j_best][0] < best:
+                best, detail, x = results[j_best][0], results[j_best][1], cands[j_best]
+                sigma *= 1.5
+                print(f"[{n:4d} {time.monotonic() - t0:6.0f}s] J={best:.3f} sigma={sigma:.3f} {detail}", flush=True)
+                with open(a.out, "w") as fh:
+                    json.dump({"J": best, "detail": detail, "gains": decode(x, names), "fixed": fixed}, fh, indent=1)
+            else:
+                sigma *= 0.85
+            sigma = min(max(sigma, 0.01), 0.6)
+    print(json.dumps({"J": best, "gains": decode(x, names)}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
