@@ -82,6 +82,39 @@ friction:
   tanh_velocity_m_s: 0.002
 end_stops: {stiffness_n_m: 2.0e8, damping_n_s_m: 2.0e6}
 
+# Soil under the bucket teeth (section 4.3.2, leveling): a half-space whose surface lies on the
+# task line (trajectory start and incline) shifted by surface_offset_m along its normal.  Gravel
+# (GP): subgrade modulus ~120 MN/m^3 (Bowles) over a ~1.2 m x 0.04 m lip -> ~5 MN/m; soil-steel
+# friction tan(2/3 * 37 deg) ~ 0.5; damping ~0.4 of critical for ~2 t at the tip [A]
+ground:
+  contact: false
+  stiffness_n_m: 5.0e6
+  damping_n_s_m: 5.0e4
+  friction_coeff: 0.5
+  friction_velocity_m_s: 0.005     # tanh regularisation of Coulomb friction along the surface
+  surface_offset_m: 0.0
+
+# Named plant variations (--plant-variant); the controller's gains stay as they are.
+plant_variants:
+  payload_1500kg:        # 1.5 t of gravel in the bucket, centre at [0.80, 0.35] m, 0.8 x 0.6 m block:
+    machine.links.bucket.mass_kg: 2020.0          # 520 + 1500
+    machine.links.bucket.com_m: [0.7485, 0.3243]  # combined centre of mass
+    machine.links.bucket.izz_com_kg_m2: 264.3     # parallel-axis sum about the combined centre
+  links_plus_30pct:
+    machine.links.boom.mass_kg: 1820.0
+    machine.links.boom.izz_com_kg_m2: 5330.0
+    machine.links.arm.mass_kg: 975.0
+    machine.links.arm.izz_com_kg_m2: 1066.0
+    machine.links.bucket.mass_kg: 676.0
+    machine.links.bucket.izz_com_kg_m2: 156.0
+  friction_x2:
+    friction.coulomb_n: {boom: 6000.0, arm: 6000.0, bucket: 4000.0}
+    friction.static_n: {boom: 9000.0, arm: 9000.0, bucket: 6000.0}
+    friction.viscous_n_s_m: {boom: 16000.0, arm: 12000.0, bucket: 8000.0}
+  pump_minus_20pct:
+    hydraulics.pump.q_max_m3_s: 3.064e-3          # 0.8 x 230 L/min
+    hydraulics.pump.power_limit_w: 8.0e4
+
 sensors:
   seed: 20021
   resolver_resolution_deg: 0.0055      # 16-bit resolver (360/65536)

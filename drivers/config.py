@@ -89,6 +89,23 @@ class Text:
         return value
 
 
+@dataclass(frozen=True)
+class Overrides:
+    """A mapping of names to sets of dotted-key overrides (`{name: {a.b.c: value}}`); whether the
+    keys exist and the values are allowed is checked against the whole schema by the caller."""
+
+    def check(self, key: str, value: Any) -> Any:
+        if not isinstance(value, dict):
+            raise ConfigError(key, value, "a mapping of names to {dotted.key: value} mappings")
+        for name, ov in value.items():
+            if not isinstance(name, str) or not isinstance(ov, dict) or not ov:
+                raise ConfigError(f"{key}.{name}", ov, "a non-empty mapping of dotted keys to values")
+            for k in ov:
+                if not isinstance(k, str) or "." not in k:
+                    raise ConfigError(f"{key}.{name}", k, "dotted keys such as machine.links.bucket.mass_kg")
+        return copy.deepcopy(value)
+
+
 def validate(data: Any, schema: Any, path: str = "") -> Any:
     """Return a validated deep copy of `data`; raise ConfigError on the first problem."""
     if isinstance(schema, dict):

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from drivers.config import Bool, Choice, Num, Text, Vec, load_yaml, validate
+from drivers.config import Bool, Choice, Num, Overrides, Text, Vec, load_yaml, set_path, validate
 
 POS = Num(0.0)
 NZ = Num(1e-12)
@@ -63,6 +63,9 @@ SCHEMA = {
     "friction": {"coulomb_n": _per_joint(POS), "static_n": _per_joint(POS), "viscous_n_s_m": _per_joint(POS),
                  "stribeck_velocity_m_s": NZ, "tanh_velocity_m_s": NZ},
     "end_stops": {"stiffness_n_m": NZ, "damping_n_s_m": POS},
+    "ground": {"contact": Bool(), "stiffness_n_m": NZ, "damping_n_s_m": POS, "friction_coeff": Num(0.0, 2.0),
+               "friction_velocity_m_s": NZ, "surface_offset_m": Num(-1.0, 1.0)},
+    "plant_variants": Overrides(),
     "sensors": {"seed": Num(0, 2**32 - 1, integer=True), "resolver_resolution_deg": POS,
                 "resolver_noise_deg": POS, "rate_noise_deg_s": POS, "rate_filter_tau_s": POS,
                 "pressure_noise_pa": POS},
@@ -111,6 +114,18 @@ def check(cfg: dict) -> dict:
     t = cfg["trajectory"]
     if 2 * t["ramp_s"] >= t["duration_s"]:
         raise ConfigError("trajectory.ramp_s", t["ramp_s"], f"less than duration_s/2 ({t['duration_s'] / 2})")
+    for name, ov in cfg["plant_variants"].items():
+        for key in ov:
+            if key.split(".")[0] in ("plant_variants", "controller", "trajectory"):
+                raise ConfigError(f"plant_variants.{name}", key, "keys of the plant (machine, hydraulics, friction, ground, ...), "
+                                  "not of the controller or the task: a variant must leave the gains alone")
+        varied = cfg
+        try:
+            for key, value in ov.items():
+                varied = set_path(varied, key, value)
+            validate({**varied, "plant_variants": {}}, SCHEMA)
+        except ConfigError as exc:
+            raise ConfigError(f"plant_variants.{name}: {exc.key}", exc.value, exc.allowed) from None
     s = cfg["simulation"]
     if s["plant_rate_hz"] % s["ecu_rate_hz"]:
         raise ConfigError("simulation.plant_rate_hz", s["plant_rate_hz"],

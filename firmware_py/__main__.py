@@ -18,6 +18,17 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--config", default="config/excavator.yaml")
     d.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (both processes)")
     d.add_argument("--json", action="store_true", help="print the summary as JSON")
+    e = sub.add_parser("experiment", help="the paper's experiment grids (lockstep), e.g. excavator-straight-line",
+                       add_help=False)
+    e.add_argument("name", choices=("excavator-straight-line",))
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["experiment"] and len(argv) > 1 and not argv[1].startswith("-"):
+        # the experiment has its own options; the rig package composes controller and plant
+        # in one process, so it is reached only from this front door (never from the loop)
+        if argv[1] != "excavator-straight-line":
+            ap.parse_args(argv)   # prints the allowed names and exits
+        from rig.experiment import main as experiment_main
+        return experiment_main(argv[2:])
     args = ap.parse_args(argv)
     if args.cmd == "demo":
         from firmware_py.demo import main_demo

@@ -1,23 +1,32 @@
 """Run metrics from logs: how far the bucket tip was from the target line.
 
 The tip error is measured on the simulator's ground truth (never seen by the controller),
-as the distance from the line normal to the task surface ('vertical' on the level line),
+as the vertical (plumb) distance from the line, as the paper plots it (on a slope that is
+1/cos(incline) times the distance normal to the surface),
 over the controller's RUN window from the start of the line to its end.
 """
 from __future__ import annotations
+
+import math
 
 from drivers.geometry import FrontGeometry
 from drivers.mcap_read import read_mcap
 from firmware_py.trajectory.straight_line import StraightLine
 
 
-def line_error_stats(line: StraightLine, tips: list) -> dict:
-    errs = [line.normal_error_m(x, y) for x, y in tips]
-    if not errs:
-        return {"samples": 0, "max_abs_m": float("nan"), "mean_abs_m": float("nan"), "mean_m": float("nan")}
-    return {"samples": len(errs), "max_abs_m": max(abs(e) for e in errs),
-            "mean_abs_m": sum(abs(e) for e in errs) / len(errs), "mean_m": sum(errs) / len(errs),
+def error_stats(errs: list) -> dict:
+    n = len(errs)
+    if n == 0:
+        nan = float("nan")
+        return {"samples": 0, "max_abs_m": nan, "mean_abs_m": nan, "mean_m": nan, "rms_m": nan}
+    return {"samples": n, "max_abs_m": max(abs(e) for e in errs), "mean_abs_m": sum(abs(e) for e in errs) / n,
+            "mean_m": sum(errs) / n, "rms_m": math.sqrt(sum(e * e for e in errs) / n),
             "min_m": min(errs), "max_m": max(errs)}
+
+
+def line_error_stats(line: StraightLine, tips: list) -> dict:
+    """Vertical (plumb) distance of the tips from the line, as the paper plots it."""
+    return error_stats([line.vertical_error_m(x, y) for x, y in tips])
 
 
 def run_window_ns(fw_states: list, duration_s: float) -> tuple[int, int] | None:

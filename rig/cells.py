@@ -2,12 +2,12 @@
 from __future__ import annotations
 
 import copy
-import math
 from pathlib import Path
 
 from drivers.config import set_path
 from drivers.excavator_config import check
 from drivers.geometry import FrontGeometry
+from firmware_py.analysis import error_stats
 from firmware_py.core import ControllerCore
 from firmware_py.excavator import RUN, ExcavatorController
 from firmware_py.trajectory.straight_line import StraightLine
@@ -23,16 +23,6 @@ def with_overrides(cfg: dict, overrides: dict) -> dict:
     for key, value in overrides.items():
         out = set_path(out, key, value)
     return check(out)
-
-
-def error_stats(errs: list) -> dict:
-    n = len(errs)
-    if n == 0:
-        nan = float("nan")
-        return {"samples": 0, "max_abs_m": nan, "mean_m": nan, "mean_abs_m": nan, "rms_m": nan}
-    return {"samples": n, "max_abs_m": max(abs(e) for e in errs), "mean_m": sum(errs) / n,
-            "mean_abs_m": sum(abs(e) for e in errs) / n, "rms_m": math.sqrt(sum(e * e for e in errs) / n),
-            "min_m": min(errs), "max_m": max(errs)}
 
 
 def run_cell(cfg: dict, phase_s: float = 0.005, keep_series: bool = False) -> dict:

@@ -64,12 +64,16 @@ def main(argv=None) -> int:
     ap.add_argument("--sigma", type=float, default=0.15)
     ap.add_argument("--chatter-limit", type=float, default=0.02)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--start", help="a previous --out file to start from")
     ap.add_argument("--out", default="logs/tune.json")
     a = ap.parse_args(argv)
     import yaml
     base = excavator_config.load(a.config)
     fixed = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
     base = with_overrides(base, fixed)
+    if a.start:
+        with open(a.start) as fh:
+            base = with_overrides(base, json.load(fh)["gains"])
     cells = []
     variants = [""] + [v for v in a.variants.split(",") if v]
     for inc in (float(x) for x in a.inclines.split(",")):

@@ -88,6 +88,14 @@ class Params:
     c_stop: float
     swing_inertia: float
     swing_damping: float
+    # ground contact at the bucket teeth (half-space below a line through ground_point_m)
+    ground_contact: bool = False
+    ground_point_m: tuple = (0.0, 0.0)
+    ground_normal: tuple = (0.0, 1.0)      # unit, pointing out of the soil
+    ground_k: float = 0.0
+    ground_c: float = 0.0
+    ground_mu: float = 0.0
+    ground_v_eps: float = 1e-3
 
     @staticmethod
     def from_config(cfg: dict) -> "Params":
@@ -130,7 +138,50 @@ class Params:
             v_stribeck=f["stribeck_velocity_m_s"], v_tanh=f["tanh_velocity_m_s"],
             k_stop=cfg["end_stops"]["stiffness_n_m"], c_stop=cfg["end_stops"]["damping_n_s_m"],
             swing_inertia=m["swing"]["inertia_kg_m2"], swing_damping=m["swing"]["brake_damping_n_m_s"],
+            **_ground(cfg),
         )
+
+
+def _ground(cfg: dict) -> dict:
+    """The soil surface lies on the task line (trajectory start and incline), shifted along its
+    normal by surface_offset_m, so the leveling task scrapes it."""
+    g, t = cfg["ground"], cfg["trajectory"]
+    a = math.radians(t["incline_deg"])
+    nx, ny = -math.sin(a), math.cos(a)
+    off = g["surface_offset_m"]
+    return {"ground_contact": g["contact"], "ground_point_m": (t["start_tip_m"][0] + off * nx, t["start_tip_m"][1] + off * ny),
+            "ground_normal": (nx, ny), "ground_k": g["stiffness_n_m"], "ground_c": g["damping_n_s_m"],
+            "ground_mu": g["friction_coeff"], "ground_v_eps": g["friction_velocity_m_s"]}
+
+
+def contact_force(q1, q2, q3, dq1, dq2, dq3, p: "Params"):
+    """Soil force on the teeth (world frame, N) and the joint torques it makes (N m).
+
+    Normal: spring-damper on the penetration depth, never pulling; tangential: Coulomb
+    friction (tanh-regularised) opposing the sliding speed, mu times the normal force.
+    """
+    geo = p.geo
+    tx, ty = geo.tip(q1, q2, q3)
+    nx, ny = p.ground_normal
+    depth = (p.ground_point_m[0] - tx) * nx + (p.ground_point_m[1] - ty) * ny
+    if depth <= 0.0:
+        return (0.0, 0.0), (0.0, 0.0, 0.0)
+    # tip velocity: each joint rotates everything distal to it (planar, z x r)
+    ax, ay = geo.boom_length_m * math.cos(q1), geo.boom_length_m * math.sin(q1)   # arm pin
+    bx, by = geo.bucket_pin(q1, q2)
+    arms = ((tx, ty), (tx - ax, ty - ay), (tx - bx, ty - by))   # tip relative to each joint
+    vx = -(dq1 * arms[0][1] + dq2 * arms[1][1] + dq3 * arms[2][1])
+    vy = dq1 * arms[0][0] + dq2 * arms[1][0] + dq3 * arms[2][0]
+    vn = vx * nx + vy * ny
+    fn = p.ground_k * depth - p.ground_c * vn
+    if fn <= 0.0:
+        return (0.0, 0.0), (0.0, 0.0, 0.0)
+    tgx, tgy = ny, -nx                     # along the surface
+    vt = vx * tgx + vy * tgy
+    ft = -p.ground_mu * fn * math.tanh(vt / p.ground_v_eps)
+    fx, fy = fn * nx + ft * tgx, fn * ny + ft * tgy
+    tau = tuple(-r[1] * fx + r[0] * fy for r in arms)
+    return (fx, fy), tau
 
 
 def _clamp01(v: float) -> float:
@@ -238,7 +289,8 @@ def _evaluate(x, u, p: Params, extras):
         dx[DS0 + j] = wn2 * (s_cmd - s) - two_zw * ds
         s_abs = -s if s < 0.0 else s
         s_abs = 1.0 if s_abs > 1.0 else s_abs
-        opening = _clamp01((s_abs - ov) * inv_open) ** p.area_exp
+        travel = _clamp01((s_abs - ov) * inv_open)     # spool travel past the overlap, 0..1
+        opening = travel ** p.area_exp
         closed = p.bypass_closed_ext[j] if s > 0.0 else p.bypass_closed_ret[j]
         bp = p.a_bypass * max(1.0 - s_abs / closed, 1e-3) ** p.bypass_exp
         pa, pb = x[P0 + 2 * j], x[P0 + 2 * j + 1]
@@ -266,7 +318,7 @@ def _evaluate(x, u, p: Params, extras):
                 q_in = orifice(a_in, pp - pb) if pp > pb else 0.0
                 qb += q_in
             supply[pump] += q_in
-            demand[pump] += opening * scale
+            demand[pump] += travel * scale   # pilot-proportional (positive control)
         if s > 0.0:
             qb -= orifice(p.a_out_rod[j] * opening, pb - pt)     # extending: rod side to tank
         else:
@@ -329,6 +381,11 @@ def _evaluate(x, u, p: Params, extras):
     # rigid body: M qdd = J^T F - h
     M, h = rigid_body(q1, q2, q3, dq1, dq2, dq3, p)
     tau = (forces[0] * jac[0] - h[0], forces[1] * jac[1] - h[1], forces[2] * jac[2] - h[2])
+    if p.ground_contact:
+        f_soil, tau_soil = contact_force(q1, q2, q3, dq1, dq2, dq3, p)
+        tau = (tau[0] + tau_soil[0], tau[1] + tau_soil[1], tau[2] + tau_soil[2])
+        if extras is not None:
+            extras["soil_force_n"] = list(f_soil)
     ddq = solve3(M, tau)
     dx[0], dx[1], dx[2] = dq1, dq2, dq3
     dx[3], dx[4], dx[5] = ddq
@@ -340,7 +397,7 @@ def _evaluate(x, u, p: Params, extras):
 def ground_truth(x: list, u, p: Params) -> dict:
     """Quantities the sensors don't see but the simulator logs."""
     extras = {"cyl_velocity_m_s": [0.0] * 3, "cyl_force_n": [0.0] * 3,
-              "meter_flow_m3_s": [None] * 3, "pump_bypass_m3_s": [0.0, 0.0]}
+              "meter_flow_m3_s": [None] * 3, "pump_bypass_m3_s": [0.0, 0.0], "soil_force_n": [0.0, 0.0]}
     _evaluate(x, u, p, extras)
     tip_x, tip_y = p.geo.tip(x[0], x[1], x[2])
     (lb, la, lk), _ = p.geo.cylinders(x[0], x[1], x[2])
@@ -350,7 +407,8 @@ def ground_truth(x: list, u, p: Params) -> dict:
             "cyl_force_n": extras["cyl_force_n"], "chamber_pressure_pa": list(x[P0:P0 + 6]),
             "spool_pos": list(x[S0:S0 + 3]), "pilot_pressure_pa": list(x[PILOT0:PILOT0 + 6]),
             "pump_pressure_pa": list(x[PUMP_P0:PUMP_P0 + 2]), "pump_flow_m3_s": list(x[PUMP_Q0:PUMP_Q0 + 2]),
-            "pump_bypass_m3_s": extras["pump_bypass_m3_s"], "coil_current_a": list(u)}
+            "pump_bypass_m3_s": extras["pump_bypass_m3_s"], "soil_force_n": extras["soil_force_n"],
+            "coil_current_a": list(u)}
 
 
 def holding_state(q: tuple, p: Params, p_low_pa: float = 2.0e6) -> list:

@@ -16,8 +16,8 @@ GAP = "max tip error ~7 cm > the paper's 4 cm: start-up transient, see README Re
 
 @pytest.mark.xfail(strict=True, reason=GAP)
 def test_level_line_within_the_papers_four_centimetres(cfg):
-    app, err = lockstep_line(cfg)
-    assert app.state == DONE and app.fault_bits == 0
+    err = lockstep_line(cfg)
+    assert err["final_state"] == DONE and err["fault_bits"] == 0
     assert err["samples"] == 800
     assert err["max_abs_m"] <= PAPER_BOUND_M, err
 
@@ -25,6 +25,6 @@ def test_level_line_within_the_papers_four_centimetres(cfg):
 def test_mean_error_is_centimetre_level_and_the_run_completes(cfg):
     """What holds today: the loop tracks, ends in DONE without a fault, and the tip stays on
     average within the expert operator's +-5 cm band the paper quotes (section 4.3.2)."""
-    app, err = lockstep_line(cfg)
-    assert app.state == DONE and app.fault_bits == 0
+    err = lockstep_line(cfg)
+    assert err["final_state"] == DONE and err["fault_bits"] == 0
     assert err["mean_abs_m"] <= 0.05, err

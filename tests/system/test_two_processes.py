@@ -78,7 +78,7 @@ def test_hil_and_lockstep_agree_within_a_centimetre(demo, base_cfg):
     several phases and the HIL figures must fall within 1 cm of that spread."""
     _, r, _ = demo
     hil = r["metrics"]["tip_error_truth"]
-    locks = [lockstep_line(copy.deepcopy(base_cfg), phase_s)[1] for phase_s in (0.001, 0.005, 0.009)]
+    locks = [lockstep_line(copy.deepcopy(base_cfg), phase_s) for phase_s in (0.001, 0.005, 0.009)]
     for key in ("max_abs_m", "mean_abs_m"):
         lo, hi = min(x[key] for x in locks), max(x[key] for x in locks)
         assert lo - 0.01 < hil[key] < hi + 0.01, (key, hil[key], lo, hi)

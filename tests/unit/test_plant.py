@@ -90,3 +90,63 @@ def test_boom_step_shows_the_start_up_lag(params):
             moved_at = (k + 1) * 5e-4
     assert moved_at is not None and 0.07 < moved_at < 0.2
     assert x[3] > 0.0   # boom up
+
+
+def _contact_params(base_cfg, **ground):
+    import copy
+    cfg = copy.deepcopy(base_cfg)
+    cfg["ground"].update({"contact": True, **ground})
+    return ex.Params.from_config(cfg)
+
+
+def _tip_jacobian(p, q, h=1e-7):
+    """Finite differences of the forward kinematics (independent of the contact code)."""
+    cols = []
+    for k in range(3):
+        qp, qm = list(q), list(q)
+        qp[k] += h
+        qm[k] -= h
+        a, b = p.geo.tip(*qp), p.geo.tip(*qm)
+        cols.append(((a[0] - b[0]) / (2 * h), (a[1] - b[1]) / (2 * h)))
+    return cols
+
+
+def test_soil_pushes_back_in_proportion_to_depth_and_never_pulls(base_cfg):
+    p = _contact_params(base_cfg, friction_coeff=0.0, damping_n_s_m=0.0)
+    t = base_cfg["trajectory"]
+    # the level line's surface is y = start_y; put the teeth 2 cm into it, then 1 cm above it
+    q_in = p.geo.inverse(t["start_tip_m"][0] - 1.0, t["start_tip_m"][1] - 0.02, math.radians(-100.0))
+    f, tau = ex.contact_force(*q_in, 0.0, 0.0, 0.0, p)
+    assert f[0] == pytest.approx(0.0, abs=1e-6)
+    assert f[1] == pytest.approx(p.ground_k * 0.02, rel=1e-6)
+    jac = _tip_jacobian(p, q_in)
+    for k in range(3):   # joint torques are J^T F (virtual work)
+        assert tau[k] == pytest.approx(jac[k][0] * f[0] + jac[k][1] * f[1], rel=1e-5, abs=1e-3)
+    q_out = p.geo.inverse(t["start_tip_m"][0] - 1.0, t["start_tip_m"][1] + 0.01, math.radians(-100.0))
+    assert ex.contact_force(*q_out, 0.0, 0.0, 0.0, p) == ((0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def test_soil_friction_opposes_sliding_on_a_slope(base_cfg):
+    import copy
+    cfg = copy.deepcopy(base_cfg)
+    cfg["trajectory"]["incline_deg"] = 30.0
+    cfg["ground"].update({"contact": True, "damping_n_s_m": 0.0, "friction_coeff": 0.5, "friction_velocity_m_s": 1e-4})
+    p = ex.Params.from_config(cfg)
+    a = math.radians(30.0)
+    sx, sy = cfg["trajectory"]["start_tip_m"]
+    # 1 m along the surface towards the machine, 1 cm deep (along the inward normal)
+    x, y = sx - math.cos(a) + 0.01 * math.sin(a), sy - math.sin(a) - 0.01 * math.cos(a)
+    q = p.geo.inverse(x, y, math.radians(-100.0))
+    jac = _tip_jacobian(p, q)
+    dq = (0.0, -0.05, 0.0)      # arm in: the teeth slide towards the machine
+    vx = sum(jac[k][0] * dq[k] for k in range(3))
+    vy = sum(jac[k][1] * dq[k] for k in range(3))
+    f, _ = ex.contact_force(*q, *dq, p)
+    n = (-math.sin(a), math.cos(a))
+    tg = (n[1], -n[0])
+    fn = f[0] * n[0] + f[1] * n[1]
+    ft = f[0] * tg[0] + f[1] * tg[1]
+    vt = vx * tg[0] + vy * tg[1]
+    assert fn == pytest.approx(p.ground_k * 0.01, rel=1e-3)
+    assert abs(ft) == pytest.approx(0.5 * fn, rel=1e-3)   # fully sliding: Coulomb
+    assert ft * vt < 0                                      # opposes the motion
