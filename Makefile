@@ -20,6 +20,10 @@ run: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -ra tests
 
+# measurements that print figures (never part of `make test`); writes logs/bench/<date>.json
+bench: $(STAMP)
+	$(PY) -m bench
+
 # unit tests only (seconds)
 test-fast: $(STAMP)
 	$(PY) -m pytest -q tests/unit

@@ -64,12 +64,12 @@ hydraulics:
     # lowered (boom head, arm rod at arm-in from the stretched start) is the restrictive one,
     # so lowering is about as fast as raising rather than free-falling [A]
     meter_out_head_max_m2: {boom: 0.3e-4, arm: 3.0e-4, bucket: 2.5e-4}
-    meter_out_rod_max_m2:  {boom: 1.6e-4, arm: 0.6e-4, bucket: 2.5e-4}
+    meter_out_rod_max_m2:  {boom: 1.6e-4, arm: 1.5e-4, bucket: 2.5e-4}
     bypass_max_m2: 4.0e-4
     makeup_m2: 2.0e-4
     area_exponent: 1.5            # opening area ~ x^n past the overlap (notched spool) [A]
     boom_confluence_frac: 1.0     # boom-2 section on pump 2 (boom up), area relative to the boom section [A]
-    arm_confluence_frac: 1.0      # arm-2 section on pump 1, area relative to the arm section [A]
+    arm_confluence_frac: 0.0      # arm-2 section on pump 1, area relative to the arm section (0 = off) [A]
     arm_confluence_priority_orifice_m2: 2.0e-5   # boom priority: fixed orifice feeding arm-2 (0 = none) [A]
   eppr: {threshold_current_a: 0.20, full_current_a: 0.60, max_pressure_pa: 3.5e6, tau_s: 0.025}
   spool: {crack_pressure_pa: 0.5e6, full_pressure_pa: 3.0e6, natural_freq_rad_s: 62.8, damping: 0.9}

@@ -62,6 +62,7 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], help="fixed override key=value (YAML value)")
     ap.add_argument("--evals", type=int, default=100)
     ap.add_argument("--sigma", type=float, default=0.15)
+    ap.add_argument("--sigma-min", type=float, default=0.03, help="floor of the step size (keeps exploring)")
     ap.add_argument("--chatter-limit", type=float, default=0.02)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--start", help="a previous --out file to start from")
@@ -109,7 +110,7 @@ def main(argv=None) -> int:
                     json.dump({"J": best, "detail": detail, "gains": decode(x, names), "fixed": fixed}, fh, indent=1)
             else:
                 sigma *= 0.85
-            sigma = min(max(sigma, 0.01), 0.6)
+            sigma = min(max(sigma, a.sigma_min), 0.6)
     print(json.dumps({"J": best, "gains": decode(x, names)}, indent=1))
     return 0
 

@@ -318,7 +318,7 @@ def _evaluate(x, u, p: Params, extras):
                 q_in = orifice(a_in, pp - pb) if pp > pb else 0.0
                 qb += q_in
             supply[pump] += q_in
-            demand[pump] += travel * scale   # pilot-proportional (positive control)
+            demand[pump] += opening * scale
         if s > 0.0:
             qb -= orifice(p.a_out_rod[j] * opening, pb - pt)     # extending: rod side to tank
         else:

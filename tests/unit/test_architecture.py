@@ -1,4 +1,5 @@
-"""firmware_py and sim_hil import drivers, never each other."""
+"""firmware_py and sim_hil import drivers, never each other.  The rig (lockstep experiments,
+tuning) composes both and is reached only from the firmware's command-line front door."""
 import ast
 from pathlib import Path
 
@@ -21,11 +22,17 @@ def test_firmware_never_imports_the_simulator():
     assert bad == []
 
 
+def test_only_the_firmware_command_line_reaches_the_rig():
+    bad = [p for mod, p in imported_packages("firmware_py") if mod == "rig" and not p.endswith("firmware_py/__main__.py")]
+    assert bad == []
+    assert [p for mod, p in imported_packages("sim_hil") if mod == "rig"] == []
+
+
 def test_simulator_never_imports_the_firmware():
     bad = [p for mod, p in imported_packages("sim_hil") if mod == "firmware_py"]
     assert bad == []
 
 
 def test_drivers_import_neither():
-    bad = [p for mod, p in imported_packages("drivers") if mod in ("sim_hil", "firmware_py")]
+    bad = [p for mod, p in imported_packages("drivers") if mod in ("sim_hil", "firmware_py", "rig")]
     assert bad == []
