@@ -94,6 +94,26 @@ ground:
   friction_velocity_m_s: 0.005     # tanh regularisation of Coulomb friction along the surface
   surface_offset_m: 0.0
 
+# Gravity identification (firmware-py identify): static no-load poses after the line's start pose,
+# reached by smooth joint moves and settled under control; then the valves go neutral and the
+# readings are averaged over the last sample_s of that hold.  Poses stay
+# within 10-90 % of every cylinder stroke and keep the teeth above the ground.
+identification:
+  poses_deg:
+    - [20.0, -70.0, -60.0]
+    - [40.0, -60.0, -100.0]
+    - [35.0, -95.0, -30.0]
+    - [25.0, -120.0, -70.0]
+    - [15.0, -85.0, -110.0]
+    - [38.0, -75.0, -15.0]
+    - [28.0, -130.0, -100.0]
+  move_s: 3.0
+  settle_s: 1.5                    # closed-loop hold before the valves go neutral
+  hold_s: 4.0                      # valves neutral
+  sample_s: 3.5
+  cond_limit: 1000.0
+  pressure_full_scale_pa: 6.0e7    # transducer range: a reading at or above it is saturated
+
 # Named plant variations (--plant-variant); the controller's gains stay as they are.
 plant_variants:
   payload_1500kg:        # 1.5 t of gravel in the bucket, centre at [0.80, 0.35] m, 0.8 x 0.6 m block:

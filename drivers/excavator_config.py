@@ -6,6 +6,16 @@ from pathlib import Path
 from drivers.config import Bool, Choice, Num, Overrides, Text, Vec, load_yaml, set_path, validate
 
 POS = Num(0.0)
+
+
+class PoseList:
+    """A list of at least two [boom, arm, bucket] joint-angle triples in degrees."""
+
+    def check(self, key, value):
+        from drivers.errors import ConfigError
+        if not isinstance(value, list) or len(value) < 2:
+            raise ConfigError(key, value, "a list of at least 2 [boom, arm, bucket] poses in degrees")
+        return [Vec(3, -180.0, 180.0).check(f"{key}[{i}]", v) for i, v in enumerate(value)]
 NZ = Num(1e-12)
 J3 = ("boom", "arm", "bucket")
 
@@ -66,6 +76,9 @@ SCHEMA = {
     "ground": {"contact": Bool(), "stiffness_n_m": NZ, "damping_n_s_m": POS, "friction_coeff": Num(0.0, 2.0),
                "friction_velocity_m_s": NZ, "surface_offset_m": Num(-1.0, 1.0)},
     "plant_variants": Overrides(),
+    "identification": {"poses_deg": PoseList(), "move_s": Num(0.2, 60.0), "settle_s": Num(0.0, 60.0), "hold_s": Num(0.2, 60.0),
+                       "sample_s": Num(0.05, 60.0), "cond_limit": Num(1.0, 1e12),
+                       "pressure_full_scale_pa": Num(1e6, 1e9)},
     "sensors": {"seed": Num(0, 2**32 - 1, integer=True), "resolver_resolution_deg": POS,
                 "resolver_noise_deg": POS, "rate_noise_deg_s": POS, "rate_filter_tau_s": POS,
                 "pressure_noise_pa": POS},

@@ -21,7 +21,11 @@ def main(argv: list[str] | None = None) -> int:
     e = sub.add_parser("experiment", help="the paper's experiment grids (lockstep), e.g. excavator-straight-line",
                        add_help=False)
     e.add_argument("name", choices=("excavator-straight-line",))
+    sub.add_parser("identify", help="identify the gravity parameters from static poses (lockstep)", add_help=False)
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["identify"]:
+        from rig.identify import main as identify_main
+        return identify_main(argv[1:])
     if argv[:1] == ["experiment"] and len(argv) > 1 and not argv[1].startswith("-"):
         # the experiment has its own options; the rig package composes controller and plant
         # in one process, so it is reached only from this front door (never from the loop)

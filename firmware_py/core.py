@@ -11,8 +11,8 @@ from firmware_py.hardware.excavator_can import ExcavatorCanHardware
 
 
 class ControllerCore:
-    def __init__(self, cfg: dict, bus, codec: Codec, exit_states=(DONE,)):
-        self.app = ExcavatorController(cfg)
+    def __init__(self, cfg: dict, bus, codec: Codec, exit_states=(DONE,), reference=None):
+        self.app = ExcavatorController(cfg, reference)
         self.hw = ExcavatorCanHardware(bus, codec)
         self.period_s = self.app.period_s
         self.exit_states = exit_states

@@ -48,11 +48,13 @@ class Outputs:
 
 
 class ExcavatorController:
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg: dict, reference=None):
+        """reference: the task (default: the configured straight line); anything with
+        start_x_m/start_y_m, duration_s, tip(t), tracking_error_m(t, x, y) and piston_table()."""
         c = cfg["controller"]
         self.period_s = c["period_s"]
         self.geo = FrontGeometry.from_config(cfg["machine"])
-        self.line = StraightLine(self.geo, cfg["trajectory"])
+        self.line = reference if reference is not None else StraightLine(self.geo, cfg["trajectory"])
         self.hold_after_s = cfg["trajectory"]["hold_after_s"]
         self.table = self.line.piston_table(self.period_s, extra_s=self.hold_after_s)
         self.law = make_law(c["law"], tuple(AxisGains.from_config(c[a]) for a in AXES), self.period_s)
@@ -112,6 +114,10 @@ class ExcavatorController:
             elif uj < -1e-6:
                 out[2 * j + 1] = min(self.crack_ma - uj * span, self.max_ma)
         return out
+
+    def neutral(self, t_run: float) -> bool:
+        f = getattr(self.line, "neutral", None)
+        return bool(f and f(t_run))
 
     def chatter(self) -> list:
         """Mean |change of the spool command| per cycle over RUN, per axis: how hard the valves work."""
@@ -200,6 +206,13 @@ class ExcavatorController:
         self.ld_prev = ld
         kk = min(self.k_run, len(self.table) - 1)
         ref = self.table[kk]
+        t_run = self.k_run * T
+        if self.neutral(t_run):
+            # a reference hold with the valves in neutral (identification poses): coils at 0 mA
+            # but the driver stays armed; the law restarts from the measured state afterwards
+            self.law.reset()
+            self.k_run += 1
+            return Outputs([0.0] * 6, True, self.state, self.fault_bits, {"t_run_s": t_run, "neutral": True})
         e = [ref[j][0] - l[j] for j in range(3)]
         e_dot = [ref[j][1] - ld[j] for j in range(3)]
         u_t = self.law.update(e, e_dot, [ref[j][2] for j in range(3)], self.accel)
@@ -220,13 +233,12 @@ class ExcavatorController:
         self.u_last = u
         currents = self.spool_to_currents(u)
         tx, ty = self.geo.tip(q[0], q[1], q[2])
-        t_run = self.k_run * T
         rx, ry = self.line.tip(t_run)
         diag = {"t_run_s": t_run, "l_ref_m": [r[0] for r in ref], "l_dot_ref_m_s": [r[1] for r in ref],
                 "l_ddot_ref_m_s2": [r[2] for r in ref], "l_m": l, "l_dot_m_s": ld, "l_ddot_est_m_s2": list(self.accel),
                 "e_m": e, "s": list(self.law.s), "u_tdcsa": u_t, "u_comp1": comp1, "u_comp2": comp2, "u": u,
                 "tip_ref_m": [rx, ry], "tip_meas_m": [tx, ty],
-                "tip_normal_error_m": self.line.normal_error_m(tx, ty)}
+                "tip_normal_error_m": self.line.tracking_error_m(t_run, tx, ty)}
         self.k_run += 1
         if t_run >= self.line.duration_s + self.hold_after_s:
             self._enter(DONE, "straight line finished")

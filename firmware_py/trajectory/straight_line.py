@@ -65,19 +65,28 @@ class StraightLine:
         equal to the normal distance on the level line, 1/cos(incline) times it on a slope."""
         return self.normal_error_m(tip_x_m, tip_y_m) / self.cos_incline
 
-    def piston_table(self, period_s: float, extra_s: float = 0.0, dt_s: float = 1e-3):
-        """Per-cycle piston reference [(l, l_dot, l_ddot) per joint] for k = 0 .. (duration+extra)/T.
+    def tracking_error_m(self, t: float, tip_x_m: float, tip_y_m: float) -> float:
+        return self.normal_error_m(tip_x_m, tip_y_m)
 
-        Derivatives by central differences of the exact IK over dt_s: the reference is smooth,
-        so the O(dt^2) error (~1e-9 m/s^2 here) is far below anything the loop resolves.
-        """
-        n = int(round((self.duration_s + extra_s) / period_s)) + 1
-        table = []
-        for k in range(n):
-            t = k * period_s
-            lm = self.geo.piston_displacements(*self.joints(t - dt_s))[0]
-            l0 = self.geo.piston_displacements(*self.joints(t))[0]
-            lp = self.geo.piston_displacements(*self.joints(t + dt_s))[0]
-            table.append(tuple((l0[j], (lp[j] - lm[j]) / (2 * dt_s), (lp[j] - 2 * l0[j] + lm[j]) / dt_s ** 2)
-                               for j in range(3)))
-        return table
+    def piston_table(self, period_s: float, extra_s: float = 0.0, dt_s: float = 1e-3):
+        return piston_table(self.geo, self.joints, self.duration_s, period_s, extra_s, dt_s)
+
+
+def piston_table(geo: FrontGeometry, joints, duration_s: float, period_s: float, extra_s: float = 0.0,
+                 dt_s: float = 1e-3) -> list:
+    """Per-cycle piston reference [(l, l_dot, l_ddot) per joint] for k = 0 .. (duration+extra)/T,
+    from a joint-angle reference joints(t).
+
+    Derivatives by central differences over dt_s: the reference is smooth, so the O(dt^2)
+    error (~1e-9 m/s^2 here) is far below anything the loop resolves.
+    """
+    n = int(round((duration_s + extra_s) / period_s)) + 1
+    table = []
+    for k in range(n):
+        t = k * period_s
+        lm = geo.piston_displacements(*joints(t - dt_s))[0]
+        l0 = geo.piston_displacements(*joints(t))[0]
+        lp = geo.piston_displacements(*joints(t + dt_s))[0]
+        table.append(tuple((l0[j], (lp[j] - lm[j]) / (2 * dt_s), (lp[j] - 2 * l0[j] + lm[j]) / dt_s ** 2)
+                           for j in range(3)))
+    return table
