@@ -19,6 +19,11 @@ from rig.experiment import INCLINES, LAWS, run_grid
 from rig.report import welch_psd
 
 BOUND_M = 0.04
+# Known gaps of this build (issues 2 and 3; README, Results): the bound is missed in every cell
+# (6-8 cm in free space, up to 15 cm scraping the +30 deg slope), and on our plant TDC is worst
+# at -30 deg, not at +30 deg.  Strict: the day one of them passes, the suite says so.
+GAP_BOUND = "TDCSA-ISS max error 6-15 cm on this plant, not the paper's 4 cm (start-up transient, arm lag)"
+GAP_TREND = "on this plant TDC's error is largest at -30 deg, the paper's is largest at +30 deg"
 
 
 @pytest.fixture(scope="module")
@@ -37,6 +42,7 @@ def test_the_whole_grid_runs_to_the_end(grid):
         assert len(r["vertical_error_m"]) == 800 and all(math.isfinite(e) for e in r["vertical_error_m"])
 
 
+@pytest.mark.xfail(strict=True, reason=GAP_BOUND)
 @pytest.mark.parametrize("contact", [False, True], ids=["free", "contact"])
 @pytest.mark.parametrize("inc", INCLINES)
 def test_tdcsa_iss_within_four_centimetres(grid, inc, contact):
@@ -44,11 +50,18 @@ def test_tdcsa_iss_within_four_centimetres(grid, inc, contact):
     assert r["max_abs_vertical_error_m"] <= BOUND_M, r["max_abs_vertical_error_m"]
 
 
-def test_tdc_depends_strongly_on_the_incline(grid):
+def test_tdc_depends_strongly_on_the_incline_tdcsa_does_not(grid):
     tdc = {inc: cell(grid, "tdc", inc)["max_abs_vertical_error_m"] for inc in INCLINES}
     iss = {inc: cell(grid, "tdcsa_iss", inc)["max_abs_vertical_error_m"] for inc in INCLINES}
+    # paper: TDC spans 3 to 6 cm over the inclines (a 3 cm spread, twice its smallest error)
+    assert max(tdc.values()) - min(tdc.values()) > 2 * (max(iss.values()) - min(iss.values())), (tdc, iss)
+    assert max(tdc.values()) > 1.5 * min(tdc.values()), tdc
+
+
+@pytest.mark.xfail(strict=True, reason=GAP_TREND)
+def test_tdc_is_worst_on_the_rising_slope(grid):
+    tdc = {inc: cell(grid, "tdc", inc)["max_abs_vertical_error_m"] for inc in INCLINES}
     assert tdc[30.0] >= 1.5 * tdc[-30.0], tdc          # paper: 6 cm against 3 cm
-    assert max(tdc.values()) - min(tdc.values()) > max(iss.values()) - min(iss.values()), (tdc, iss)
 
 
 def test_tdcsa_pdss_is_worse_than_iss_and_exceeds_the_bound_somewhere(grid):

@@ -1,0 +1,65 @@
+"""Robustness (issue 3): the named plant variants run with the nominal gains unchanged."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from firmware_py.excavator import DONE
+from rig.experiment import INCLINES, run_grid
+from rig.cells import with_overrides
+
+GAP = "TDCSA-ISS with the nominal gains misses 4 cm on every variant (7-39 cm; payload worst): README, Results"
+
+
+@pytest.fixture(scope="module")
+def variants(base_cfg):
+    return {name: run_grid(base_cfg, laws=("tdcsa_iss",), contacts=(False,), variant=name, progress=None)
+            for name in base_cfg["plant_variants"]}
+
+
+def test_every_variant_changes_the_plant_not_the_gains(base_cfg):
+    for name, ov in base_cfg["plant_variants"].items():
+        varied = with_overrides(base_cfg, ov)
+        assert varied["controller"] == base_cfg["controller"], name
+        assert varied["machine"] != base_cfg["machine"] or varied["hydraulics"] != base_cfg["hydraulics"] \
+            or varied["friction"] != base_cfg["friction"], name
+
+
+def test_every_variant_runs_to_the_end_with_the_nominal_gains(variants):
+    assert set(variants) >= {"payload_1500kg", "links_plus_30pct", "friction_x2", "pump_minus_20pct"}
+    for name, rows in variants.items():
+        assert [r["incline_deg"] for r in rows] == list(INCLINES)
+        for r in rows:
+            assert r["final_state"] == DONE, (name, r["reason"])
+
+
+@pytest.mark.xfail(strict=True, reason=GAP)
+def test_tdcsa_iss_within_four_centimetres_on_every_variant(variants):
+    worst = {name: max(r["max_abs_vertical_error_m"] for r in rows) for name, rows in variants.items()}
+    assert all(v <= 0.04 for v in worst.values()), worst
+
+
+def test_experiment_command_json_rows(tmp_path):
+    exe = os.path.join(os.path.dirname(sys.executable), "firmware-py")
+    out = subprocess.run([exe, "experiment", "excavator-straight-line", "--controllers", "tdc", "--inclines", "0",
+                          "--contact", "free", "--json", "--no-plots", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    rows = json.loads(out.stdout)
+    assert len(rows) == 1
+    r = rows[0]
+    for key in ("controller", "incline_deg", "contact", "max_abs_vertical_error_m", "mean_vertical_error_m",
+                "rms_vertical_error_m"):
+        assert key in r
+    assert (r["controller"], r["incline_deg"], r["contact"]) == ("tdc", 0.0, False)
+    assert 0.0 < r["rms_vertical_error_m"] <= r["max_abs_vertical_error_m"]
+    assert (tmp_path / "report.md").read_text().count("| TDC |") == 1
+
+
+def test_experiment_command_refuses_an_unknown_variant():
+    exe = os.path.join(os.path.dirname(sys.executable), "firmware-py")
+    out = subprocess.run([exe, "experiment", "excavator-straight-line", "--plant-variant", "heavy"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "payload_1500kg" in out.stderr

@@ -1,0 +1,45 @@
+"""Gravity identification over the (in-memory) bus: the controller drives the pose sequence and
+sees only quantised, noisy resolver angles and noisy pressures; true values from the plant's
+configuration (paper 003; issue 4 asks for 3 %)."""
+import copy
+import math
+
+import pytest
+
+from firmware_py.ident.gravity import NAMES, IdentificationError, identify, true_parameters
+from rig.identify import collect_lockstep, pose_sequence, samples_from_rows
+
+
+@pytest.fixture(scope="module")
+def estimate(base_cfg):
+    rows = collect_lockstep(base_cfg, pose_sequence(base_cfg))
+    return identify(samples_from_rows(base_cfg, rows), cond_limit=base_cfg["identification"]["cond_limit"])
+
+
+def test_large_groups_within_three_percent(base_cfg, estimate):
+    truth = true_parameters(base_cfg["machine"])
+    for n in ("P1", "P2", "P3"):
+        assert abs(estimate.theta[n] - truth[n]) <= 0.03 * abs(truth[n]), (n, estimate.theta[n], truth[n])
+
+
+def test_every_group_within_its_error_bars(base_cfg, estimate):
+    """The small perpendicular groups (Q) are poorly excited by poses a real front can reach;
+    their estimates must still agree with the truth within 4 standard errors."""
+    truth = true_parameters(base_cfg["machine"])
+    for n in NAMES:
+        assert abs(estimate.theta[n] - truth[n]) <= 4 * estimate.std_error[n] + 1e-6, \
+            (n, estimate.theta[n], truth[n], estimate.std_error[n])
+
+
+def test_a_pose_outside_the_strokes_is_refused(base_cfg):
+    cfg = copy.deepcopy(base_cfg)
+    cfg["identification"]["poses_deg"][2] = [70.0, -60.0, -100.0]
+    with pytest.raises(IdentificationError, match=r"poses_deg\[2\].*boom cylinder"):
+        pose_sequence(cfg)
+
+
+def test_saturated_pressure_in_a_window_is_refused(base_cfg):
+    rows = [(0, (0.3, -1.2, -1.0), (5e6, 2e6, 3e6, 3e6, 61e6, 2e6))]
+    with pytest.raises(IdentificationError, match="bucket head.*saturated"):
+        samples_from_rows(base_cfg, rows)
+    assert math.isfinite(base_cfg["identification"]["pressure_full_scale_pa"])
