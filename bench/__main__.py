@@ -24,17 +24,16 @@ def bench_experiment_grid() -> list:
     singles = []
     for _ in range(3):
         t0 = time.perf_counter()
-        run_cell(cfg)
+        sim_s = run_cell(cfg)["simulated_s"]
         singles.append(time.perf_counter() - t0)
     one = statistics.median(singles)
-    sim_s = cfg["trajectory"]["duration_s"] + 5.0
     grids = []
     for _ in range(2):
         t0 = time.perf_counter()
         run_grid(cfg, progress=None)
         grids.append(time.perf_counter() - t0)
     return [("straight-line grid, 18 cells, lockstep (median of 2)", statistics.median(grids), "s", "target < 60 s"),
-            ("one cell (13 s simulated incl. settle/ready), median of 3", one, "s", ""),
+            (f"one cell ({sim_s:.1f} s simulated: ready hold, 8 s line, 1 s hold), median of 3", one, "s", ""),
             ("lockstep real-time factor (simulated / wall, one core)", sim_s / one, "x", "")]
 
 

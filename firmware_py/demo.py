@@ -63,7 +63,7 @@ def format_summary(r: dict) -> str:
     if "tip_error_truth" in m:
         e, em = m["tip_error_truth"], m["tip_error_measured"]
         lines += [f"bucket-tip error (truth): max {e['max_abs_m'] * 100:.2f} cm, mean {e['mean_abs_m'] * 100:.2f} cm "
-                  f"(normal to the line, {e['samples']} samples)",
+                  f"(vertical, {e['samples']} samples)",
                   f"bucket-tip error (as the controller measured): max {em['max_abs_m'] * 100:.2f} cm, "
                   f"mean {em['mean_abs_m'] * 100:.2f} cm"]
     else:

@@ -30,7 +30,8 @@ def run_cell(cfg: dict, phase_s: float = 0.005, keep_series: bool = False) -> di
     RUN window (the line's duration, from the cycle that entered RUN)."""
     res = run_lockstep(cfg, str(DBC), lambda bus, codec: ControllerCore(cfg, bus, codec), max_s=cfg["trajectory"]["duration_s"] + 5.0, phase_s=phase_s)
     app: ExcavatorController = res["node"].app
-    out = {"final_state": app.state, "reason": app.reason, "fault_bits": app.fault_bits}
+    out = {"final_state": app.state, "reason": app.reason, "fault_bits": app.fault_bits,
+           "simulated_s": res["sim"].t_ns / 1e9}
     k_run = next((k for k, s, _ in app.transitions if s == RUN), None)
     if k_run is None:
         out.update(error_stats([]), ran=False)
