@@ -114,6 +114,20 @@ identification:
   cond_limit: 1000.0
   pressure_full_scale_pa: 6.0e7    # transducer range: a reading at or above it is saturated
 
+# Digging pass for the compensation experiment (paper 003, Fig. 5): teeth waypoints
+# [t_s, x_m, y_m, bucket attitude_deg, swing_deg]: lower into the soil, drag towards the machine,
+# curl, lift while swinging to the truck, dump, swing back.  Boom and swing rise then fall, arm and
+# bucket fall then rise, as in the paper's joint plans.
+digging:
+  waypoints:
+    - [0.0, 7.6, -1.95, -100.0, 0.0]
+    - [3.0, 7.2, -2.5, -110.0, 0.0]
+    - [8.0, 5.6, -2.7, -130.0, 0.0]
+    - [11.0, 5.0, -2.3, -155.0, 0.0]
+    - [15.0, 5.4, 0.0, -150.0, 60.0]
+    - [17.0, 6.0, 0.8, -110.0, 90.0]
+    - [22.0, 7.6, -1.2, -100.0, 0.0]
+
 # Named plant variations (--plant-variant); the controller's gains stay as they are.
 plant_variants:
   payload_1500kg:        # 1.5 t of gravel in the bucket, centre at [0.80, 0.35] m, 0.8 x 0.6 m block:

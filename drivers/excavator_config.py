@@ -8,6 +8,19 @@ from drivers.config import Bool, Choice, Num, Overrides, Text, Vec, load_yaml, s
 POS = Num(0.0)
 
 
+class WaypointList:
+    """At least two [t_s, x_m, y_m, attitude_deg, swing_deg] rows with increasing times from 0."""
+
+    def check(self, key, value):
+        from drivers.errors import ConfigError
+        if not isinstance(value, list) or len(value) < 2:
+            raise ConfigError(key, value, "a list of at least 2 [t_s, x_m, y_m, attitude_deg, swing_deg] rows")
+        rows = [Vec(5, -360.0, 360.0).check(f"{key}[{i}]", v) for i, v in enumerate(value)]
+        if rows[0][0] != 0.0 or any(b[0] <= a[0] for a, b in zip(rows, rows[1:])):
+            raise ConfigError(key, [r[0] for r in rows], "times that start at 0 and increase")
+        return rows
+
+
 class PoseList:
     """A list of at least two [boom, arm, bucket] joint-angle triples in degrees."""
 
@@ -76,6 +89,7 @@ SCHEMA = {
     "ground": {"contact": Bool(), "stiffness_n_m": NZ, "damping_n_s_m": POS, "friction_coeff": Num(0.0, 2.0),
                "friction_velocity_m_s": NZ, "surface_offset_m": Num(-1.0, 1.0)},
     "plant_variants": Overrides(),
+    "digging": {"waypoints": WaypointList()},
     "identification": {"poses_deg": PoseList(), "move_s": Num(0.2, 60.0), "settle_s": Num(0.0, 60.0), "hold_s": Num(0.2, 60.0),
                        "sample_s": Num(0.05, 60.0), "cond_limit": Num(1.0, 1e12),
                        "pressure_full_scale_pa": Num(1e6, 1e9)},
