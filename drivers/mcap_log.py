@@ -116,6 +116,8 @@ class McapLogger:
 
     def log_batch(self, batch: list) -> None:
         """One queue put for a cycle's records; if the queue is full they are dropped and counted."""
+        if not batch:
+            return          # an empty list is not a record (and the writer reads item[0])
         try:
             self._q.put_nowait(batch)
             self.enqueued += len(batch)

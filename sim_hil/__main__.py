@@ -15,6 +15,10 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--dbc", default=None)
     e.add_argument("--duration", type=float, default=None, help="seconds of simulated time (default: config)")
     e.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key")
+    m = sub.add_parser("multicopter", help="N virtual PX4 vehicles on MAVLink/UDP (PX4 SITL ports)")
+    m.add_argument("--config", default="config/aerial.yaml")
+    m.add_argument("--duration", type=float, default=0.0, help="seconds (0: until SIGTERM)")
+    m.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key")
     a = sub.add_parser("accuracy", help="integration error: replay a run's coil currents at the configured "
                                         "step and at a 4x finer one, compare bucket tips")
     a.add_argument("mcap", help="a simulator log (logs/*_sim_*.mcap)")
@@ -22,6 +26,9 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.cmd == "accuracy":
         return _accuracy(args.mcap, args.config)
+    if args.cmd == "multicopter":
+        from sim_hil.multicopter.runner import run_multicopter
+        return run_multicopter(args.config, args.duration, _overrides(args.set))
     if args.cmd == "excavator":
         from sim_hil.runner import run_excavator
         return run_excavator(args.config, args.dbc, args.duration, _overrides(args.set))

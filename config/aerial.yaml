@@ -1,0 +1,43 @@
+# Two aerial manipulators (Wu, Wang et al. 2026): virtual PX4 vehicles and the collaborative
+# controller.  SI units, the unit in every key.  Values tagged [S] come from the paper (Table 1),
+# [A] are assumptions for a 600 mm, 15-inch-propeller X quadrotor.
+link:
+  host: 127.0.0.1                 # bind loopback only
+  vehicle_base_port: 14580        # PX4 SITL: vehicle i listens on 14580+i ...
+  client_base_port: 14540         # ... and talks to its offboard client on 14540+i
+
+vehicles:
+  - {mass_kg: 3.75, start_ned_m: [0.0, 0.0, 0.0]}     # [S] Table 1, aerial manipulator 1
+  - {mass_kg: 3.67, start_ned_m: [0.0, 1.5, 0.0]}     # [S] Table 1, aerial manipulator 2
+
+airframe:
+  wheelbase_m: 0.600              # [S]
+  inertia_kg_m2: [0.060, 0.060, 0.110]   # [A] 3.7 kg, 600 mm X frame
+  thrust_coeff: 2.55e-5           # [A] c_T, N/(rad/s)^2: 15-inch propeller, ~9 N per motor at hover
+  torque_coeff: 4.1e-7            # [A] c_M, N m/(rad/s)^2 (~0.016 m x c_T)
+  motor_tau_s: 0.03               # [A] motor speed lag
+  thrust_to_weight: 2.0           # [A] sets the motors' top speed; hover thrust = 1/T:W = 0.5 (MPC_THR_HOVER)
+  drag_n_s_m: 0.25                # [A] linear air drag
+  arm:
+    mass_kg: 0.35                 # [A] moving part of the 420 mm cable-driven arm [S: length]
+    rest_body_m: [0.05, 0.0, 0.20]
+    swing: false                  # Experiment 2 swings it
+    swing_amplitude_m: [0.15, 0.0, 0.08]
+    swing_period_s: 2.0
+
+environment:
+  seed: 2026
+  wind_mean_n: [0.0, 0.0, 0.0]
+  wind_gust_n: 0.3                # standard deviation of the gust force (Ornstein-Uhlenbeck, 1 s)
+  position_noise_m: 0.005
+  attitude_noise_rad: 0.002
+
+simulation:
+  physics_rate_hz: 1000
+  control_rate_hz: 250            # the PX4-like attitude/rate loop inside each vehicle
+  px4_params: {}                  # PX4 parameter overrides, e.g. {COM_OF_LOSS_T: 0.5}
+
+logging:
+  directory: logs
+  flush_period_s: 0.1
+  queue_records: 200000

@@ -1,0 +1,63 @@
+"""Schema of config/aerial.yaml (virtual PX4 vehicles; the collaborative controller adds its own)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from drivers.config import Bool, Num, Text, Vec, load_yaml, validate
+from drivers.errors import ConfigError
+
+
+class VehicleList:
+    """1..16 vehicles, each {mass_kg, start_ned_m}."""
+
+    def check(self, key, value):
+        if not isinstance(value, list) or not 1 <= len(value) <= 16:
+            raise ConfigError(key, value, "a list of 1 to 16 vehicles {mass_kg, start_ned_m}")
+        spec = {"mass_kg": Num(0.1, 100.0), "start_ned_m": Vec(3, -1e4, 1e4)}
+        out = [validate(v, spec, f"{key}[{i}]") for i, v in enumerate(value)]
+        for i, v in enumerate(out):
+            if v["start_ned_m"][2] > 0.0:
+                raise ConfigError(f"{key}[{i}].start_ned_m[2]", v["start_ned_m"][2], "<= 0 (NED: down is positive; 0 is the ground)")
+        return out
+
+
+class ParamTable:
+    """PX4 parameter overrides: NAME -> number."""
+
+    def check(self, key, value):
+        if not isinstance(value, dict):
+            raise ConfigError(key, value, "a mapping of PX4 parameter names to numbers")
+        for k, v in value.items():
+            if not isinstance(k, str) or not k.isupper() or isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ConfigError(f"{key}.{k}", v, "an upper-case PX4 parameter name with a number")
+        return dict(value)
+
+
+SCHEMA = {
+    "link": {"host": Text(), "vehicle_base_port": Num(1024, 65000, integer=True),
+             "client_base_port": Num(1024, 65000, integer=True)},
+    "vehicles": VehicleList(),
+    "airframe": {"wheelbase_m": Num(0.05, 5.0), "inertia_kg_m2": Vec(3, 1e-4, 100.0), "thrust_coeff": Num(1e-9, 1e-2),
+                 "torque_coeff": Num(1e-12, 1e-3), "motor_tau_s": Num(1e-3, 1.0), "thrust_to_weight": Num(1.1, 10.0),
+                 "drag_n_s_m": Num(0.0, 100.0),
+                 "arm": {"mass_kg": Num(0.0, 10.0), "rest_body_m": Vec(3, -2.0, 2.0), "swing": Bool(),
+                         "swing_amplitude_m": Vec(3, 0.0, 1.0), "swing_period_s": Num(0.1, 100.0)}},
+    "environment": {"seed": Num(0, 2**32 - 1, integer=True), "wind_mean_n": Vec(3, -100.0, 100.0),
+                    "wind_gust_n": Num(0.0, 100.0), "position_noise_m": Num(0.0, 1.0), "attitude_noise_rad": Num(0.0, 1.0)},
+    "simulation": {"physics_rate_hz": Num(100, 10000, integer=True), "control_rate_hz": Num(50, 2000, integer=True),
+                   "px4_params": ParamTable()},
+    "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True)},
+}
+
+
+def load(path: str | Path) -> dict:
+    return load_dict(load_yaml(path, SCHEMA))
+
+
+def load_dict(cfg: dict) -> dict:
+    cfg = validate(cfg, SCHEMA)
+    s = cfg["simulation"]
+    if s["physics_rate_hz"] % s["control_rate_hz"]:
+        raise ConfigError("simulation.control_rate_hz", s["control_rate_hz"],
+                          f"a divisor of physics_rate_hz ({s['physics_rate_hz']})")
+    return cfg

@@ -1,0 +1,113 @@
+"""`sim-hil multicopter`: N virtual PX4 vehicles in real time on UDP (PX4 SITL's ports).
+
+Vehicle i listens on host:vehicle_base_port+i and talks to host:client_base_port+i (or to
+whoever last wrote to it), loopback by default.  Ticks are paced by a periodic timerfd; the
+sockets are drained as they become readable.  Ground truth and every mode/arming/failsafe
+event go to this process's own MCAP file.
+"""
+from __future__ import annotations
+
+import json
+import socket
+import time
+
+from drivers import aerial_config
+from drivers.config import set_path
+from drivers.errors import ConfigError
+from drivers.mcap_log import McapLogger, json_schema, run_log_path
+from drivers.process import EventLog, StopFlag
+from drivers.timing import CycleWaiter, TimingStats
+from sim_hil.multicopter.sim import MulticopterSim
+
+log_event = EventLog("sim-hil")
+CHANNELS = {
+    "/sim/vehicle_truth": json_schema({"t_s": "number", "sysid": "integer", "p_ned_m": "array:number",
+                                       "v_ned_m_s": "array:number", "q": "array:number", "armed": "boolean",
+                                       "mode": "string"}, "VehicleTruth"),
+    "/sim/events": json_schema({"t_s": "number", "sysid": "integer", "text": "string"}, "VehicleEvent"),
+}
+
+
+def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int:
+    try:
+        cfg = aerial_config.load(config_path)
+        for k, v in overrides.items():
+            cfg = set_path(cfg, k, v)
+        cfg = aerial_config.load_dict(cfg)
+    except ConfigError as exc:
+        log_event("error", f"configuration refused: {exc}")
+        return 2
+    logger = McapLogger(run_log_path(cfg["logging"]["directory"], "multicopter"), CHANNELS,
+                        {"config": {"resolved": json.dumps(cfg), "path": str(config_path)},
+                         "software": {"name": "sim-hil multicopter"}},
+                        cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
+    sim = MulticopterSim(cfg)
+    host = cfg["link"]["host"]
+    socks, remotes = [], []
+    try:
+        for i in range(len(sim.vehicles)):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind((host, cfg["link"]["vehicle_base_port"] + i))
+            s.setblocking(False)
+            socks.append(s)
+            remotes.append((host, cfg["link"]["client_base_port"] + i))
+    except OSError as exc:
+        log_event("error", f"cannot bind the vehicle ports on {host}: {exc}")
+        logger.finish({"exit": "bind failed"})
+        return 4
+    by_fd = {s.fileno(): i for i, s in enumerate(socks)}
+    received = [0] * len(socks)
+
+    def drain():
+        for s in socks:
+            i = by_fd[s.fileno()]
+            while True:
+                try:
+                    data, addr = s.recvfrom(65536)
+                except BlockingIOError:
+                    break
+                received[i] += 1
+                remotes[i] = addr           # answer whoever talks to us, as PX4's UDP link does
+                for msg in sim.receive(i, data):
+                    s.sendto(msg.pack(sim.vehicles[i].link.mav), addr)
+
+    stop = StopFlag()
+    waiter = CycleWaiter(sim.period_s, [s.fileno() for s in socks], drain)
+    stats = TimingStats(int(round(sim.period_s * 1e9)))
+    n_events = [0] * len(socks)
+    log_event("info", f"{len(sim.vehicles)} virtual PX4 vehicles on {host}:{cfg['link']['vehicle_base_port']}+i "
+                      f"-> {cfg['link']['client_base_port']}+i, control {1 / sim.period_s:.0f} Hz, log {logger.path}")
+    print("READY", flush=True)
+    truth_every = max(1, int(round(0.02 / sim.period_s)))
+    while not stop.signal_name and (duration_s <= 0 or sim.t < duration_s):
+        n, wake, release = waiter.wait()
+        batch = []
+        for _ in range(n):
+            for i, msgs in sim.tick():
+                for m in msgs:
+                    socks[i].sendto(m.pack(sim.vehicles[i].link.mav), remotes[i])
+            now = time.monotonic_ns()
+            for i, v in enumerate(sim.vehicles):
+                ev = v.link.events
+                for t_ev, text in ev[n_events[i]:]:
+                    batch.append(("/sim/events", now, {"t_s": t_ev, "sysid": v.sysid, "text": text}))
+                    log_event("info", f"vehicle {v.sysid}: {text}")
+                n_events[i] = len(ev)
+                if sim.k % truth_every == 0:
+                    st = v.state
+                    batch.append(("/sim/vehicle_truth", now, {"t_s": sim.t, "sysid": v.sysid, "p_ned_m": list(st.p),
+                                                              "v_ned_m_s": list(st.v), "q": list(st.q),
+                                                              "armed": v.link.armed, "mode": v.link.mode_name}))
+        stats.record(n, wake, release, time.monotonic_ns())
+        logger.log_batch(batch)
+    waiter.close()
+    summary = {"sim_time_s": sim.t, "timing": stats.summary(), "log": str(logger.path),
+               "vehicles": [{"sysid": v.sysid, "counters": v.link.counters, "mode": v.link.mode_name,
+                             "failsafes": v.link.failsafe_log,
+                             "armed": v.link.armed, "datagrams_in": received[i]} for i, v in enumerate(sim.vehicles)],
+               "stopped_by": stop.signal_name or "duration"}
+    summary["log_records"] = logger.finish(summary)
+    for s in socks:
+        s.close()
+    print(json.dumps(summary), flush=True)
+    return 0

@@ -1,0 +1,87 @@
+"""N virtual PX4 vehicles: dynamics, the PX4-like controllers and each vehicle's MAVLink link.
+
+`MulticopterSim.tick()` advances one control period (physics substeps inside) and is
+deterministic (time = tick count, seeded noise); `sim-hil multicopter` paces it on the
+monotonic clock and moves bytes between each vehicle and its UDP socket
+(127.0.0.1:14580+i <-> 14540+i, PX4 SITL's offboard ports).
+"""
+from __future__ import annotations
+
+import math
+import random
+
+from sim_hil.multicopter.px4_link import Px4Link
+from sim_hil.multicopter.quad import GRAVITY, QuadParams, QuadState, step
+
+
+class Vehicle:
+    def __init__(self, index: int, cfg: dict, rng: random.Random):
+        a, v = cfg["airframe"], cfg["vehicles"][index]
+        self.index = index
+        self.sysid = index + 1
+        mass = v["mass_kg"]
+        # motors' top speed from the thrust-to-weight ratio: T_max = TW m g = 4 c_T w_max^2
+        w_max = math.sqrt(a["thrust_to_weight"] * mass * GRAVITY / (4 * a["thrust_coeff"]))
+        self.par = QuadParams(mass, tuple(a["inertia_kg_m2"]), a["wheelbase_m"] / 2, a["thrust_coeff"],
+                              a["torque_coeff"], a["motor_tau_s"], w_max, a["drag_n_s_m"], a["arm"]["mass_kg"])
+        self.state = QuadState(v["start_ned_m"])
+        params = {"MPC_THR_HOVER": 1.0 / a["thrust_to_weight"], **cfg["simulation"]["px4_params"]}
+        self.link = Px4Link(self.sysid, params)
+        self.arm = a["arm"]
+        self.rng = rng
+        self.gust = [0.0, 0.0, 0.0]
+        self.motor_cmd = [0.0] * 4
+
+    def arm_point(self, t: float) -> tuple:
+        """Arm mass position (body) and acceleration: the cable-driven arm swinging (Exp. 2)."""
+        r0 = self.arm["rest_body_m"]
+        if not self.arm["swing"]:
+            return tuple(r0), (0.0, 0.0, 0.0)
+        w = 2 * math.pi / self.arm["swing_period_s"]
+        amp = self.arm["swing_amplitude_m"]
+        s, c = math.sin(w * t), math.cos(w * t)
+        return (tuple(r0[i] + amp[i] * s for i in range(3)), tuple(-amp[i] * w * w * s for i in range(3)))
+
+
+class MulticopterSim:
+    def __init__(self, cfg: dict):
+        self.cfg = cfg
+        s, env = cfg["simulation"], cfg["environment"]
+        self.rng = random.Random(env["seed"])
+        self.vehicles = [Vehicle(i, cfg, random.Random(env["seed"] + 1000 * i)) for i in range(len(cfg["vehicles"]))]
+        self.dt = 1.0 / s["physics_rate_hz"]
+        self.substeps = s["physics_rate_hz"] // s["control_rate_hz"]
+        self.period_s = self.substeps * self.dt
+        self.k = 0
+
+    @property
+    def t(self) -> float:
+        return self.k * self.period_s
+
+    def receive(self, index: int, data: bytes) -> list:
+        """Bytes from vehicle index's link -> replies to send back."""
+        v = self.vehicles[index]
+        out = []
+        for msg in v.link.parse(data):
+            out += v.link.handle(msg, self.t, v.state)
+        return out
+
+    def tick(self) -> list:
+        """One control period: supervise, fly, integrate; returns [(index, [messages to send])]."""
+        env = self.cfg["environment"]
+        t = self.t
+        out = []
+        for v in self.vehicles:
+            v.link.supervise(t, v.state)
+            v.motor_cmd = v.link.control(t, v.state, v.par, self.period_s)
+            # wind gusts: Ornstein-Uhlenbeck with a 1 s correlation time, seeded per vehicle
+            a = self.period_s / 1.0
+            for i in range(3):
+                v.gust[i] += -a * v.gust[i] + env["wind_gust_n"] * math.sqrt(2 * a) * v.rng.gauss(0.0, 1.0)
+            wind = tuple(env["wind_mean_n"][i] + v.gust[i] for i in range(3))
+            for sub in range(self.substeps):
+                r, acc = v.arm_point(t + sub * self.dt)
+                step(v.state, v.motor_cmd, v.par, self.dt, r, acc, wind if v.state.p[2] < -0.05 else (0.0, 0.0, 0.0))
+            out.append((v.index, v.link.telemetry(t, v.state)))
+        self.k += 1
+        return out

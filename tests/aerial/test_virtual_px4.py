@@ -1,0 +1,167 @@
+"""The virtual PX4 vehicles as a real MAVLink client sees them: a separate `sim-hil multicopter`
+process on loopback UDP (PX4 SITL ports), driven by pymavlink from this test, with the
+reaction times read back from the simulator's MCAP log."""
+import json
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+
+import pytest
+from pymavlink import mavutil
+
+from drivers.mcap_read import read_mcap
+
+pytestmark = pytest.mark.system
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+BIN = os.path.dirname(sys.executable)
+VPORT, CPORT = 24580, 24540     # own port range: never collides with a real SITL on 14540
+
+
+class Client:
+    """A well-behaved offboard client: drains its socket all the time, so no reply is lost."""
+
+    def __init__(self, i):
+        self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{CPORT + i}", source_system=245)
+        self.hb = self.m.wait_heartbeat(timeout=10)
+        self.last = {}
+        self.acks = []
+
+    def pump(self, dt=0.0):
+        end = time.monotonic() + dt
+        while True:
+            msg = self.m.recv_match(blocking=False)
+            while msg is not None:
+                self.last[msg.get_type()] = msg
+                if msg.get_type() == "COMMAND_ACK":
+                    self.acks.append(msg)
+                msg = self.m.recv_match(blocking=False)
+            if time.monotonic() >= end:
+                return
+            time.sleep(0.005)
+
+    def command(self, cmd, *p, stream=None):
+        self.acks.clear()
+        p = list(p) + [0.0] * (7 - len(p))
+        self.m.mav.command_long_send(self.m.target_system, 1, cmd, 0, *p)
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:
+            if stream:
+                stream()
+            self.pump(0.02)
+            for a in self.acks:
+                if a.command == cmd:
+                    return a.result
+        return None
+
+    def position_sp(self, x, y, z):
+        self.m.mav.set_position_target_local_ned_send(0, self.m.target_system, 1, 1, 0b110111111000,
+                                                      x, y, z, 0, 0, 0, 0, 0, 0, 0, 0)
+
+
+@pytest.fixture
+def sim(tmp_path):
+    p = subprocess.Popen([os.path.join(BIN, "sim-hil"), "multicopter", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
+                          "--set", f"link.vehicle_base_port={VPORT}", "--set", f"link.client_base_port={CPORT}",
+                          "--set", f"logging.directory={tmp_path}", "--duration", "40"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "READY"
+    yield p
+    if p.poll() is None:
+        p.send_signal(signal.SIGTERM)
+    p.wait(timeout=20)
+
+
+def _finish(p):
+    p.send_signal(signal.SIGTERM)
+    out, _ = p.communicate(timeout=20)
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def test_heartbeat_is_px4s_and_ids_follow_the_instance(sim):
+    for i in range(2):
+        c = Client(i)
+        assert (c.hb.autopilot, c.hb.type) == (mavutil.mavlink.MAV_AUTOPILOT_PX4, mavutil.mavlink.MAV_TYPE_QUADROTOR)
+        assert c.m.target_system == i + 1
+        assert c.hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        assert c.hb.custom_mode == 3 << 16          # POSCTL at boot
+
+
+def test_offboard_rules_flight_and_loss_failsafe(sim):
+    c = Client(0)
+    TEMPORARILY = mavutil.mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    assert c.command(176, 1, 6, 0) == TEMPORARILY                 # no setpoint stream yet
+    stream = lambda: c.position_sp(0.0, 0.0, -2.0)               # noqa: E731
+    for _ in range(40):                                            # 2 s of setpoints at 20 Hz
+        stream()
+        c.pump(0.05)
+    assert c.command(400, 1, stream=stream) == mavutil.mavlink.MAV_RESULT_ACCEPTED
+    assert c.command(176, 1, 6, 0, stream=stream) == mavutil.mavlink.MAV_RESULT_ACCEPTED
+    for _ in range(120):                                           # 6 s of flight
+        stream()
+        c.pump(0.05)
+    hb, pos = c.last["HEARTBEAT"], c.last["LOCAL_POSITION_NED"]
+    assert hb.custom_mode == 6 << 16 and hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    assert abs(pos.z + 2.0) < 0.2 and abs(pos.x) < 0.2 and abs(pos.y) < 0.2, pos
+    c.pump(2.5)                                                    # the controller goes silent
+    assert c.last["HEARTBEAT"].custom_mode != 6 << 16             # left OFFBOARD
+    z_hold = c.last["LOCAL_POSITION_NED"].z
+    assert abs(z_hold + 2.0) < 0.3                                 # and holds where it was
+    summary = _finish(sim)
+    log = read_mcap(summary["log"])
+    ev = [(r["t_s"], r["text"]) for _, r in log.topic("/sim/events") if r["sysid"] == 1]
+    t_off = next(t for t, s in ev if s == "mode OFFBOARD")
+    t_fs = next(t for t, s in ev if s.startswith("failsafe"))
+    fs = summary["vehicles"][0]["failsafes"][0]
+    assert fs["t_s"] == t_fs
+    # engaged within COM_OF_LOSS_T (1.0 s) + 0.1 s of the last setpoint
+    assert 1.0 < fs["t_s"] - fs["last_setpoint_t_s"] <= 1.1, fs
+    counters = summary["vehicles"][0]["counters"]
+    assert counters["setpoints"] > 100
+    # the last setpoint arrived at least ~6 s after OFFBOARD; the failsafe within COM_OF_LOSS_T + 0.1 s of it
+    truth = [r for _, r in log.topic("/sim/vehicle_truth") if r["sysid"] == 1]
+    assert t_fs - t_off > 6.0
+    assert truth[-1]["mode"] == "POSCTL" and truth[-1]["armed"]
+
+
+def test_parameters_list_read_set(sim):
+    c = Client(1)
+    c.m.mav.param_request_list_send(2, 1)
+    names = {}
+    end = time.monotonic() + 3
+    while time.monotonic() < end and ("COM_OF_LOSS_T" not in names or len(names) < 20):
+        msg = c.m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+        if msg:
+            names[msg.param_id] = msg
+    assert names["COM_OF_LOSS_T"].param_value == pytest.approx(1.0)
+    sysid = names["MAV_SYS_ID"]
+    assert sysid.param_type == mavutil.mavlink.MAV_PARAM_TYPE_INT32
+    assert struct.unpack("<i", struct.pack("<f", sysid.param_value))[0] == 2   # PX4's bytewise int
+    c.m.mav.param_set_send(2, 1, b"COM_OF_LOSS_T", 0.5, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    end = time.monotonic() + 3
+    echoed = None
+    while time.monotonic() < end and echoed is None:   # the list may still be arriving
+        msg = c.m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+        if msg and msg.param_id == "COM_OF_LOSS_T" and msg.param_value == pytest.approx(0.5):
+            echoed = msg
+    assert echoed is not None
+    c.m.mav.param_request_read_send(2, 1, b"COM_OF_LOSS_T", -1)
+    msg = c.m.recv_match(type="PARAM_VALUE", blocking=True, timeout=2)
+    assert msg.param_id == "COM_OF_LOSS_T" and msg.param_value == pytest.approx(0.5)
+
+
+def test_garbage_nan_and_foreign_targets_are_counted_not_fatal(sim):
+    c = Client(0)
+    sock = c.m.port
+    for blob in (b"\xfd\x09garbage", b"\x00" * 40, os.urandom(200), b"\xfe" + os.urandom(30)):
+        sock.sendto(blob, ("127.0.0.1", VPORT))
+    c.m.mav.set_position_target_local_ned_send(0, 1, 1, 1, 0b110111111000, float("nan"), 0, -2, 0, 0, 0, 0, 0, 0, 0, 0)
+    c.m.mav.command_long_send(7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)   # for system 7: not us
+    c.pump(0.5)
+    assert c.command(176, 1, 6, 0) == mavutil.mavlink.MAV_RESULT_TEMPORARILY_REJECTED   # still alive, no stream
+    summary = _finish(sim)
+    n = summary["vehicles"][0]["counters"]
+    assert n["garbage"] >= 1 and n["nan"] == 1 and n["foreign_target"] >= 1
+    assert summary["vehicles"][0]["armed"] is False
