@@ -73,7 +73,7 @@ class Px4Link:
         self.intervals = {k: 1.0 / v for k, v in DEFAULT_STREAMS.items()}
         self.next_due = {k: 0.0 for k in self.intervals}
         self.counters = {"garbage": 0, "unknown": 0, "nan": 0, "foreign_target": 0, "commands": 0,
-                         "rejected_commands": 0, "setpoints": 0}
+                         "rejected_commands": 0, "setpoints": 0, "handler_errors": 0}
         self.events: list = []          # (t, text) mode/arming/failsafe changes, for logs and tests
         self.failsafe_log: list = []    # {t_s, last_setpoint_t_s, action} per offboard-loss failsafe
         self.pos_ctl = ctl.PositionController()
@@ -302,7 +302,7 @@ class Px4Link:
                     | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT)
             return self.mav.autopilot_version_encode(caps, (1 << 24) | (14 << 16) | (0 << 8) | 255, 0, 0, 0,
                                                      [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid)
-        if mid == mav.MAVLINK_MSG_ID_PROTOCOL_VERSION:
+        if mid == 300 and hasattr(self.mav, "protocol_version_encode"):    # PROTOCOL_VERSION
             return self.mav.protocol_version_encode(200, 100, 200, [0] * 8, [0] * 8)
         return self._stream(mid, t, state)
 

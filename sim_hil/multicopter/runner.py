@@ -79,27 +79,32 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
                       f"-> {cfg['link']['client_base_port']}+i, control {1 / sim.period_s:.0f} Hz, log {logger.path}")
     print("READY", flush=True)
     truth_every = max(1, int(round(0.02 / sim.period_s)))
-    while not stop.signal_name and (duration_s <= 0 or sim.t < duration_s):
-        n, wake, release = waiter.wait()
-        batch = []
-        for _ in range(n):
-            for i, msgs in sim.tick():
-                for m in msgs:
-                    socks[i].sendto(m.pack(sim.vehicles[i].link.mav), remotes[i])
-            now = time.monotonic_ns()
-            for i, v in enumerate(sim.vehicles):
-                ev = v.link.events
-                for t_ev, text in ev[n_events[i]:]:
-                    batch.append(("/sim/events", now, {"t_s": t_ev, "sysid": v.sysid, "text": text}))
-                    log_event("info", f"vehicle {v.sysid}: {text}")
-                n_events[i] = len(ev)
-                if sim.k % truth_every == 0:
-                    st = v.state
-                    batch.append(("/sim/vehicle_truth", now, {"t_s": sim.t, "sysid": v.sysid, "p_ned_m": list(st.p),
-                                                              "v_ned_m_s": list(st.v), "q": list(st.q),
-                                                              "armed": v.link.armed, "mode": v.link.mode_name}))
-        stats.record(n, wake, release, time.monotonic_ns())
-        logger.log_batch(batch)
+    exit_code = 0
+    try:
+        while not stop.signal_name and (duration_s <= 0 or sim.t < duration_s):
+            n, wake, release = waiter.wait()
+            batch = []
+            for _ in range(n):
+                for i, msgs in sim.tick():
+                    for m in msgs:
+                        socks[i].sendto(m.pack(sim.vehicles[i].link.mav), remotes[i])
+                now = time.monotonic_ns()
+                for i, v in enumerate(sim.vehicles):
+                    ev = v.link.events
+                    for t_ev, text in ev[n_events[i]:]:
+                        batch.append(("/sim/events", now, {"t_s": t_ev, "sysid": v.sysid, "text": text}))
+                        log_event("info", f"vehicle {v.sysid}: {text}")
+                    n_events[i] = len(ev)
+                    if sim.k % truth_every == 0:
+                        st = v.state
+                        batch.append(("/sim/vehicle_truth", now, {"t_s": sim.t, "sysid": v.sysid, "p_ned_m": list(st.p),
+                                                                  "v_ned_m_s": list(st.v), "q": list(st.q),
+                                                                  "armed": v.link.armed, "mode": v.link.mode_name}))
+            stats.record(n, wake, release, time.monotonic_ns())
+            logger.log_batch(batch)
+    except Exception as exc:       # whatever went wrong, the log is finished and the sockets closed
+        log_event("error", f"simulator stopped by {type(exc).__name__}: {exc}")
+        exit_code = 5
     waiter.close()
     summary = {"sim_time_s": sim.t, "timing": stats.summary(), "log": str(logger.path),
                "vehicles": [{"sysid": v.sysid, "counters": v.link.counters, "mode": v.link.mode_name,
@@ -110,4 +115,4 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
     for s in socks:
         s.close()
     print(json.dumps(summary), flush=True)
-    return 0
+    return exit_code

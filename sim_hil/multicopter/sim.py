@@ -63,7 +63,11 @@ class MulticopterSim:
         v = self.vehicles[index]
         out = []
         for msg in v.link.parse(data):
-            out += v.link.handle(msg, self.t, v.state)
+            try:
+                out += v.link.handle(msg, self.t, v.state)
+            except Exception as exc:   # a message we mishandle is counted and dropped, never fatal
+                v.link.counters["handler_errors"] += 1
+                v.link._event(self.t, f"error handling {msg.get_type()}: {type(exc).__name__}: {exc}")
         return out
 
     def tick(self) -> list:

@@ -1,0 +1,44 @@
+"""A real MAVLink client accepts our vehicles as PX4: MAVSDK (PyPI `mavsdk`, the native binding)
+connects to each of two vehicles, sees health OK, arms, starts offboard and flies a setpoint."""
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.system
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+BIN = os.path.dirname(sys.executable)
+VPORT, CPORT = 24680, 24640
+
+pytest.importorskip("mavsdk")
+
+
+@pytest.fixture
+def sim(tmp_path):
+    p = subprocess.Popen([os.path.join(BIN, "sim-hil"), "multicopter", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
+                          "--set", f"link.vehicle_base_port={VPORT}", "--set", f"link.client_base_port={CPORT}",
+                          "--set", f"logging.directory={tmp_path}", "--duration", "60"],
+                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert p.stdout.readline().strip() == "READY"
+    yield p
+    p.send_signal(signal.SIGTERM)
+    p.wait(timeout=20)
+
+
+@pytest.mark.parametrize("i", [0, 1])
+def test_mavsdk_flies_each_vehicle_in_offboard(sim, i):
+    r = subprocess.run([sys.executable, os.path.join(HERE, "mavsdk_fly.py"), str(CPORT + i), "-1.5"],
+                       capture_output=True, text=True, timeout=60)
+    line = next((ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")), None)
+    assert line, r.stdout[-2000:] + r.stderr[-2000:]
+    res = json.loads(line[len("RESULT "):])
+    assert res["connected"] and res["system_id"] == i + 1
+    assert res["health_ok"] and res["armed"]
+    assert res["flight_mode"] == "OFFBOARD", res
+    n, e, d = res["position_ned_m"]
+    assert abs(d + 1.5) < 0.15 and abs(n) < 0.2 and abs(e) < 0.2, res
+    assert res["flight_mode_after_stop"] != "OFFBOARD", res     # MAVSDK's stop() switches to Hold
