@@ -41,3 +41,20 @@ logging:
   directory: logs
   flush_period_s: 0.1
   queue_records: 200000
+
+# The collaborative controller (firmware side): 20 ms loop, L = 20 ms, phi = I (section 4), the
+# gains of Table 2 per vehicle [S]; the TDE-PID baseline of Table 2 [S].
+controller:
+  period_s: 0.020
+  dcc_phi: 1.0
+  nominal_mass_kg: [3.75, 3.67]
+  hover_thrust: 0.5               # PX4's MPC_THR_HOVER: thrust = hover * |f| / (m g)
+  tilt_max_deg: 35.0
+  ntsm:
+    - {mbar: [0.16, 0.16, 0.36], alpha: [2.0, 2.0, 2.0], beta: [1.2, 1.2, 1.2], gamma: [0.6, 0.6, 0.6],
+       sigma1: [1.6, 1.6, 4.0], sigma2: [6.4, 6.4, 8.0]}
+    - {mbar: [0.14, 0.14, 0.32], alpha: [2.0, 2.0, 2.0], beta: [1.2, 1.2, 1.2], gamma: [0.6, 0.6, 0.6],
+       sigma1: [1.5, 1.5, 4.0], sigma2: [6.0, 6.0, 8.0]}
+  pid:
+    - {mbar: [0.12, 0.12, 0.1], kp: [3.0, 3.0, 5.0], ki: [0.4, 0.4, 2.0], kd: [0.2, 0.2, 0.0]}
+    - {mbar: [0.095, 0.095, 0.1], kp: [1.8, 1.8, 4.0], ki: [0.4, 0.4, 2.0], kd: [0.2, 0.2, 0.0]}

@@ -21,6 +21,20 @@ class VehicleList:
         return out
 
 
+class GainList:
+    """One entry per vehicle: a mapping checked against `spec`, or (spec = 1) a positive number."""
+
+    def __init__(self, spec):
+        self.spec = spec
+
+    def check(self, key, value):
+        if not isinstance(value, list) or not value:
+            raise ConfigError(key, value, "a list with one entry per vehicle")
+        if self.spec == 1:
+            return [Num(0.01, 1000.0).check(f"{key}[{i}]", v) for i, v in enumerate(value)]
+        return [validate(v, self.spec, f"{key}[{i}]") for i, v in enumerate(value)]
+
+
 class ParamTable:
     """PX4 parameter overrides: NAME -> number."""
 
@@ -46,6 +60,12 @@ SCHEMA = {
                     "wind_gust_n": Num(0.0, 100.0), "position_noise_m": Num(0.0, 1.0), "attitude_noise_rad": Num(0.0, 1.0)},
     "simulation": {"physics_rate_hz": Num(100, 10000, integer=True), "control_rate_hz": Num(50, 2000, integer=True),
                    "px4_params": ParamTable()},
+    "controller": {"period_s": Num(0.001, 1.0), "dcc_phi": Num(0.0, 100.0), "nominal_mass_kg": GainList(1),
+                   "hover_thrust": Num(0.05, 0.95), "tilt_max_deg": Num(1.0, 80.0),
+                   "ntsm": GainList({"mbar": Vec(3, 1e-4, 100.0), "alpha": Vec(3, 1e-3, 100.0), "beta": Vec(3, 1.0, 2.0),
+                                     "gamma": Vec(3, 0.0, 1.0), "sigma1": Vec(3, 0.0, 1e3), "sigma2": Vec(3, 0.0, 1e3)}),
+                   "pid": GainList({"mbar": Vec(3, 1e-4, 100.0), "kp": Vec(3, 0.0, 1e3), "ki": Vec(3, 0.0, 1e3),
+                                    "kd": Vec(3, 0.0, 1e3)})},
     "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True)},
 }
 
@@ -57,6 +77,10 @@ def load(path: str | Path) -> dict:
 def load_dict(cfg: dict) -> dict:
     cfg = validate(cfg, SCHEMA)
     s = cfg["simulation"]
+    n = len(cfg["vehicles"])
+    for k in ("nominal_mass_kg", "ntsm", "pid"):
+        if len(cfg["controller"][k]) != n:
+            raise ConfigError(f"controller.{k}", len(cfg["controller"][k]), f"one entry per vehicle ({n})")
     if s["physics_rate_hz"] % s["control_rate_hz"]:
         raise ConfigError("simulation.control_rate_hz", s["control_rate_hz"],
                           f"a divisor of physics_rate_hz ({s['physics_rate_hz']})")

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import math
 
-from sim_hil.multicopter.quad import GRAVITY, quat_conj, quat_from_euler, quat_mul
+from drivers.rotations import quat_conj, quat_from_euler, quat_mul
+from sim_hil.multicopter.quad import GRAVITY
 
 
 class RateController:

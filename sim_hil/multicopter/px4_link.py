@@ -18,8 +18,9 @@ import math
 
 from pymavlink.dialects.v20 import common as mav
 
+from drivers.rotations import euler_from_quat
 from sim_hil.multicopter import px4_control as ctl
-from sim_hil.multicopter.quad import euler_from_quat, mix
+from sim_hil.multicopter.quad import mix
 
 MANUAL, ALTCTL, POSCTL, AUTO, ACRO, OFFBOARD, STABILIZED = 1, 2, 3, 4, 5, 6, 7
 AUTO_READY, AUTO_TAKEOFF, AUTO_LOITER, AUTO_MISSION, AUTO_RTL, AUTO_LAND = 1, 2, 3, 4, 5, 6

@@ -1,0 +1,164 @@
+"""Position control of n aerial manipulators (Wu, Wang et al. 2026), pure: time-delay estimation
+(Eq. 7, acceleration from Eq. 15), deviation-coupling errors (Eqs. 8-11), the nonsingular
+terminal sliding surface and reaching law (Eqs. 12-13) giving the force of Eq. 14, and the
+TDE-based PID the paper compares against; force -> attitude and thrust (Eqs. 19-21).
+
+Per axis k, stacked over the vehicles i = 1..n (local NED, metres, newtons):
+  e = p_d - p,  e_s = Psi e,  Psi = I - Theta/n,  e_c = (I + phi Psi) e                 (8-10)
+  s = e_c + alpha sig(e_c')^beta                                                        (12)
+  f = mbar (p_d'' + alpha^-1 beta^-1 (I + phi Psi)^-1 (sig(e_c')^(2-beta) + s1 s + s2 sig(s)^gamma))
+      + f(t-L) - mbar p''(t-L)                                                          (14)
+  p''(t-L) = (p - 2 p(t-L) + p(t-2L)) / L^2                                             (15)
+(I + phi Psi)^-1 = (I + phi Theta / n) / (1 + phi) for a scalar phi per axis.
+The force is what the thrust must produce; TDE absorbs gravity and everything else unknown.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+def sig(x: float, p: float) -> float:
+    """sig(x)^p = |x|^p sign(x)."""
+    return math.copysign(abs(x) ** p, x) if x else 0.0
+
+
+@dataclass(frozen=True)
+class NtsmGains:
+    mbar: tuple          # per axis (x, y, z), kg
+    alpha: tuple
+    beta: tuple          # 1 < beta < 2
+    gamma: tuple         # 0 < gamma < 1
+    sigma1: tuple
+    sigma2: tuple
+
+    @staticmethod
+    def from_config(c: dict) -> "NtsmGains":
+        for k, lo, hi in (("beta", 1.0, 2.0), ("gamma", 0.0, 1.0)):
+            if not all(lo < v < hi for v in c[k]):
+                raise ValueError(f"NTSM {k} = {c[k]}: every entry must lie in ({lo}, {hi})")
+        return NtsmGains(*(tuple(c[k]) for k in ("mbar", "alpha", "beta", "gamma", "sigma1", "sigma2")))
+
+
+@dataclass(frozen=True)
+class PidGains:
+    mbar: tuple
+    kp: tuple
+    ki: tuple
+    kd: tuple
+
+    @staticmethod
+    def from_config(c: dict) -> "PidGains":
+        return PidGains(*(tuple(c[k]) for k in ("mbar", "kp", "ki", "kd")))
+
+
+class _Tde:
+    """The delayed force and acceleration of Eq. 7 / Eq. 15 for one vehicle."""
+
+    def __init__(self, L: float):
+        self.L = L
+        self.p_hist: list = []        # p(t), p(t-L), p(t-2L)
+        self.f_prev = None
+
+    def accel_prev(self, p) -> tuple:
+        self.p_hist = [tuple(p)] + self.p_hist[:2]
+        if len(self.p_hist) < 3:
+            return (0.0, 0.0, 0.0)
+        a, b, c = self.p_hist
+        return tuple((a[k] - 2 * b[k] + c[k]) / self.L ** 2 for k in range(3))
+
+
+class NtsmDcc:
+    """Eq. 14 for n vehicles; phi = 0 switches the deviation coupling off (Experiment 3)."""
+
+    def __init__(self, gains: list, L: float, phi: float = 1.0, hover_force: list | None = None):
+        self.gains = list(gains)
+        self.n = len(self.gains)
+        self.L = L
+        self.phi = phi
+        self.tde = [_Tde(L) for _ in range(self.n)]
+        # before the first output, f(t-L) is the hover force (a vehicle taken over in flight)
+        self.hover_force = hover_force or [(0.0, 0.0, 0.0)] * self.n
+        self.s = [[0.0] * 3 for _ in range(self.n)]
+
+    def coupled(self, e: list) -> list:
+        """e_c = (I + phi Psi) e per axis; e is [vehicle][axis]."""
+        n, phi = self.n, self.phi
+        mean = [sum(e[i][k] for i in range(n)) / n for k in range(3)]
+        return [[e[i][k] + phi * (e[i][k] - mean[k]) for k in range(3)] for i in range(n)]
+
+    def inverse_coupling(self, x: list) -> list:
+        n, phi = self.n, self.phi
+        mean = [sum(x[i][k] for i in range(n)) / n for k in range(3)]
+        return [[(x[i][k] + phi * mean[k]) / (1.0 + phi) for k in range(3)] for i in range(n)]
+
+    def update(self, p: list, v: list, p_d: list, v_d: list, a_d: list) -> list:
+        """One 20 ms step: force per vehicle (N, NED) from positions/velocities and the references."""
+        e = [[p_d[i][k] - p[i][k] for k in range(3)] for i in range(self.n)]
+        de = [[v_d[i][k] - v[i][k] for k in range(3)] for i in range(self.n)]
+        ec, dec = self.coupled(e), self.coupled(de)
+        inner = []
+        for i, g in enumerate(self.gains):
+            row = []
+            for k in range(3):
+                s = ec[i][k] + g.alpha[k] * sig(dec[i][k], g.beta[k])
+                self.s[i][k] = s
+                row.append(sig(dec[i][k], 2.0 - g.beta[k]) + g.sigma1[k] * s + g.sigma2[k] * sig(s, g.gamma[k]))
+            inner.append(row)
+        mixed = self.inverse_coupling(inner)
+        out = []
+        for i, g in enumerate(self.gains):
+            acc_prev = self.tde[i].accel_prev(p[i])
+            f_prev = self.tde[i].f_prev or self.hover_force[i]
+            f = tuple(g.mbar[k] * (a_d[i][k] + mixed[i][k] / (g.alpha[k] * g.beta[k])) + f_prev[k] - g.mbar[k] * acc_prev[k]
+                      for k in range(3))
+            out.append(f)
+        return out
+
+    def applied(self, forces: list) -> None:
+        """What was actually sent (after limits): the f(t-L) of the next step."""
+        for i, f in enumerate(forces):
+            self.tde[i].f_prev = tuple(f)
+
+
+class TdePid:
+    """The paper's baseline: f = mbar (p_d'' + kp e + ki int e + kd e') + f(t-L) - mbar p''(t-L)."""
+
+    def __init__(self, gains: list, L: float, hover_force: list | None = None):
+        self.gains = list(gains)
+        self.n = len(self.gains)
+        self.L = L
+        self.tde = [_Tde(L) for _ in range(self.n)]
+        self.integral = [[0.0] * 3 for _ in range(self.n)]
+        self.hover_force = hover_force or [(0.0, 0.0, 0.0)] * self.n
+
+    def update(self, p, v, p_d, v_d, a_d) -> list:
+        out = []
+        for i, g in enumerate(self.gains):
+            acc_prev = self.tde[i].accel_prev(p[i])
+            f_prev = self.tde[i].f_prev or self.hover_force[i]
+            f = []
+            for k in range(3):
+                e, de = p_d[i][k] - p[i][k], v_d[i][k] - v[i][k]
+                self.integral[i][k] += e * self.L
+                f.append(g.mbar[k] * (a_d[i][k] + g.kp[k] * e + g.ki[k] * self.integral[i][k] + g.kd[k] * de)
+                         + f_prev[k] - g.mbar[k] * acc_prev[k])
+            out.append(tuple(f))
+        return out
+
+    def applied(self, forces: list) -> None:
+        for i, f in enumerate(forces):
+            self.tde[i].f_prev = tuple(f)
+
+
+def force_to_attitude(f: tuple, yaw: float) -> tuple:
+    """Eqs. 19-21 in NED: the thrust (along body -z) must produce f, so body z = -f/|f|:
+    roll = asin(u_x sin(yaw) - u_y cos(yaw)), pitch = atan2(u_x cos(yaw) + u_y sin(yaw), u_z),
+    u = -f/|f|.  Returns (roll, pitch, |f|)."""
+    norm = math.sqrt(sum(c * c for c in f))
+    if norm < 1e-9:
+        return 0.0, 0.0, 0.0
+    ux, uy, uz = (-c / norm for c in f)
+    roll = math.asin(max(-1.0, min(1.0, ux * math.sin(yaw) - uy * math.cos(yaw))))
+    pitch = math.atan2(ux * math.cos(yaw) + uy * math.sin(yaw), uz)
+    return roll, pitch, norm

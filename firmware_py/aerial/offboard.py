@@ -1,0 +1,112 @@
+"""A well-behaved PX4 offboard client for one vehicle, transport-free (the 20 ms loop calls it).
+
+Sequence (../shared/reference/px4-offboard.md): raise LOCAL_POSITION_NED to the loop's needs
+(SET_MESSAGE_INTERVAL), stream setpoints from the loop itself for >= 1 s, arm (400), switch to
+OFFBOARD (176: 1, 6, 0), check every COMMAND_ACK and retry TEMPORARILY_REJECTED, confirm armed and
+OFFBOARD from the heartbeat, notice when the vehicle leaves OFFBOARD or its telemetry goes stale
+(then stop commanding, request Hold, and report FAULT).  Own system id 245.
+"""
+from __future__ import annotations
+
+import math
+
+from pymavlink.dialects.v20 import common as mav
+
+from drivers.rotations import quat_from_euler
+
+CLIENT_SYSID = 245
+OFFBOARD_MODE = 6 << 16
+WAIT, STREAM, ARMING, SWITCHING, FLYING, FAULT = "WAIT", "STREAM", "ARMING", "SWITCHING", "FLYING", "FAULT"
+
+
+class OffboardClient:
+    def __init__(self, target_sysid: int, stale_s: float = 0.5, prestream_s: float = 1.0, position_rate_hz: float = 100.0):
+        self.target = target_sysid
+        self.mav = mav.MAVLink(None, srcSystem=CLIENT_SYSID, srcComponent=190)
+        self.mav.robust_parsing = True
+        self.state = WAIT
+        self.reason = ""
+        self.stale_s, self.prestream_s, self.rate_hz = stale_s, prestream_s, position_rate_hz
+        self.t_state = 0.0
+        self.pos = None            # (t, p, v) from LOCAL_POSITION_NED
+        self.hb = None             # (t, custom_mode, armed)
+        self.pending = None        # (command, sent_t, tries)
+        self.rejections = 0
+        self.events: list = []
+
+    def _go(self, t, state, reason=""):
+        self.state, self.t_state, self.reason = state, t, reason
+        self.events.append((t, state, reason))
+
+    def receive(self, msg, t: float) -> None:
+        if msg.get_srcSystem() != self.target:
+            return
+        typ = msg.get_type()
+        if typ == "HEARTBEAT":
+            self.hb = (t, msg.custom_mode, bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED))
+        elif typ == "LOCAL_POSITION_NED":
+            self.pos = (t, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
+        elif typ == "COMMAND_ACK" and self.pending and msg.command == self.pending[0]:
+            if msg.result == mav.MAV_RESULT_ACCEPTED:
+                self.pending = None
+                if self.state == ARMING:
+                    self._go(t, SWITCHING)
+                elif self.state == SWITCHING:
+                    self._go(t, FLYING)
+            elif msg.result == mav.MAV_RESULT_TEMPORARILY_REJECTED:
+                self.rejections += 1
+                self.pending = (self.pending[0], -math.inf, self.pending[2])   # retry next cycle
+            else:
+                self._go(t, FAULT, f"command {msg.command} refused with result {msg.result}")
+
+    def _command(self, t, cmd, *params) -> list:
+        p = list(params) + [0.0] * (7 - len(params))
+        tries = self.pending[2] + 1 if self.pending and self.pending[0] == cmd else 1
+        if tries > 5:
+            self._go(t, FAULT, f"command {cmd} not accepted after 5 tries")
+            return []
+        self.pending = (cmd, t, tries)
+        return [self.mav.command_long_encode(self.target, 1, cmd, 0, *p)]
+
+    def step(self, t: float, setpoint_msg) -> list:
+        """Called by the loop every period with this period's setpoint message; returns what to send."""
+        out = []
+        if self.state == FAULT:
+            return out
+        if self.state == WAIT:
+            if self.hb is not None:
+                out.append(self.mav.command_long_encode(self.target, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                        mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e6 / self.rate_hz,
+                                                        0, 0, 0, 0, 0))
+                self._go(t, STREAM)
+            return out
+        # telemetry freshness and mode, once flying
+        if self.pos is None or t - self.pos[0] > self.stale_s:
+            if self.state in (FLYING, SWITCHING) or (self.pos is not None and self.state != STREAM):
+                self._go(t, FAULT, "vehicle telemetry stale")
+                return [self._hold()]
+        if self.state == FLYING and self.hb and self.hb[1] != OFFBOARD_MODE and t - self.t_state > 2.0:
+            self._go(t, FAULT, f"vehicle left OFFBOARD (custom mode 0x{self.hb[1]:08x})")
+            return [self._hold()]
+        out.append(setpoint_msg)            # the stream comes from the loop, every period
+        if self.state == STREAM and t - self.t_state >= self.prestream_s:
+            self._go(t, ARMING)
+        if self.state == ARMING and (self.pending is None or t - self.pending[1] > 0.5):
+            out += self._command(t, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        elif self.state == SWITCHING and (self.pending is None or t - self.pending[1] > 0.5):
+            out += self._command(t, mav.MAV_CMD_DO_SET_MODE, float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 6.0, 0.0)
+        return out
+
+    def _hold(self):
+        return self.mav.command_long_encode(self.target, 1, mav.MAV_CMD_DO_SET_MODE, 0,
+                                            float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 4.0, 3.0, 0, 0, 0, 0)
+
+    # setpoint messages
+    def position_setpoint(self, p_ned, yaw=0.0):
+        return self.mav.set_position_target_local_ned_encode(0, self.target, 1, mav.MAV_FRAME_LOCAL_NED, 0b100111111000,
+                                                             *p_ned, 0, 0, 0, 0, 0, 0, yaw, 0)
+
+    def attitude_setpoint(self, roll, pitch, yaw, thrust):
+        q = quat_from_euler(roll, pitch, yaw)
+        return self.mav.set_attitude_target_encode(0, self.target, 1, 7, list(q), 0.0, 0.0, 0.0,
+                                                   min(max(thrust, 0.0), 1.0))

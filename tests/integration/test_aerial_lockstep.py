@@ -1,0 +1,39 @@
+"""The collaborative controller against the two virtual vehicles in lockstep, real MAVLink bytes
+in between: the offboard client's sequence (interval request, pre-stream, arm, OFFBOARD, all
+acknowledged) brings both vehicles to FLYING, and NTSM + TDE + DCC with the paper's Table 2
+gains then keeps both on the circle x = 2cos(0.4t) - 2, y = 2sin(0.4t) at 2 m."""
+import math
+
+import pytest
+
+from drivers import aerial_config
+from firmware_py.aerial.offboard import FLYING
+from rig.aerial import metrics, run
+from tests.conftest import ROOT
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return aerial_config.load(ROOT / "config" / "aerial.yaml")
+
+
+@pytest.fixture(scope="module")
+def ntsm(cfg):
+    return run(cfg, cfg["controller"], "ntsm", True, duration_s=16.0)
+
+
+def test_both_vehicles_fly_offboard_through_the_acknowledged_sequence(ntsm):
+    assert ntsm["clients"] == [(FLYING, ""), (FLYING, "")]
+    for v in ntsm["sim"].vehicles:
+        assert v.link.armed and v.link.mode_name == "OFFBOARD" and v.link.counters["rejected_commands"] == 0
+        assert v.link.counters["setpoints"] > 700          # 20 ms stream for ~24 s
+
+
+def test_ntsm_keeps_both_on_the_circle(ntsm, cfg):
+    rows = ntsm["rows"]
+    assert len(rows) == pytest.approx(16.0 / cfg["controller"]["period_s"], abs=2)
+    worst_xy = max(math.hypot(r["p_d"][i][0] - r["p"][i][0], r["p_d"][i][1] - r["p"][i][1]) for r in rows for i in range(2))
+    worst_z = max(abs(r["p_d"][i][2] - r["p"][i][2]) for r in rows for i in range(2))
+    assert worst_xy < 1.0 and worst_z < 0.15, (worst_xy, worst_z)
+    m = metrics(rows, 2, cfg["controller"]["period_s"])
+    assert all(math.isfinite(v["IAE"]) and v["IAE"] > 0 for v in m.values())

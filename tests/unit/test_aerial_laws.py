@@ -1,0 +1,62 @@
+"""The aerial position laws against hand-computed values of the paper's equations
+(Wu, Wang et al. 2026: Eqs. 8-11, 12-15, 19-21)."""
+import math
+
+import pytest
+
+from firmware_py.aerial.laws import NtsmDcc, NtsmGains, PidGains, TdePid, force_to_attitude, sig
+
+G1 = NtsmGains(mbar=(0.16, 0.16, 0.36), alpha=(2.0, 2.0, 2.0), beta=(1.2, 1.2, 1.2), gamma=(0.6, 0.6, 0.6),
+               sigma1=(1.6, 1.6, 4.0), sigma2=(6.4, 6.4, 8.0))
+
+
+def test_sig():
+    assert sig(-4.0, 0.5) == pytest.approx(-2.0) and sig(9.0, 0.5) == pytest.approx(3.0) and sig(0.0, 0.3) == 0.0
+
+
+def test_deviation_coupling_eqs_8_to_11():
+    law = NtsmDcc([G1, G1], 0.02, phi=1.0)
+    e = [[0.3, 0.0, 0.0], [0.1, 0.0, 0.0]]
+    # e_s1 = e1 - (e1 + e2)/2 = 0.1, e_s2 = -0.1;  e_c = e + phi e_s
+    ec = law.coupled(e)
+    assert ec[0][0] == pytest.approx(0.4) and ec[1][0] == pytest.approx(0.0)
+    # (I + phi Psi)^-1 undoes it
+    back = law.inverse_coupling(ec)
+    assert back[0][0] == pytest.approx(0.3) and back[1][0] == pytest.approx(0.1)
+
+
+def test_ntsm_force_eq_14_one_vehicle_by_hand():
+    """n = 1: Psi = 0, so e_c = e.  x axis: e = 0.1, e' = 0.2, p_d'' = 0.5, f(t-L) = 2 N, p''(t-L) = 0
+    (first samples).  s = 0.1 + 2 * 0.2^1.2 = 0.1 + 2 * 0.144956 = 0.389912
+    inner = 0.2^0.8 + 1.6 s + 6.4 s^0.6 = 0.275946 + 0.623859 + 6.4 * 0.568303 = 4.536943
+    f = 0.16 * (0.5 + inner / (2 * 1.2)) + 2 = 0.16 * 2.390393 + 2 = 2.382463"""
+    law = NtsmDcc([G1], 0.02, phi=1.0, hover_force=[(2.0, 0.0, -36.0)])
+    f = law.update([(0.0, 0.0, -2.0)], [(0.0, 0.0, 0.0)], [(0.1, 0.0, -2.0)], [(0.2, 0.0, 0.0)], [(0.5, 0.0, 0.0)])
+    assert law.s[0][0] == pytest.approx(0.1 + 2 * 0.2 ** 1.2)
+    assert f[0][0] == pytest.approx(2.382463, rel=1e-6)
+    assert f[0][2] == pytest.approx(-36.0)          # z: no error, no reference acceleration -> f(t-L)
+
+
+def test_tde_acceleration_is_the_second_difference_eq_15():
+    g = PidGains(mbar=(1.0, 1.0, 1.0), kp=(0.0,) * 3, ki=(0.0,) * 3, kd=(0.0,) * 3)
+    law = TdePid([g], 0.02, hover_force=[(0.0, 0.0, 0.0)])
+    ps = [(0.0, 0.0, 0.0), (0.01, 0.0, 0.0), (0.03, 0.0, 0.0)]   # second difference 0.01 / 0.02^2 = 25
+    for p in ps:
+        f = law.update([p], [(0.0, 0.0, 0.0)], [p], [(0.0, 0.0, 0.0)], [(0.0, 0.0, 0.0)])
+        law.applied(f)
+    assert f[0][0] == pytest.approx(-25.0)         # f = f(t-L) - mbar p''(t-L) = 0 - 25
+
+
+def test_force_to_attitude_eq_21_in_ned():
+    m, g = 3.75, 9.81
+    assert force_to_attitude((0.0, 0.0, -m * g), 0.0) == pytest.approx((0.0, 0.0, m * g))
+    roll, pitch, f = force_to_attitude((5.0, 0.0, -m * g), 0.0)      # push north: nose down
+    assert roll == pytest.approx(0.0) and pitch == pytest.approx(-math.atan2(5.0, m * g))
+    roll, pitch, f = force_to_attitude((0.0, 5.0, -m * g), 0.0)      # push east: right wing down
+    assert roll == pytest.approx(math.asin(5.0 / math.hypot(5.0, m * g))) and pitch == pytest.approx(0.0)
+
+
+def test_ntsm_gains_refuse_out_of_range_exponents():
+    with pytest.raises(ValueError, match="beta"):
+        NtsmGains.from_config({"mbar": [1, 1, 1], "alpha": [1, 1, 1], "beta": [2.5, 1.2, 1.2], "gamma": [0.6] * 3,
+                               "sigma1": [1] * 3, "sigma2": [1] * 3})
