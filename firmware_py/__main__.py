@@ -20,7 +20,7 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--json", action="store_true", help="print the summary as JSON")
     e = sub.add_parser("experiment", help="the paper's experiment grids (lockstep), e.g. excavator-straight-line",
                        add_help=False)
-    e.add_argument("name", choices=("excavator-straight-line",))
+    e.add_argument("name", choices=("excavator-straight-line", "aerial-collaborative"))
     sub.add_parser("identify", help="identify the gravity parameters from static poses (lockstep)", add_help=False)
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["identify"]:
@@ -29,6 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["experiment"] and len(argv) > 1 and not argv[1].startswith("-"):
         # the experiment has its own options; the rig package composes controller and plant
         # in one process, so it is reached only from this front door (never from the loop)
+        if argv[1] == "aerial-collaborative":
+            from rig.aerial_experiment import main as aerial_main
+            return aerial_main(argv[2:])
         if argv[1] != "excavator-straight-line":
             ap.parse_args(argv)   # prints the allowed names and exits
         from rig.experiment import main as experiment_main

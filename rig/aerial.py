@@ -112,3 +112,47 @@ def metrics(rows: list, n: int, dt: float) -> dict:
             out[f"{ax}s{i + 1}"] = {"IAE": sum(abs(x) for x in es) * dt, "ITAE": sum(t * abs(x) for t, x in zip(ts, es)) * dt,
                                     "ISE": sum(x * x for x in es) * dt}
     return out
+
+
+EXPERIMENTS = {
+    # name: [(label, law, dcc, arm swing)]
+    "exp1": [("TDE-PID", "pid", False, False), ("NTSM", "ntsm", True, False)],
+    "exp2": [("NTSM, arm still", "ntsm", True, False), ("NTSM, arm swinging", "ntsm", True, True)],
+    "exp3": [("NTSM with DCC", "ntsm", True, False), ("NTSM without DCC", "ntsm", False, False)],
+}
+PAPER = {"exp1": "NTSM vs TDE-PID: IAE -45.8 ... -66.6 %, ITAE -44.1 ... -66.5 %, ISE -66.5 ... -90.3 % (Table 3)",
+         "exp2": "arm swinging raises NTSM's IAE by at most 18.3 % (Table 4)",
+         "exp3": "without DCC the synchronisation IAE rises (+22.7 % in X)"}
+
+
+def _one(args):
+    cfg, label, law, dcc, swing, duration_s = args
+    import copy
+    c = copy.deepcopy(cfg)
+    c["airframe"]["arm"]["swing"] = swing
+    r = run(c, c["controller"], law, dcc, duration_s=duration_s)
+    rows = r["rows"]
+    m = metrics(rows, len(c["vehicles"]), c["controller"]["period_s"])
+    worst_cm = max((abs(e) for x in rows for i in range(len(c["vehicles"])) for e in
+                    ((x["p_d"][i][0] - x["p"][i][0]) * 100, (x["p_d"][i][1] - x["p"][i][1]) * 100)), default=float("nan"))
+    return {"label": label, "controller": law, "dcc": dcc, "arm_swing": swing, "clients": r["clients"],
+            "metrics": m, "max_abs_error_cm": worst_cm, "diverged": not worst_cm < 100.0, "t_s": [x["t_s"] for x in rows],
+            "errors_cm": [[[(x["p_d"][i][k] - x["p"][i][k]) * 100 for k in range(2)] for i in range(len(c["vehicles"]))]
+                          for x in rows], "wall_s": r["wall_s"]}
+
+
+def run_experiments(cfg: dict, names=("exp1", "exp2", "exp3"), duration_s: float = 40.0) -> dict:
+    from concurrent.futures import ProcessPoolExecutor
+    jobs = [(cfg, *spec, duration_s) for n in names for spec in EXPERIMENTS[n]]
+    keys = [(n, spec[0]) for n in names for spec in EXPERIMENTS[n]]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        results = list(pool.map(_one, jobs))
+    out = {n: [] for n in names}
+    for (n, _), r in zip(keys, results):
+        out[n].append(r)
+    return out
+
+
+def change(a: float, b: float) -> float:
+    """Fractional change from a to b (negative = reduction)."""
+    return (b - a) / a if a else float("nan")

@@ -37,3 +37,21 @@ def test_ntsm_keeps_both_on_the_circle(ntsm, cfg):
     assert worst_xy < 1.0 and worst_z < 0.15, (worst_xy, worst_z)
     m = metrics(rows, 2, cfg["controller"]["period_s"])
     assert all(math.isfinite(v["IAE"]) and v["IAE"] > 0 for v in m.values())
+
+
+def test_experiment_command_json(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+    exe = os.path.join(os.path.dirname(sys.executable), "firmware-py")
+    r = subprocess.run([exe, "experiment", "aerial-collaborative", "--experiments", "exp3", "--duration", "8",
+                        "--json", "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)["exp3"]
+    assert [c["label"] for c in s["configurations"]] == ["NTSM with DCC", "NTSM without DCC"]
+    for c in s["configurations"]:
+        for k in ("Xe1", "Ye1", "Xe2", "Ye2", "Xs1", "Ys1"):
+            assert set(c[k]) == {"IAE", "ITAE", "ISE"} and c[k]["IAE"] > 0
+    assert set(s["change_second_vs_first"]) == {"Xs1", "Ys1", "Xs2", "Ys2"}
+    assert (tmp_path / "report.md").exists() and (tmp_path / "fig4_exp3.png").exists()

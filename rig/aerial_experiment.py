@@ -1,0 +1,125 @@
+"""`firmware-py experiment aerial-collaborative`: the paper's three experiments in lockstep
+(Wu, Wang et al. 2026, section 4), a Markdown table like Tables 3-4, plots like Figs. 4-6, and
+with --json the IAE / ITAE / ISE (cm-based) per axis and vehicle."""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+
+from drivers import aerial_config
+from drivers.errors import ConfigError
+from rig.aerial import EXPERIMENTS, PAPER, change, run_experiments
+from rig.cells import ROOT
+
+AXES = ("Xe1", "Ye1", "Xe2", "Ye2")
+SYNC = ("Xs1", "Ys1", "Xs2", "Ys2")
+
+
+def summarise(results: dict) -> dict:
+    out = {}
+    for name, runs in results.items():
+        entry = {"configurations": [{"label": r["label"], "clients": r["clients"], "diverged": r["diverged"],
+                                     "max_abs_error_cm": r["max_abs_error_cm"],
+                                     **{k: r["metrics"][k] for k in AXES}, **({k: r["metrics"][k] for k in SYNC} if name == "exp3" else {})}
+                                    for r in runs]}
+        a, b = runs[0]["metrics"], runs[1]["metrics"]
+        keys = SYNC if name == "exp3" else AXES
+        entry["change_second_vs_first"] = {k: {m: change(a[k][m], b[k][m]) for m in ("IAE", "ITAE", "ISE")} for k in keys}
+        out[name] = entry
+    return out
+
+
+def markdown(summary: dict, wall_s: float) -> str:
+    lines = ["# Collaborative aerial manipulators (lockstep)", "",
+             "Trajectory x = 2cos(0.4t) - 2, y = 2sin(0.4t), 2 m altitude, yaw 0; 20 ms loop, L = 20 ms, phi = I, "
+             "Table 2 gains; errors in cm, integrals over the run (IAE cm s, ITAE cm s^2, ISE cm^2 s).", ""]
+    for name, e in summary.items():
+        lines += [f"## {name}: " + " vs ".join(c["label"] for c in e["configurations"]), "", f"Paper: {PAPER[name]}", "",
+                  "| configuration | axis | IAE | ITAE | ISE |", "|---|---|---:|---:|---:|"]
+        keys = SYNC if name == "exp3" else AXES
+        for c in e["configurations"]:
+            if c["diverged"]:
+                lines.insert(len(lines) - 2 - 0, f"**{c['label']} diverged** (max error {c['max_abs_error_cm']:.0f} cm): "
+                             "the comparison below is against an unstable baseline, not a result.")
+                lines.insert(len(lines) - 2, "")
+            for k in keys:
+                lines.append(f"| {c['label']} | {k} | {c[k]['IAE']:.1f} | {c[k]['ITAE']:.1f} | {c[k]['ISE']:.1f} |")
+        lines += ["", "| axis | IAE change | ITAE change | ISE change |", "|---|---:|---:|---:|"]
+        for k, v in e["change_second_vs_first"].items():
+            lines.append(f"| {k} | {v['IAE'] * 100:+.1f} % | {v['ITAE'] * 100:+.1f} % | {v['ISE'] * 100:+.1f} % |")
+        lines.append("")
+    lines.append(f"{sum(len(e['configurations']) for e in summary.values())} runs in {wall_s:.1f} s wall time.")
+    return "\n".join(lines) + "\n"
+
+
+def plots(out_dir: str, results: dict) -> list:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    names = []
+    for fig_no, (name, runs) in zip((4, 5, 6), results.items()):
+        fig, axes = plt.subplots(2, 2, figsize=(9, 5), sharex=True)
+        for r, style in zip(runs, ("k-", "r-")):
+            for i in range(2):
+                for k, ax_name in enumerate(("X", "Y")):
+                    ax = axes[k][i]
+                    ax.plot(r["t_s"], [e[i][k] for e in r["errors_cm"]], style, lw=0.9, label=r["label"])
+                    ax.set_title(f"{ax_name}e{i + 1}")
+                    ax.set_ylabel("error (cm)")
+                    ax.grid(alpha=0.3)
+        axes[1][0].set_xlabel("time (s)")
+        axes[1][1].set_xlabel("time (s)")
+        axes[0][0].legend(fontsize=7)
+        fig.suptitle(f"Fig. {fig_no}-style: {name}")
+        fig.tight_layout()
+        fn = f"fig{fig_no}_{name}.png"
+        fig.savefig(os.path.join(out_dir, fn), dpi=100)
+        plt.close(fig)
+        names.append(fn)
+    return names
+
+
+def main(argv: list[str]) -> int:
+    import argparse
+    ap = argparse.ArgumentParser(prog="firmware-py experiment aerial-collaborative")
+    ap.add_argument("--config", default=str(ROOT / "config" / "aerial.yaml"))
+    ap.add_argument("--experiments", default="exp1,exp2,exp3")
+    ap.add_argument("--duration", type=float, default=40.0, help="seconds of the trajectory per run")
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--hil", action="store_true")
+    a = ap.parse_args(argv)
+    if a.hil:
+        print("error: --hil for the aerial experiments needs the real-time aerial controller, which is not "
+              "built yet (issue 5); run in lockstep", file=sys.stderr)
+        return 2
+    try:
+        cfg = aerial_config.load(a.config)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    names = tuple(x for x in a.experiments.split(",") if x)
+    bad = [x for x in names if x not in EXPERIMENTS]
+    if bad:
+        print(f"error: --experiments {bad[0]!r}: expected a comma list of {', '.join(EXPERIMENTS)}", file=sys.stderr)
+        return 2
+    t0 = time.monotonic()
+    results = run_experiments(cfg, names, a.duration)
+    wall = time.monotonic() - t0
+    summary = summarise(results)
+    out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("aerial-%Y%m%d-%H%M%S"))
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "results.json"), "w") as fh:
+        json.dump({"summary": summary, "runs": results}, fh)
+    md = markdown(summary, wall)
+    figs = plots(out, results)
+    with open(os.path.join(out, "report.md"), "w") as fh:
+        fh.write(md + "\n" + "\n".join(f"![{f}]({f})" for f in figs) + "\n")
+    if a.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        print(md)
+        print(f"report: {out}")
+    return 0
