@@ -14,6 +14,9 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--config", default="config/excavator.yaml")
     r.add_argument("--dbc", default=None, help="DBC file (default: excavator.dbc beside the config)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key, e.g. bus.channel=vcan0")
+    r.add_argument("--law", choices=("ntsm", "pid"), default="ntsm", help="aerial configs: the position law")
+    r.add_argument("--no-dcc", action="store_true", help="aerial configs: switch the deviation coupling off")
+    r.add_argument("--duration", type=float, default=40.0, help="aerial configs: seconds of the trajectory")
     d = sub.add_parser("demo", help="run simulator + controller as two processes and summarise the run")
     d.add_argument("--config", default="config/excavator.yaml")
     d.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (both processes)")
@@ -40,10 +43,22 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "demo":
         from firmware_py.demo import main_demo
         return main_demo(args.config, args.set or [], args.json)
+    if args.cmd == "run" and _is_aerial(args.config):
+        from firmware_py.aerial.service import run_aerial
+        return run_aerial(args.config, _overrides(args.set), args.law, not args.no_dcc, args.duration)
     if args.cmd == "run":
         from firmware_py.service import run
         return run(args.config, args.dbc, _overrides(args.set))
     return 2
+
+
+def _is_aerial(path: str) -> bool:
+    """An aerial configuration describes vehicles; the excavator's describes a machine."""
+    from drivers.config import read_yaml
+    try:
+        return "vehicles" in read_yaml(path)
+    except Exception:
+        return False       # let the excavator loader report what is wrong with the file
 
 
 if __name__ == "__main__":

@@ -91,10 +91,6 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--hil", action="store_true")
     a = ap.parse_args(argv)
-    if a.hil:
-        print("error: --hil for the aerial experiments needs the real-time aerial controller, which is not "
-              "built yet (issue 5); run in lockstep", file=sys.stderr)
-        return 2
     try:
         cfg = aerial_config.load(a.config)
     except ConfigError as exc:
@@ -105,6 +101,8 @@ def main(argv: list[str]) -> int:
     if bad:
         print(f"error: --experiments {bad[0]!r}: expected a comma list of {', '.join(EXPERIMENTS)}", file=sys.stderr)
         return 2
+    if a.hil:
+        return _hil(a, cfg, names)
     t0 = time.monotonic()
     results = run_experiments(cfg, names, a.duration)
     wall = time.monotonic() - t0
@@ -123,3 +121,39 @@ def main(argv: list[str]) -> int:
         print(md)
         print(f"report: {out}")
     return 0
+
+
+def hil_run(config: str, label: str, law: str, dcc: bool, swing: bool, duration_s: float, extra_sets=()) -> dict:
+    """One configuration as two real processes on loopback UDP: sim-hil multicopter and firmware-py run."""
+    import signal
+    import subprocess
+    bindir = os.path.dirname(sys.executable)
+    sets = []
+    for kv in (f"airframe.arm.swing={'true' if swing else 'false'}", *extra_sets):
+        sets += ["--set", kv]
+    sim = subprocess.Popen([os.path.join(bindir, "sim-hil"), "multicopter", "--config", config, *sets],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        if sim.stdout.readline().strip() != "READY":
+            raise RuntimeError("the simulator did not start")
+        cmd = [os.path.join(bindir, "firmware-py"), "run", "--config", config, "--law", law, "--duration", str(duration_s),
+               *[x for kv in extra_sets for x in ("--set", kv)]]
+        if not dcc:
+            cmd.append("--no-dcc")
+        fw = subprocess.run(cmd, capture_output=True, text=True, timeout=duration_s + 90)
+    finally:
+        sim.send_signal(signal.SIGTERM)
+        sim.communicate(timeout=30)
+    summary = json.loads(fw.stdout.strip().splitlines()[-1])
+    return {"label": label, "mode": "hil", "rc": fw.returncode, **summary}
+
+
+def _hil(a, cfg, names) -> int:
+    rows = []
+    for n in names:
+        for label, law, dcc, swing in EXPERIMENTS[n]:
+            rows.append({"experiment": n, **hil_run(a.config, label, law, dcc, swing, a.duration)})
+    print(json.dumps(rows, indent=1) if a.json else "\n".join(
+        f"{r['experiment']} {r['label']}: " + ", ".join(f"{k} IAE {v['IAE']:.1f}" for k, v in r["metrics"].items())
+        for r in rows))
+    return 0 if all(r["rc"] == 0 for r in rows) else 1

@@ -53,21 +53,30 @@ class PidGains:
 
 
 class _Tde:
-    """The delayed force and acceleration of Eq. 7 / Eq. 15 for one vehicle."""
+    """The delayed force and acceleration of Eq. 7 / Eq. 15 for one vehicle.
+
+    With sample times (the vehicle's own time stamps) the second difference is taken over the
+    times the positions were really measured: over a network the newest sample is up to one
+    telemetry period old and the spacing jitters, and 1/L^2 = 2500 s^-2 turns a millimetre of
+    timing-induced position error into 2.5 m/s^2 of acceleration noise."""
 
     def __init__(self, L: float):
         self.L = L
-        self.p_hist: list = []        # p(t), p(t-L), p(t-2L)
+        self.p_hist: list = []        # (stamp, p) newest first
         self.f_prev = None
+        self.last = (0.0, 0.0, 0.0)
 
-    def accel_prev(self, p) -> tuple:
-        self.p_hist = [tuple(p)] + self.p_hist[:2]
+    def accel_prev(self, p, stamp: float | None = None) -> tuple:
+        if stamp is None:
+            stamp = (self.p_hist[0][0] + self.L) if self.p_hist else 0.0
+        if self.p_hist and stamp <= self.p_hist[0][0]:
+            return self.last            # no new sample since the last cycle
+        self.p_hist = [(stamp, tuple(p))] + self.p_hist[:2]
         if len(self.p_hist) < 3:
-            return (0.0, 0.0, 0.0)
-        a, b, c = self.p_hist
-        return tuple((a[k] - 2 * b[k] + c[k]) / self.L ** 2 for k in range(3))
-
-
+            return self.last
+        (t0, a), (t1, b), (t2, c) = self.p_hist
+        self.last = tuple(2.0 * ((a[k] - b[k]) / (t0 - t1) - (b[k] - c[k]) / (t1 - t2)) / (t0 - t2) for k in range(3))
+        return self.last
 class NtsmDcc:
     """Eq. 14 for n vehicles; phi = 0 switches the deviation coupling off (Experiment 3)."""
 
@@ -92,8 +101,9 @@ class NtsmDcc:
         mean = [sum(x[i][k] for i in range(n)) / n for k in range(3)]
         return [[(x[i][k] + phi * mean[k]) / (1.0 + phi) for k in range(3)] for i in range(n)]
 
-    def update(self, p: list, v: list, p_d: list, v_d: list, a_d: list) -> list:
-        """One 20 ms step: force per vehicle (N, NED) from positions/velocities and the references."""
+    def update(self, p: list, v: list, p_d: list, v_d: list, a_d: list, stamps: list | None = None) -> list:
+        """One 20 ms step: force per vehicle (N, NED) from positions/velocities and the references;
+        stamps: the time each position was measured (s), if known."""
         e = [[p_d[i][k] - p[i][k] for k in range(3)] for i in range(self.n)]
         de = [[v_d[i][k] - v[i][k] for k in range(3)] for i in range(self.n)]
         ec, dec = self.coupled(e), self.coupled(de)
@@ -108,7 +118,7 @@ class NtsmDcc:
         mixed = self.inverse_coupling(inner)
         out = []
         for i, g in enumerate(self.gains):
-            acc_prev = self.tde[i].accel_prev(p[i])
+            acc_prev = self.tde[i].accel_prev(p[i], stamps[i] if stamps else None)
             f_prev = self.tde[i].f_prev or self.hover_force[i]
             f = tuple(g.mbar[k] * (a_d[i][k] + mixed[i][k] / (g.alpha[k] * g.beta[k])) + f_prev[k] - g.mbar[k] * acc_prev[k]
                       for k in range(3))
@@ -132,10 +142,10 @@ class TdePid:
         self.integral = [[0.0] * 3 for _ in range(self.n)]
         self.hover_force = hover_force or [(0.0, 0.0, 0.0)] * self.n
 
-    def update(self, p, v, p_d, v_d, a_d) -> list:
+    def update(self, p, v, p_d, v_d, a_d, stamps: list | None = None) -> list:
         out = []
         for i, g in enumerate(self.gains):
-            acc_prev = self.tde[i].accel_prev(p[i])
+            acc_prev = self.tde[i].accel_prev(p[i], stamps[i] if stamps else None)
             f_prev = self.tde[i].f_prev or self.hover_force[i]
             f = []
             for k in range(3):

@@ -28,7 +28,7 @@ class OffboardClient:
         self.reason = ""
         self.stale_s, self.prestream_s, self.rate_hz = stale_s, prestream_s, position_rate_hz
         self.t_state = 0.0
-        self.pos = None            # (t, p, v) from LOCAL_POSITION_NED
+        self.pos = None            # (t received, p, v, t measured on the vehicle) from LOCAL_POSITION_NED
         self.hb = None             # (t, custom_mode, armed)
         self.pending = None        # (command, sent_t, tries)
         self.rejections = 0
@@ -45,7 +45,7 @@ class OffboardClient:
         if typ == "HEARTBEAT":
             self.hb = (t, msg.custom_mode, bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED))
         elif typ == "LOCAL_POSITION_NED":
-            self.pos = (t, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
+            self.pos = (t, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), msg.time_boot_ms / 1000.0)
         elif typ == "COMMAND_ACK" and self.pending and msg.command == self.pending[0]:
             if msg.result == mav.MAV_RESULT_ACCEPTED:
                 self.pending = None

@@ -1,0 +1,88 @@
+"""The collaborative controller's application, transport-free: one instance drives n vehicles.
+
+Every 20 ms `cycle(t)` returns the MAVLink messages to send per vehicle: position setpoints at
+the start of the trajectory while the offboard clients bring the vehicles up, then — once all
+are FLYING and `takeoff_s` has passed — the law's forces as attitude + thrust setpoints.
+`receive(i, msg, t)` feeds vehicle i's telemetry.  Used by the lockstep rig and the real-time
+service alike, so both run the same code between the link and the law.
+"""
+from __future__ import annotations
+
+import math
+
+from firmware_py.aerial.laws import NtsmDcc, NtsmGains, PidGains, TdePid, force_to_attitude
+from firmware_py.aerial.offboard import FLYING, OffboardClient
+
+G = 9.81
+
+
+def reference(t: float, offset) -> tuple:
+    """x = 2 cos(0.4 t) - 2, y = 2 sin(0.4 t), altitude 2 m (NED z = -2), yaw 0; plus the vehicle's offset."""
+    w = 0.4
+    p = (2 * math.cos(w * t) - 2 + offset[0], 2 * math.sin(w * t) + offset[1], -2.0 + offset[2])
+    v = (-2 * w * math.sin(w * t), 2 * w * math.cos(w * t), 0.0)
+    a = (-2 * w * w * math.cos(w * t), -2 * w * w * math.sin(w * t), 0.0)
+    return p, v, a
+
+
+def make_law(ctl: dict, name: str, masses: list, dcc: bool):
+    hover = [(0.0, 0.0, -m * G) for m in masses]
+    L = ctl["period_s"]
+    if name == "ntsm":
+        return NtsmDcc([NtsmGains.from_config(g) for g in ctl["ntsm"]], L, phi=ctl["dcc_phi"] if dcc else 0.0,
+                       hover_force=hover)
+    if name == "pid":
+        return TdePid([PidGains.from_config(g) for g in ctl["pid"]], L, hover_force=hover)
+    raise ValueError(f"law {name!r}: expected ntsm or pid")
+
+
+class AerialApp:
+    def __init__(self, cfg: dict, law_name: str = "ntsm", dcc: bool = True, takeoff_s: float = 8.0):
+        ctl = cfg["controller"]
+        self.ctl = ctl
+        self.n = len(cfg["vehicles"])
+        self.clients = [OffboardClient(i + 1) for i in range(self.n)]
+        self.offsets = [tuple(v["start_ned_m"][:2]) + (0.0,) for v in cfg["vehicles"]]
+        self.masses = ctl["nominal_mass_kg"]
+        self.law = make_law(ctl, law_name, self.masses, dcc)
+        self.takeoff_s = takeoff_s
+        self.t_exp0 = None
+        self.rows: list = []
+
+    def receive(self, i: int, msg, t: float) -> None:
+        self.clients[i].receive(msg, t)
+
+    @property
+    def faulted(self) -> bool:
+        return any(c.state == "FAULT" for c in self.clients)
+
+    def cycle(self, t: float) -> list:
+        clients, n = self.clients, self.n
+        ready = all(c.state == FLYING and c.pos for c in clients)
+        if ready and t >= self.takeoff_s and self.t_exp0 is None:
+            self.t_exp0 = t
+        if self.t_exp0 is None:
+            sps = [c.position_setpoint(reference(0.0, self.offsets[i])[0]) for i, c in enumerate(clients)]
+        else:
+            te = t - self.t_exp0
+            refs = [reference(te, self.offsets[i]) for i in range(n)]
+            p = [c.pos[1] for c in clients]
+            v = [c.pos[2] for c in clients]
+            stamps = [c.pos[3] for c in clients]
+            forces = self.law.update(p, v, [r[0] for r in refs], [r[1] for r in refs], [r[2] for r in refs], stamps)
+            applied, sps = [], []
+            lim = math.radians(self.ctl["tilt_max_deg"])
+            hover = self.ctl["hover_thrust"]
+            for i, f in enumerate(forces):
+                roll, pitch, fmag = force_to_attitude(f, 0.0)
+                roll, pitch = max(-lim, min(lim, roll)), max(-lim, min(lim, pitch))
+                thrust = min(max(hover * fmag / (self.masses[i] * G), 0.05), 1.0)
+                # what is applied is what the time-delay estimate must see (Eq. 7): the clamped
+                # thrust along the clamped attitude's thrust axis (body -z, Eq. 19 at yaw 0)
+                f_app = thrust * self.masses[i] * G / hover
+                cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+                applied.append((-f_app * cr * sp, f_app * sr, -f_app * cr * cp))
+                sps.append(clients[i].attitude_setpoint(roll, pitch, 0.0, thrust))
+            self.law.applied(applied)
+            self.rows.append({"t_s": te, "p": p, "p_d": [r[0] for r in refs]})
+        return [c.step(t, sps[i]) for i, c in enumerate(clients)]

@@ -1,0 +1,133 @@
+"""`firmware-py run --config config/aerial.yaml`: the collaborative controller in real time.
+
+One 20 ms loop (periodic timerfd + one epoll wait on the vehicles' sockets) drives every vehicle:
+client i listens on host:client_base_port+i and talks to the vehicle at host:vehicle_base_port+i.
+After `--duration` seconds of the trajectory it stops commanding (the vehicles' offboard-loss
+failsafe takes over, as it would on a rig) and prints a JSON summary with the IAE/ITAE/ISE of
+the run; states and errors go to its MCAP file.
+"""
+from __future__ import annotations
+
+import json
+import socket
+import time
+
+from pymavlink.dialects.v20 import common as mav
+
+from drivers import aerial_config
+from drivers.config import set_path
+from drivers.errors import ConfigError
+from drivers.mcap_log import McapLogger, json_schema, run_log_path
+from drivers.process import EventLog, StopFlag
+from drivers.timing import CycleWaiter, TimingStats
+from firmware_py.aerial.app import AerialApp
+
+log_event = EventLog("firmware-py")
+CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:array:number",
+                                             "p_ref_ned_m": "array:array:number"}, "AerialTracking"),
+            "/aerial/client": json_schema({"t_s": "number", "sysid": "integer", "state": "string", "reason": "string"},
+                                          "OffboardClientState")}
+
+
+def metrics(rows: list, n: int, dt: float) -> dict:
+    out = {}
+    for i in range(n):
+        for k, ax in ((0, "X"), (1, "Y")):
+            e = [(r["p_d"][i][k] - r["p"][i][k]) * 100 for r in rows]
+            ts = [r["t_s"] for r in rows]
+            out[f"{ax}e{i + 1}"] = {"IAE": sum(abs(x) for x in e) * dt, "ITAE": sum(t * abs(x) for t, x in zip(ts, e)) * dt,
+                                    "ISE": sum(x * x for x in e) * dt}
+    return out
+
+
+def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool = True, duration_s: float = 40.0) -> int:
+    try:
+        cfg = aerial_config.load(config_path)
+        for k, v in overrides.items():
+            cfg = set_path(cfg, k, v)
+        cfg = aerial_config.load_dict(cfg)
+    except ConfigError as exc:
+        log_event("error", f"configuration refused: {exc}")
+        return 2
+    logger = McapLogger(run_log_path(cfg["logging"]["directory"], "aerial"), CHANNELS,
+                        {"config": {"resolved": json.dumps(cfg), "path": str(config_path)},
+                         "software": {"name": "firmware-py aerial", "law": law, "dcc": dcc}},
+                        cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
+    app = AerialApp(cfg, law, dcc)
+    host = cfg["link"]["host"]
+    socks, peers, parsers = [], [], []
+    try:
+        for i in range(app.n):
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            s.bind((host, cfg["link"]["client_base_port"] + i))
+            s.setblocking(False)
+            socks.append(s)
+            peers.append((host, cfg["link"]["vehicle_base_port"] + i))
+            p = mav.MAVLink(None, srcSystem=245, srcComponent=190)
+            p.robust_parsing = True
+            parsers.append(p)
+    except OSError as exc:
+        log_event("error", f"cannot bind the client ports on {host}: {exc}")
+        logger.finish({"exit": "bind failed"})
+        return 4
+    t0 = time.monotonic()
+
+    def drain():
+        now = time.monotonic() - t0
+        for i, s in enumerate(socks):
+            while True:
+                try:
+                    data, _ = s.recvfrom(65536)
+                except BlockingIOError:
+                    break
+                for m in parsers[i].parse_buffer(data) or []:
+                    app.receive(i, m, now)
+
+    period = cfg["controller"]["period_s"]
+    waiter = CycleWaiter(period, [s.fileno() for s in socks], drain)
+    stats = TimingStats(int(round(period * 1e9)))
+    stop = StopFlag()
+    seen = [None] * app.n
+    log_event("info", f"aerial controller: {app.n} vehicles, law {law}{' + DCC' if dcc and law == 'ntsm' else ''}, "
+                      f"{period * 1e3:.0f} ms loop, log {logger.path}")
+    exit_code = 0
+    try:
+        while not stop.signal_name:
+            n, wake, release = waiter.wait()
+            t = time.monotonic() - t0
+            drain()
+            batch = []
+            for i, out in enumerate(app.cycle(t)):
+                for m in out:
+                    socks[i].sendto(m.pack(app.clients[i].mav), peers[i])
+                c = app.clients[i]
+                if seen[i] != c.state:
+                    seen[i] = c.state
+                    batch.append(("/aerial/client", wake, {"t_s": t, "sysid": i + 1, "state": c.state, "reason": c.reason}))
+                    log_event("warning" if c.state == "FAULT" else "info", f"vehicle {i + 1}: {c.state} {c.reason}".rstrip())
+            if app.rows:
+                r = app.rows[-1]
+                batch.append(("/aerial/tracking", wake, {"t_s": r["t_s"], "p_ned_m": [list(x) for x in r["p"]],
+                                                         "p_ref_ned_m": [list(x) for x in r["p_d"]]}))
+            stats.record(n, wake, release, time.monotonic_ns())
+            logger.log_batch(batch)
+            if app.faulted:
+                exit_code = 3
+                break
+            if app.t_exp0 is not None and t - app.t_exp0 >= duration_s:
+                break
+            if app.t_exp0 is None and t > 60.0:
+                log_event("error", "the vehicles did not come up within 60 s")
+                exit_code = 3
+                break
+    finally:
+        waiter.close()
+        summary = {"law": law, "dcc": dcc, "experiment_s": (app.rows[-1]["t_s"] if app.rows else 0.0),
+                   "clients": [(c.state, c.reason) for c in app.clients], "timing": stats.summary(),
+                   "metrics": metrics(app.rows, app.n, period), "log": str(logger.path),
+                   "stopped_by": stop.signal_name or ("fault" if exit_code else "duration")}
+        summary["log_records"] = logger.finish(summary)
+        for s in socks:
+            s.close()
+    print(json.dumps(summary), flush=True)
+    return exit_code
