@@ -85,3 +85,24 @@ def load_dict(cfg: dict) -> dict:
         raise ConfigError("simulation.control_rate_hz", s["control_rate_hz"],
                           f"a divisor of physics_rate_hz ({s['physics_rate_hz']})")
     return cfg
+
+
+def start(config_path: str, overrides: dict, role: str, software: dict, channels: dict, log_event):
+    """Configuration (file + --set overrides, re-checked), then the MCAP writer, for an aerial
+    process.  Returns (cfg, logger), or the exit code 2 after saying what was wrong."""
+    import json
+
+    from drivers.config import set_path
+    from drivers.mcap_log import McapLogger, run_log_path
+    try:
+        cfg = load(config_path)
+        for k, v in overrides.items():
+            cfg = set_path(cfg, k, v)
+        cfg = load_dict(cfg)
+    except ConfigError as exc:
+        log_event("error", f"configuration refused: {exc}")
+        return 2
+    logger = McapLogger(run_log_path(cfg["logging"]["directory"], role), channels,
+                        {"config": {"resolved": json.dumps(cfg), "path": str(config_path)}, "software": software},
+                        cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
+    return cfg, logger

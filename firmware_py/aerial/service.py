@@ -15,12 +15,11 @@ import time
 from pymavlink.dialects.v20 import common as mav
 
 from drivers import aerial_config
-from drivers.config import set_path
-from drivers.errors import ConfigError
-from drivers.mcap_log import McapLogger, json_schema, run_log_path
+from drivers.mcap_log import json_schema
 from drivers.process import EventLog, StopFlag
 from drivers.timing import CycleWaiter, TimingStats
 from firmware_py.aerial.app import AerialApp
+from firmware_py.aerial.metrics import metrics
 
 log_event = EventLog("firmware-py")
 CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:array:number",
@@ -29,30 +28,11 @@ CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:
                                           "OffboardClientState")}
 
 
-def metrics(rows: list, n: int, dt: float) -> dict:
-    out = {}
-    for i in range(n):
-        for k, ax in ((0, "X"), (1, "Y")):
-            e = [(r["p_d"][i][k] - r["p"][i][k]) * 100 for r in rows]
-            ts = [r["t_s"] for r in rows]
-            out[f"{ax}e{i + 1}"] = {"IAE": sum(abs(x) for x in e) * dt, "ITAE": sum(t * abs(x) for t, x in zip(ts, e)) * dt,
-                                    "ISE": sum(x * x for x in e) * dt}
-    return out
-
-
 def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool = True, duration_s: float = 40.0) -> int:
-    try:
-        cfg = aerial_config.load(config_path)
-        for k, v in overrides.items():
-            cfg = set_path(cfg, k, v)
-        cfg = aerial_config.load_dict(cfg)
-    except ConfigError as exc:
-        log_event("error", f"configuration refused: {exc}")
-        return 2
-    logger = McapLogger(run_log_path(cfg["logging"]["directory"], "aerial"), CHANNELS,
-                        {"config": {"resolved": json.dumps(cfg), "path": str(config_path)},
-                         "software": {"name": "firmware-py aerial", "law": law, "dcc": dcc}},
-                        cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
+    started = aerial_config.start(config_path, overrides, "aerial", {"name": "firmware-py aerial", "law": law, "dcc": dcc}, CHANNELS, log_event)
+    if isinstance(started, int):
+        return started
+    cfg, logger = started
     app = AerialApp(cfg, law, dcc)
     host = cfg["link"]["host"]
     socks, peers, parsers = [], [], []

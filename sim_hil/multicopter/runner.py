@@ -12,9 +12,7 @@ import socket
 import time
 
 from drivers import aerial_config
-from drivers.config import set_path
-from drivers.errors import ConfigError
-from drivers.mcap_log import McapLogger, json_schema, run_log_path
+from drivers.mcap_log import json_schema
 from drivers.process import EventLog, StopFlag
 from drivers.timing import CycleWaiter, TimingStats
 from sim_hil.multicopter.sim import MulticopterSim
@@ -29,18 +27,10 @@ CHANNELS = {
 
 
 def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int:
-    try:
-        cfg = aerial_config.load(config_path)
-        for k, v in overrides.items():
-            cfg = set_path(cfg, k, v)
-        cfg = aerial_config.load_dict(cfg)
-    except ConfigError as exc:
-        log_event("error", f"configuration refused: {exc}")
-        return 2
-    logger = McapLogger(run_log_path(cfg["logging"]["directory"], "multicopter"), CHANNELS,
-                        {"config": {"resolved": json.dumps(cfg), "path": str(config_path)},
-                         "software": {"name": "sim-hil multicopter"}},
-                        cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
+    started = aerial_config.start(config_path, overrides, "multicopter", {"name": "sim-hil multicopter"}, CHANNELS, log_event)
+    if isinstance(started, int):
+        return started
+    cfg, logger = started
     sim = MulticopterSim(cfg)
     host = cfg["link"]["host"]
     socks, remotes = [], []
