@@ -5,7 +5,9 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 CONFIG ?= config/excavator.yaml
 
-.PHONY: run test test-fast bench vcan clean-logs
+.PHONY: run test test-fast bench vcan clean-logs install-service
+
+UNIT_DIR ?= /etc/systemd/system
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -34,6 +36,14 @@ vcan:
 	ip link show vcan0 >/dev/null 2>&1 || ip link add dev vcan0 type vcan
 	ip link set up vcan0
 	@echo "vcan0 is up; run both sides with CONFIG=config/rig-vcan.yaml make run"
+
+# Install the controller as a systemd service (root); the unit is checked before it is installed.
+install-service: $(STAMP)
+	sed -e 's|@PREFIX@|$(CURDIR)|g' -e 's|@CONFIG@|$(CURDIR)/$(CONFIG)|g' config/systemd/firmware-py.service > .venv/firmware-py.service
+	systemd-analyze verify .venv/firmware-py.service
+	install -m 0644 .venv/firmware-py.service $(UNIT_DIR)/firmware-py.service
+	@if [ -d /run/systemd/system ]; then systemctl daemon-reload && echo "installed; start with: systemctl start firmware-py"; \
+	 else echo "installed in $(UNIT_DIR) (systemd is not running here)"; fi
 
 clean-logs:
 	rm -f logs/*.mcap

@@ -45,15 +45,22 @@ def load_config(path: str, overrides: dict) -> dict:
 
 
 class StopFlag:
-    """SIGTERM / SIGINT handlers that only set a flag; the loop acts at its next boundary."""
+    """SIGTERM / SIGINT (and, with reload=True, SIGHUP) handlers that only set flags; the loop
+    acts at its next boundary."""
 
-    def __init__(self):
+    def __init__(self, reload: bool = False):
         self.signal_name = None
+        self.reload_requests = 0
         signal.signal(signal.SIGTERM, self._on)
         signal.signal(signal.SIGINT, self._on)
+        if reload:
+            signal.signal(signal.SIGHUP, self._on_hup)
 
     def _on(self, signum, _frame):
         self.signal_name = signal.Signals(signum).name
+
+    def _on_hup(self, _signum, _frame):
+        self.reload_requests += 1
 
 
 @dataclass
@@ -65,6 +72,14 @@ class Node:
     bus: object
 
 
+def _default_dbc(config_path: str) -> str:
+    """excavator.dbc beside the configuration, else the one this checkout ships (a rig file that
+    only overrides a few keys with `base:` often lives elsewhere)."""
+    beside = Path(config_path).with_name("excavator.dbc")
+    shipped = Path(__file__).resolve().parents[1] / "config" / "excavator.dbc"
+    return str(beside if beside.exists() or not shipped.exists() else shipped)
+
+
 def start_node(config_path: str, dbc_path: str | None, overrides: dict, role: str, software: dict,
                channels: dict, log_event) -> Node | int:
     """Configuration, then the MCAP writer (before anything real-time), then DBC and bus.
@@ -74,7 +89,7 @@ def start_node(config_path: str, dbc_path: str | None, overrides: dict, role: st
     except ConfigError as exc:
         log_event("error", f"configuration refused: {exc}")
         return 2
-    dbc = dbc_path or str(Path(config_path).with_name("excavator.dbc"))
+    dbc = dbc_path or _default_dbc(config_path)
     logger = McapLogger(run_log_path(cfg["logging"]["directory"], role), channels,
                         {"config": {"resolved": json.dumps(cfg), "path": str(config_path)},
                          "software": dict(software, dbc=dbc)},

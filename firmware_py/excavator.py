@@ -58,22 +58,12 @@ class ExcavatorController:
         self.hold_after_s = cfg["trajectory"]["hold_after_s"]
         self.table = self.line.piston_table(self.period_s, extra_s=self.hold_after_s)
         self.law = make_law(c["law"], tuple(AxisGains.from_config(c[a]) for a in AXES), self.period_s)
-        self.deadzone = tuple(c[a]["deadzone"] for a in AXES)
-        self.dz_band = c["deadzone_band"]
         self.lag = tuple(LagCompensator(c[a]["lag_comp"], c["lag_comp_release_m_s"], c["lag_comp_decay_s"],
                                         self.period_s) for a in AXES)
-        self.lag_release_margin_pa = c["lag_comp_pressure_margin_pa"] if c["lag_comp_release"] == "pressure" else None
         ramp_k = min(len(self.table) - 1, max(1, int(round(cfg["trajectory"]["ramp_s"] / self.period_s))))
         self.first_direction = tuple(self.table[ramp_k][j][0] - self.table[0][j][0] for j in range(3))
-        fc = c["accel_filter_hz"]
-        self.accel_alpha = self.period_s / (self.period_s + 1.0 / (2.0 * math.pi * fc))
-        sm = c["spool_map"]
-        self.crack_ma, self.full_ma = sm["crack_current_ma"], sm["full_stroke_current_ma"]
-        self.max_ma = c["max_current_ma"]
-        self.timeout_cycles = c["sensor_timeout_cycles"]
         self.ready_hold_cycles = int(round(c["ready_hold_s"] / self.period_s))
-        self.start_tol_m = c["start_tolerance_m"]
-        self.max_overruns_in_row = c["max_overruns_in_row"]
+        self._gains_and_limits(c)
         self.state = BOOT
         self.fault_bits = 0
         self.reason = "boot"
@@ -87,6 +77,35 @@ class ExcavatorController:
         self.du_sum = [0.0, 0.0, 0.0]
         self.du_cycles = 0
         self.transitions: list = []   # (cycle, state, reason)
+
+    # live-reloadable part of the configuration (gains and limits; SIGHUP, between two cycles)
+    LIVE_KEYS = ("boom", "arm", "bucket", "deadzone_band", "lag_comp_release_m_s", "lag_comp_decay_s",
+                 "lag_comp_release", "lag_comp_pressure_margin_pa", "accel_filter_hz", "max_current_ma",
+                 "spool_map", "start_tolerance_m", "sensor_timeout_cycles", "max_overruns_in_row", "ready_hold_s",
+                 "exit_on_done")
+
+    def _gains_and_limits(self, c: dict) -> None:
+        self.law.gains = tuple(AxisGains.from_config(c[a]) for a in AXES)
+        self.deadzone = tuple(c[a]["deadzone"] for a in AXES)
+        self.dz_band = c["deadzone_band"]
+        for lag, a in zip(self.lag, AXES):
+            lag.magnitude = c[a]["lag_comp"]
+            lag.release_speed = c["lag_comp_release_m_s"]
+            lag.decay_per_cycle = math.exp(-self.period_s / c["lag_comp_decay_s"])
+        self.lag_release_margin_pa = c["lag_comp_pressure_margin_pa"] if c["lag_comp_release"] == "pressure" else None
+        fc = c["accel_filter_hz"]
+        self.accel_alpha = self.period_s / (self.period_s + 1.0 / (2.0 * math.pi * fc))
+        sm = c["spool_map"]
+        self.crack_ma, self.full_ma = sm["crack_current_ma"], sm["full_stroke_current_ma"]
+        self.max_ma = c["max_current_ma"]
+        self.timeout_cycles = c["sensor_timeout_cycles"]
+        self.start_tol_m = c["start_tolerance_m"]
+        self.max_overruns_in_row = c["max_overruns_in_row"]
+
+    def reconfigure(self, c: dict) -> None:
+        """New gains and limits (an already validated `controller` section), effective this cycle;
+        the law's state (u(t-L), the integral) carries over."""
+        self._gains_and_limits(c)
 
     # ---- helpers ------------------------------------------------------------------------
     def _enter(self, state: int, reason: str) -> None:

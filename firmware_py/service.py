@@ -12,12 +12,14 @@ from __future__ import annotations
 import json
 import time
 
+from drivers.errors import ConfigError
 from drivers.mcap_log import json_schema
-from drivers.process import CAN_CHANNELS, EventLog, StopFlag, start_node
+from drivers.process import CAN_CHANNELS, EventLog, StopFlag, load_config, start_node
+from drivers.sdnotify import Notifier
 from drivers.timing import CycleWaiter, TimingStats, apply_realtime
 from firmware_py import __version__
 from firmware_py.core import ControllerCore
-from firmware_py.excavator import DONE, FAULT, STATE_NAMES, STOPPING
+from firmware_py.excavator import DONE, F_OVERRUN, FAULT, READY, RUN, STATE_NAMES, STOPPING, ExcavatorController
 
 log_event = EventLog("firmware-py")
 
@@ -36,7 +38,36 @@ CHANNELS = {
                                  "compute_us": "number", "overrun": "boolean"}, "LoopTiming"),
     "/ctrl/state": json_schema({"cycle": "integer", "state": "integer", "name": "string", "reason": "string",
                                 "fault_bits": "integer"}, "StateChange"),
+    "/ctrl/config": json_schema({"cycle": "integer", "event": "string", "detail": "string",
+                                 "controller": {"type": "object"}}, "ConfigChange"),
 }
+
+
+def _first_difference(a, b, path=""):
+    """Dotted key of the first place two configurations differ, or None."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            d = _first_difference(a.get(k), b.get(k), f"{path}.{k}".lstrip("."))
+            if d:
+                return d
+        return None
+    return None if a == b else path
+
+
+def reload_config(old: dict, path: str, overrides: dict) -> tuple:
+    """(new cfg, '') if the file is valid and differs only where a running loop may change;
+    else (None, what was wrong).  Geometry, bus, task, period and law need a restart."""
+    try:
+        new = load_config(path, overrides)
+    except ConfigError as exc:
+        return None, str(exc)
+    live = set(ExcavatorController.LIVE_KEYS)
+    strip = lambda c: {**c, "controller": {k: v for k, v in c["controller"].items() if k not in live}}  # noqa: E731
+    diff = _first_difference(strip(old), strip(new))
+    if diff:
+        return None, (f"key '{diff}' changed: only the controller's gains and limits change while running "
+                      f"({', '.join(sorted(live))}); restart the service for the rest")
+    return new, ""
 
 
 def _jsonable(v):
@@ -52,7 +83,12 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
         return node
     cfg, logger, bus, log_path = node.cfg, node.logger, node.bus, node.logger.path
     core = ControllerCore(cfg, bus, node.codec, exit_states=(DONE, FAULT, STOPPING))
-    stop = StopFlag()
+    stop = StopFlag(reload=True)
+    sd = Notifier()
+    ready_sent = False
+    status_every = max(1, int(round(1.0 / core.period_s)))
+    reloads_seen = 0
+    stopping_sent = False
     applied = apply_realtime(cfg["realtime"], log_event)
     log_event("info", f"started: bus {cfg['bus']['interface']} {cfg['bus']['channel']}, period "
                       f"{core.period_s * 1e3:.1f} ms, log {log_path}, rt: {', '.join(applied) or 'none'}")
@@ -66,15 +102,35 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     app = core.app
     while True:
         n, wake, release = waiter.wait()
+        batch = []
         if stop.signal_name:
+            if not stopping_sent:
+                sd.stopping()
+                stopping_sent = True
             app.stop(f"{stop.signal_name} received")
+        if stop.reload_requests != reloads_seen:          # SIGHUP: at a cycle boundary
+            reloads_seen = stop.reload_requests
+            sd.reloading()
+            new, why = reload_config(cfg, config_path, overrides)
+            if new is None:
+                log_event("error", f"reload refused, the running configuration stays: {why}")
+                batch.append(("/ctrl/config", wake, {"cycle": app.k, "event": "reload refused", "detail": why,
+                                                     "controller": cfg["controller"]}))
+            else:
+                cfg = new
+                app.reconfigure(cfg["controller"])
+                exit_on_done = cfg["controller"]["exit_on_done"]
+                log_event("info", "configuration reloaded: gains and limits in effect from this cycle")
+                batch.append(("/ctrl/config", wake, {"cycle": app.k, "event": "reloaded", "detail": config_path,
+                                                     "controller": cfg["controller"]}))
+            sd.ready(f"{STATE_NAMES[app.state]}; reload {'refused: ' + why if new is None else 'applied'}")
         inp, out, rx_frames, tx_frames = core.cycle(overrun=overrun)
         end = time.monotonic_ns()
         overrun = stats.record(n, wake, release, end)
         k = app.k
         core.hw.overruns = stats.overruns
         core.hw.max_period_us = max(core.hw.max_period_us, int(stats.period_us[-1]) if stats.period_us else 0)
-        batch = [("/can/rx", f["rx_ns"], f) for f in rx_frames]
+        batch += [("/can/rx", f["rx_ns"], f) for f in rx_frames]
         batch += [("/can/tx", end, f) for f in tx_frames]
         batch.append(("/ctrl/inputs", wake, {"cycle": k, "angle_rad": [_jsonable(v) for v in inp.angle_rad],
                                              "rate_rad_s": [_jsonable(v) for v in inp.rate_rad_s],
@@ -94,11 +150,21 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
                                                 "fault_bits": app.fault_bits}))
             log_event("error" if st == FAULT else "info", f"state {STATE_NAMES[st]}: {reason}")
         logger.log_batch(batch)
+        if not ready_sent and app.state in (READY, RUN):
+            sd.ready(f"{STATE_NAMES[app.state]}: sensors live")
+            ready_sent = True
+        if not app.fault_bits & F_OVERRUN and not stopping_sent:   # an overrunning loop stops petting
+            sd.pet(end)
+        if k % status_every == 0 and not stopping_sent:
+            sd.status(f"{STATE_NAMES[app.state]} cycle {k}, overruns {stats.overruns}, rx rejected {core.hw.rx.rejected}"
+                      + (f", log drops {logger.dropped}" if logger.dropped else ""))
         if app.state == STOPPING or (exit_on_done and app.state in (DONE, FAULT)):
             linger += 1
             if app.state == STOPPING or linger > 10:   # keep sending safe outputs for 10 cycles first
                 break
     core.hw.safe()
+    if not stopping_sent:
+        sd.stopping()
     waiter.close()
     timing = stats.summary()
     rx = core.hw.rx
@@ -107,8 +173,9 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
                "timing": timing, "frames": {"rx_accepted": rx.accepted, "rx_rejected": rx.rejected,
                                             "rejects": rx.rejects, "bus": bus.stats.as_dict(),
                                             "tx_clamped_signals": core.hw.clamped},
-               "log": str(log_path)}
+               "log": str(log_path), "sd_notify": {"sent": sd.sent, "errors": sd.errors, "watchdog_pets": sd.pets}}
     result = logger.finish(summary)
+    sd.close()
     summary["log_records"] = result
     bus.close()
     print(json.dumps(summary), flush=True)

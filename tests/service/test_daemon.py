@@ -1,0 +1,149 @@
+"""The controller as a systemd-style daemon (issue 6): the sd_notify protocol seen on a real
+AF_UNIX datagram socket standing in for systemd's, SIGHUP reloads (good, invalid, restart-only),
+SIGTERM, and the unit file gated by systemd-analyze."""
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from drivers.mcap_read import read_mcap
+from drivers.sdnotify import Notifier
+from tests.conftest import CONFIG, ROOT
+
+BIN = os.path.dirname(sys.executable)
+PORT = 43131          # the tests' own multicast port
+
+
+def test_notifier_sends_datagrams_and_paces_the_watchdog(tmp_path):
+    path = str(tmp_path / "notify")
+    rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    rx.bind(path)
+    n = Notifier({"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "200000", "WATCHDOG_PID": str(os.getpid())})
+    assert n.enabled and n.watchdog_ns == 100_000_000          # pet every WATCHDOG_USEC / 2
+    n.ready("RUN")
+    assert rx.recv(4096) == b"READY=1\nSTATUS=RUN"
+    assert n.pet(1_000_000_000) and not n.pet(1_050_000_000) and n.pet(1_100_000_000)
+    assert rx.recv(4096) == b"WATCHDOG=1" and rx.recv(4096) == b"WATCHDOG=1"
+    n.reloading()
+    msg = rx.recv(4096).decode().split("\n")
+    assert msg[0] == "RELOADING=1" and abs(int(msg[1].split("=")[1]) - time.monotonic_ns() // 1000) < 1_000_000
+    other = Notifier({"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "200000", "WATCHDOG_PID": "1"})
+    assert other.watchdog_ns == 0 and not other.pet(10**12)    # WATCHDOG_PID is someone else's
+    off = Notifier({})
+    assert not off.enabled and not off.ready() and not off.pet(10**12)
+    rx.close()
+    gone = Notifier({"NOTIFY_SOCKET": str(tmp_path / "nobody")})
+    assert not gone.ready() and gone.errors == 1               # counted, never raised
+
+
+def _collect(sock, until, out):
+    sock.settimeout(0.05)
+    while time.monotonic() < until:
+        try:
+            out.append((time.monotonic(), sock.recv(4096).decode()))
+        except socket.timeout:
+            pass
+
+
+@pytest.mark.system
+def test_ready_watchdog_reload_and_stop_as_systemd_sees_them(tmp_path):
+    notify = str(tmp_path / "notify")
+    rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    rx.bind(notify)
+    cfg = tmp_path / "rig.yaml"
+    cfg.write_text(f"base: {CONFIG}\ncontroller: {{exit_on_done: false}}\n")
+    sets = ["--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}"]
+    sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG), *sets],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert sim.stdout.readline().strip() == "READY"
+    env = dict(os.environ, NOTIFY_SOCKET=notify, WATCHDOG_USEC="200000")
+    fw = subprocess.Popen([os.path.join(BIN, "firmware-py"), "run", "--config", str(cfg), *sets],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    got = []
+    try:
+        _collect(rx, time.monotonic() + 3.0, got)
+        cfg.write_text(f"base: {CONFIG}\ncontroller: {{exit_on_done: false, boom: {{kw: 0.002}}}}\n")   # a gain
+        fw.send_signal(signal.SIGHUP)
+        _collect(rx, time.monotonic() + 1.0, got)
+        cfg.write_text(f"base: {CONFIG}\ncontroller: {{exit_on_done: false, boom: {{kw: 5.0}}}}\n")     # out of range
+        fw.send_signal(signal.SIGHUP)
+        _collect(rx, time.monotonic() + 1.0, got)
+        cfg.write_text(f"base: {CONFIG}\ncontroller: {{exit_on_done: false, period_s: 0.005}}\n")     # restart-only
+        fw.send_signal(signal.SIGHUP)
+        _collect(rx, time.monotonic() + 1.0, got)
+        t_term = time.monotonic()
+        fw.send_signal(signal.SIGTERM)
+        out, err = fw.communicate(timeout=15)
+        t_exit = time.monotonic()
+        _collect(rx, time.monotonic() + 0.2, got)
+    finally:
+        if fw.poll() is None:
+            fw.kill()
+        sim.send_signal(signal.SIGTERM)
+        sim.communicate(timeout=20)
+        rx.close()
+    assert fw.returncode == 0 and t_exit - t_term < 10.0               # TimeoutStopSec of the unit
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["final_state"] == "STOPPING"
+    texts = [m for _, m in got]
+    ready = [i for i, m in enumerate(texts) if m.startswith("READY=1")]
+    assert ready and "sensors live" in texts[ready[0]]
+    reloads = [i for i, m in enumerate(texts) if m.startswith("RELOADING=1")]
+    assert len(reloads) == 3 and all("MONOTONIC_USEC=" in texts[i] for i in reloads)
+    for i in reloads:                                                   # each reload ends in READY=1
+        assert any(j > i and texts[j].startswith("READY=1") for j in range(i + 1, len(texts)))
+    assert texts[-1] == "STOPPING=1"
+    pets = [t for t, m in got if m == "WATCHDOG=1"]
+    gaps = [b - a for a, b in zip(pets, pets[1:])]
+    assert len(pets) > 40 and max(gaps) < 0.2, max(gaps)               # every 100 ms, never a 200 ms hole
+    assert any(m.startswith("STATUS=RUN") or "STATUS=RUN" in m for m in texts)
+    # what was wrong, in the journal line and in the log; the old gains stayed
+    assert "reload refused" in err and "controller.boom.kw" in err and "controller.period_s" in err
+    log = read_mcap(summary["log"])
+    events = [r for _, r in log.topic("/ctrl/config")]
+    assert [e["event"] for e in events] == ["reloaded", "reload refused", "reload refused"]
+    assert events[0]["controller"]["boom"]["kw"] == 0.002
+    assert events[1]["controller"]["boom"]["kw"] == 0.002 and "controller.boom.kw" in events[1]["detail"]
+    assert "period_s" in events[2]["detail"]
+    cmds = [r for _, r in log.topic("/ctrl/command")]
+    assert cmds[-1]["currents_ma"] == [0.0] * 6 and not cmds[-1]["energise"]
+
+
+def _render_unit(tmp_path):
+    text = (ROOT / "config" / "systemd" / "firmware-py.service").read_text()
+    unit = tmp_path / "firmware-py.service"
+    unit.write_text(text.replace("@PREFIX@", str(ROOT)).replace("@CONFIG@", str(CONFIG)))
+    return unit
+
+
+@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze is not installed here")
+def test_unit_file_verifies_clean_and_is_hardened(tmp_path):
+    unit = _render_unit(tmp_path)
+    v = subprocess.run(["systemd-analyze", "verify", str(unit)], capture_output=True, text=True, timeout=60)
+    assert v.returncode == 0 and v.stderr.strip() == "", v.stderr        # verify exits 0 on typos: read stderr
+    # --threshold counts in tenths of the 0-10 exposure score: 50 is the issue's 5.0
+    s = subprocess.run(["systemd-analyze", "security", "--offline=true", "--threshold=50", str(unit)],
+                       capture_output=True, text=True, timeout=60)
+    score = float(re.search(r"Overall exposure level for \S+: ([0-9.]+)", s.stdout).group(1))
+    assert s.returncode == 0 and score <= 5.0, s.stdout[-500:]
+    text = unit.read_text()
+    for key in ("Type=notify", "NotifyAccess=main", "WatchdogSec=", "Restart=on-failure", "TimeoutStopSec=",
+                "KillMode=mixed", "ExecReload=", "LogsDirectory=", "NoNewPrivileges=yes", "ProtectSystem=strict",
+                "ProtectHome=yes", "PrivateTmp=yes", "RestrictAddressFamilies=", "UMask=0077", "LimitRTPRIO=",
+                "LimitMEMLOCK="):
+        assert key in text, key
+
+
+@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze is not installed here")
+def test_a_typo_in_the_unit_is_caught(tmp_path):
+    unit = _render_unit(tmp_path)
+    unit.write_text(unit.read_text().replace("KillMode=mixed", "KillMod=mixed"))
+    v = subprocess.run(["systemd-analyze", "verify", str(unit)], capture_output=True, text=True, timeout=60)
+    assert "KillMod" in v.stderr
