@@ -228,7 +228,8 @@ class Px4Link:
                 self._event(t, "armed")
                 return [self._ack(cmd, ok, *src)]
             landed = state.p[2] > -0.05
-            if self.armed and not landed and int(m.param2) != 21196:
+            forced = math.isfinite(m.param2) and int(m.param2) == 21196
+            if self.armed and not landed and not forced:
                 self.counters["rejected_commands"] += 1
                 return [self._ack(cmd, denied, *src)]
             self.armed = False
@@ -257,10 +258,12 @@ class Px4Link:
                 return [self._ack(cmd, unsup, *src)]
             return [self._ack(cmd, ok, *src), msg]
         if cmd == mav.MAV_CMD_SET_MESSAGE_INTERVAL:
-            mid, us = int(m.param1), m.param2
-            if not math.isfinite(us):
+            if not (math.isfinite(m.param1) and math.isfinite(m.param2)):
                 self.counters["nan"] += 1
                 return [self._ack(cmd, denied, *src)]
+            mid, us = int(m.param1), m.param2
+            if mid not in DEFAULT_STREAMS:
+                return [self._ack(cmd, unsup, *src)]        # only the streams this vehicle produces
             if us < 0:
                 self.intervals.pop(mid, None)
             elif us == 0:
