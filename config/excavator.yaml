@@ -128,6 +128,10 @@ digging:
     - [17.0, 6.0, 0.8, -110.0, 90.0]
     - [22.0, 7.6, -1.2, -100.0, 0.0]
 
+# Fault scenario for the simulator (sim_hil/faults.py): e.g.
+#   - {kind: drop, message: ANG_BOOM, at_s: 4.0, duration_s: 0.5}
+faults: []
+
 # Named plant variations (--plant-variant); the controller's gains stay as they are.
 plant_variants:
   payload_1500kg:        # 1.5 t of gravel in the bucket, centre at [0.80, 0.35] m, 0.8 x 0.6 m block:
@@ -168,6 +172,7 @@ simulation:
   initial_pose: start_of_line          # start_of_line | joints
   initial_joints_deg: [20.0, -90.0, -60.0]
   scenario_id: 1
+  fault_control_port: 0           # UDP on 127.0.0.1 for runtime fault injection (JSON); 0 = off
 
 trajectory:
   start_tip_m: [7.6, -1.95]
@@ -198,6 +203,7 @@ controller:
   spool_map: {crack_current_ma: 257.1, full_stroke_current_ma: 542.9}
   start_tolerance_m: 0.05
   sensor_timeout_cycles: 3             # a resolver frame missing for more cycles -> FAULT
+  stuck_sensor_s: 0.2                  # a resolver frozen this long while its valve is open -> FAULT
   ready_hold_s: 0.5                    # sensors live this long before the run starts
   exit_on_done: true
   max_overruns_in_row: 5

@@ -8,6 +8,19 @@ from drivers.config import Bool, Choice, Num, Overrides, Text, Vec, load_yaml, s
 POS = Num(0.0)
 
 
+class FaultList:
+    """Scenario faults: a list of {kind, message, at_s, duration_s}; the simulator checks the kinds."""
+
+    def check(self, key, value):
+        from drivers.errors import ConfigError
+        if not isinstance(value, list):
+            raise ConfigError(key, value, "a list of {kind, message, at_s, duration_s} faults")
+        for i, f in enumerate(value):
+            if not isinstance(f, dict) or "kind" not in f or set(f) - {"kind", "message", "at_s", "duration_s"}:
+                raise ConfigError(f"{key}[{i}]", f, "a mapping with kind and optionally message, at_s, duration_s")
+        return [dict(f) for f in value]
+
+
 class WaypointList:
     """At least two [t_s, x_m, y_m, attitude_deg, swing_deg] rows with increasing times from 0."""
 
@@ -90,6 +103,7 @@ SCHEMA = {
                "friction_velocity_m_s": NZ, "surface_offset_m": Num(-1.0, 1.0)},
     "plant_variants": Overrides(),
     "digging": {"waypoints": WaypointList()},
+    "faults": FaultList(),
     "identification": {"poses_deg": PoseList(), "move_s": Num(0.2, 60.0), "settle_s": Num(0.0, 60.0), "hold_s": Num(0.2, 60.0),
                        "sample_s": Num(0.05, 60.0), "cond_limit": Num(1.0, 1e12),
                        "pressure_full_scale_pa": Num(1e6, 1e9)},
@@ -101,7 +115,8 @@ SCHEMA = {
                    "heartbeat_period_s": Num(0.001, 10.0), "duration_s": Num(0.0, 86400.0),
                    "valve_driver_timeout_s": Num(0.005, 5.0),
                    "initial_pose": Choice(("start_of_line", "joints")),
-                   "initial_joints_deg": Vec(3, -180.0, 180.0), "scenario_id": Num(0, 4095, integer=True)},
+                   "initial_joints_deg": Vec(3, -180.0, 180.0), "scenario_id": Num(0, 4095, integer=True),
+                   "fault_control_port": Num(0, 65535, integer=True)},
     "trajectory": {"start_tip_m": Vec(2, -15.0, 15.0), "incline_deg": Num(-60.0, 60.0),
                    "distance_m": Num(0.01, 10.0), "duration_s": Num(0.1, 120.0), "ramp_s": Num(0.0, 60.0),
                    "bucket_attitude_deg": Num(-360.0, 360.0), "hold_after_s": Num(0.0, 60.0)},
@@ -114,6 +129,7 @@ SCHEMA = {
         "max_current_ma": Num(0.0, 2000.0),
         "spool_map": {"crack_current_ma": Num(0.0, 2000.0), "full_stroke_current_ma": Num(1.0, 2000.0)},
         "start_tolerance_m": Num(0.001, 5.0), "sensor_timeout_cycles": Num(1, 1000, integer=True),
+        "stuck_sensor_s": Num(0.02, 10.0),
         "ready_hold_s": Num(0.0, 60.0), "exit_on_done": Bool(), "max_overruns_in_row": Num(1, 10000, integer=True),
     },
     "realtime": {"sched_fifo_priority": Num(0, 99, integer=True), "cpu": Num(-1, 1023, integer=True),

@@ -20,7 +20,7 @@ STATE_NAMES = {BOOT: "BOOT", WAIT_SENSORS: "WAIT_SENSORS", READY: "READY", RUN: 
                STOPPING: "STOPPING", FAULT: "FAULT"}
 
 # fault bits (CTRL_HB.fault_bits)
-F_SENSOR_TIMEOUT, F_MASQUERADE, F_NON_FINITE, F_START_POSE, F_OVERRUN = 1, 2, 4, 8, 16
+F_SENSOR_TIMEOUT, F_MASQUERADE, F_NON_FINITE, F_START_POSE, F_OVERRUN, F_STUCK = 1, 2, 4, 8, 16, 32
 
 AXES = ("boom", "arm", "bucket")
 # coil order on the bus: boom up/down, arm in/out, bucket curl/dump.  + u extends the cylinder,
@@ -74,12 +74,14 @@ class ExcavatorController:
         self.ld_prev = [0.0, 0.0, 0.0]
         self.accel = [0.0, 0.0, 0.0]
         self.u_last = None            # spool command of the previous RUN cycle
+        self.angle_last = [None, None, None]
+        self.frozen_cycles = [0, 0, 0]   # cycles a resolver read exactly the same while its valve was open
         self.du_sum = [0.0, 0.0, 0.0]
         self.du_cycles = 0
         self.transitions: list = []   # (cycle, state, reason)
 
     # live-reloadable part of the configuration (gains and limits; SIGHUP, between two cycles)
-    LIVE_KEYS = ("boom", "arm", "bucket", "deadzone_band", "lag_comp_release_m_s", "lag_comp_decay_s",
+    LIVE_KEYS = ("boom", "arm", "bucket", "deadzone_band", "stuck_sensor_s", "lag_comp_release_m_s", "lag_comp_decay_s",
                  "lag_comp_release", "lag_comp_pressure_margin_pa", "accel_filter_hz", "max_current_ma",
                  "spool_map", "start_tolerance_m", "sensor_timeout_cycles", "max_overruns_in_row", "ready_hold_s",
                  "exit_on_done")
@@ -101,6 +103,7 @@ class ExcavatorController:
         self.timeout_cycles = c["sensor_timeout_cycles"]
         self.start_tol_m = c["start_tolerance_m"]
         self.max_overruns_in_row = c["max_overruns_in_row"]
+        self.stuck_cycles = max(1, int(round(c["stuck_sensor_s"] / self.period_s)))
 
     def reconfigure(self, c: dict) -> None:
         """New gains and limits (an already validated `controller` section), effective this cycle;
@@ -249,6 +252,16 @@ class ExcavatorController:
             for j in range(3):
                 self.du_sum[j] += abs(u[j] - self.u_last[j])
             self.du_cycles += 1
+        # plausibility: a resolver that reads bit-identical angles while its valve is open past the
+        # overlap and the reference moves is stuck (noise and quantisation move a live one)
+        for j in range(3):
+            moving = self.u_last is not None and abs(self.u_last[j]) > self.deadzone[j] + 0.05 and abs(ref[j][1]) > 0.005
+            same = self.angle_last[j] is not None and q[j] == self.angle_last[j]
+            self.frozen_cycles[j] = self.frozen_cycles[j] + 1 if (moving and same) else 0
+            self.angle_last[j] = q[j]
+            if self.frozen_cycles[j] >= self.stuck_cycles:
+                self.fault(F_STUCK, f"{REQUIRED[j]} frozen for {self.frozen_cycles[j]} cycles while its valve was open")
+                return self._safe(False)
         self.u_last = u
         currents = self.spool_to_currents(u)
         tx, ty = self.geo.tip(q[0], q[1], q[2])

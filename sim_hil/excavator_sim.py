@@ -11,6 +11,7 @@ import random
 from drivers.can.codec import Codec
 from drivers.geometry import FrontGeometry
 from sim_hil.ecu.excavator_can import ExcavatorEcus, ValveDriver
+from sim_hil.faults import FaultInjector
 from sim_hil.integrators import rk4_step
 from sim_hil.plants import excavator as plant
 from sim_hil.sensors import PressureTransducer, Resolver
@@ -45,6 +46,7 @@ class ExcavatorSim:
         transducers = [PressureTransducer(sen["pressure_noise_pa"], rng) for _ in range(9)]
         self.ecu = ExcavatorEcus(codec, resolvers, transducers,
                                  ValveDriver(int(s["valve_driver_timeout_s"] * 1e9)), s["scenario_id"])
+        self.faults = FaultInjector(codec, cfg["faults"], codec.frame_id("VALVE_CMD_1"))
         self.x = plant.holding_state(initial_joints(cfg), self.p)
         self.u = [0.0] * 6
         # let pressures and the pump settle with the valves neutral before the bus goes live
@@ -74,6 +76,7 @@ class ExcavatorSim:
         t_ns = self.t_ns
         self.poll()
         frames, self._pending = self._pending, []
+        frames = [] if self.faults.deaf_driver(t_ns) else self.faults.filter_rx(frames, t_ns)
         rx_log = [self.ecu.on_frame(f, t_ns) for f in frames]
         self.u = self.ecu.driver.coil_currents_a(t_ns)
         x, p, u, h = self.x, self.p, self.u, self.h_s
@@ -101,6 +104,7 @@ class ExcavatorSim:
         if self.k % self.heartbeat_ticks == 0:
             tx.append(self.ecu.heartbeat_frame(self.state, self.t_ns))
         tx_log = []
+        tx = self.faults.apply(tx, t_ns)
         for fid, data in tx:
             ok = self.bus.send(fid, data)
             tx_log.append({"id": fid, "data": data.hex(), "ok": ok})

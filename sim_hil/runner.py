@@ -28,7 +28,38 @@ CHANNELS = {
                                 "compute_us": "number"}, "SimTiming"),
     "/sim/valve_driver": json_schema({"t_s": "number", "setpoint_ma": "array:number", "armed": "array:boolean",
                                       "timed_out": "array:boolean"}, "ValveDriverState"),
+    "/sim/faults": json_schema({"t_s": "number", "kind": "string", "message": "string", "source": "string",
+                                "start_s": "number"}, "InjectedFault"),
 }
+
+
+def _fault_control(port: int):
+    """The runtime fault channel: JSON datagrams on 127.0.0.1:port, e.g.
+    {"kind": "drop", "message": "ANG_BOOM", "duration_s": 0.5}; each is answered with
+    {"ok": true, "start_s": ...} or {"error": "..."}."""
+    import socket
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", port))
+    s.setblocking(False)
+    return s
+
+
+def _serve_faults(sock, sim, batch, now_ns):
+    while True:
+        try:
+            data, addr = sock.recvfrom(4096)
+        except BlockingIOError:
+            return
+        try:
+            spec = json.loads(data)
+            f = sim.faults.inject(spec, sim.t_ns)
+            reply = {"ok": True, "start_s": f.start_ns / 1e9}
+            batch.append(("/sim/faults", now_ns, {"t_s": sim.t_ns / 1e9, "kind": f.kind, "message": f.message or "",
+                                                   "source": "control", "start_s": f.start_ns / 1e9}))
+            log_event("warning", f"fault injected: {f.kind} {f.message or ''} from t = {f.start_ns / 1e9:.3f} s")
+        except Exception as exc:          # a bad request is answered, never fatal
+            reply = {"error": f"{type(exc).__name__}: {exc}"}
+        sock.sendto(json.dumps(reply).encode(), addr)
 
 
 def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | None, overrides: dict) -> int:
@@ -45,11 +76,14 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
     stats = TimingStats(sim.tick_ns)
     log_event("info", f"excavator running: bus {cfg['bus']['interface']} {cfg['bus']['channel']}, "
                       f"tick {tick_s * 1e3:.1f} ms, plant step {sim.h_s * 1e3:.2f} ms, log {log_path}")
+    control = _fault_control(cfg["simulation"]["fault_control_port"]) if cfg["simulation"]["fault_control_port"] else None
     print("READY", flush=True)
     exit_code = 0
     while not stop.signal_name and (duration <= 0 or sim.t_ns < duration * 1e9):
         n, wake, release = waiter.wait()
         batch = []
+        if control is not None:
+            _serve_faults(control, sim, batch, wake)
         try:
             for _ in range(n):   # catch up missed ticks: simulated time never stretches
                 rx_log, tx_log, gt = sim.tick()
@@ -75,11 +109,14 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
         fid, data = sim.ecu.heartbeat_frame(SIM_STOPPING, sim.t_ns)
         bus.send(fid, data)
     waiter.close()
+    if control is not None:
+        control.close()
     rx = sim.ecu.rx
     summary = {"sim_time_s": sim.t_ns * 1e-9, "timing": stats.summary(),
                "frames": {"rx_accepted": rx.accepted, "rx_rejected": rx.rejected, "rejects": rx.rejects,
                           "bus": bus.stats.as_dict()},
-               "valve_driver_timeouts": sim.ecu.driver.timeouts, "log": str(log_path),
+               "valve_driver_timeouts": sim.ecu.driver.timeouts, "faults_applied": sim.faults.applied,
+               "log": str(log_path),
                "stopped_by": stop.signal_name or "duration"}
     result = logger.finish(summary)
     summary["log_records"] = result

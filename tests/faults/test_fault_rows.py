@@ -1,0 +1,168 @@
+"""One test per fault row of ../shared/reference/reliability.md that concerns the bus and the
+plant, injected by the simulator's scenario (sim_hil/faults.py) in lockstep, with the reaction
+and its deadline read from what the controller sent cycle by cycle (the same records its MCAP
+/ctrl/command channel holds) and from the simulated valve driver."""
+import pytest
+
+from firmware_py.core import ControllerCore
+from firmware_py.excavator import (DONE, F_MASQUERADE, F_SENSOR_TIMEOUT, F_STUCK, FAULT)
+from rig.cells import DBC, with_overrides
+from sim_hil.lockstep import run_lockstep
+
+T = 0.010
+T_FAULT = 3.0            # mid-line: the valves are open
+
+
+def run(cfg, faults, max_s=9.0):
+    cfg = with_overrides(cfg, {"faults": faults})
+    rows = []
+
+    class Recording(ControllerCore):
+        def cycle(self, overrun=False):
+            out = super().cycle(overrun)
+            rows.append((clock(), self.app.state, list(self.last[1].currents_ma), self.app.fault_bits))
+            return out
+
+    holder = {}
+
+    def make(bus, codec):
+        holder["bus"] = bus
+        return Recording(cfg, bus, codec)
+
+    def clock():
+        return holder["bus"]._clock_ns() / 1e9
+
+    res = run_lockstep(cfg, str(DBC), make, max_s=max_s, stop_after_finished_s=0.3)
+    return res, rows
+
+
+def first_safe(rows, t0):
+    """Time of the first command at or after t0 with every current at 0 mA in FAULT."""
+    return next((t for t, st, cur, _ in rows if t >= t0 and st == FAULT and all(c == 0.0 for c in cur)), None)
+
+
+ROWS = [  # (row, kind, message, fault bit, deadline after the fault starts)
+    ("1 frame missing", "drop", "ANG_BOOM", F_SENSOR_TIMEOUT, 4 * T + T),
+    # the first frame with the frozen counter is indistinguishable from a good one: 4T after the second
+    ("2 counter frozen", "freeze_counter", "ANG_ARM", F_SENSOR_TIMEOUT, 5 * T + T),
+    ("2 counter jumping", "jump_counter", "ANG_BUCKET", F_SENSOR_TIMEOUT, 4 * T + T),
+    ("3 bad CRC", "bad_crc", "ANG_BUCKET", F_SENSOR_TIMEOUT, 4 * T + T),
+    ("5 wrong DLC", "wrong_length", "PRESS_1", F_SENSOR_TIMEOUT, 4 * T + T),
+    ("6 our id from another sender", "masquerade", None, F_MASQUERADE, 1 * T + T),
+    ("7 implausible value", "implausible", "ANG_BOOM", F_SENSOR_TIMEOUT, 4 * T + T),
+    ("8 stuck sensor", "stuck", "ANG_ARM", F_STUCK, 0.2 + 2 * T),
+    ("10 bus down", "bus_down", None, F_SENSOR_TIMEOUT, 4 * T + T),
+]
+
+
+@pytest.mark.parametrize("row, kind, message, bit, deadline", ROWS, ids=[r[0] for r in ROWS])
+def test_fault_row_reaches_safe_within_its_deadline(base_cfg, row, kind, message, bit, deadline):
+    res, rows = run(base_cfg, [{"kind": kind, "message": message, "at_s": T_FAULT}])
+    app = res["node"].app
+    t_fault = res["sim"].faults.faults[0].start_ns / 1e9
+    assert app.state == FAULT and app.fault_bits & bit, (app.state, app.fault_bits, app.reason)
+    t_safe = first_safe(rows, t_fault)
+    assert t_safe is not None and t_safe - t_fault <= deadline + 1e-9, (row, t_safe - t_fault if t_safe else None)
+    # before the fault the loop was running normally (the valves were open), after it stays safe
+    assert any(st != FAULT and any(c > 0 for c in cur) for t, st, cur, _ in rows if t < t_fault)
+    assert all(all(c == 0.0 for c in cur) for t, st, cur, _ in rows if t >= t_safe)
+    # the simulated valve driver really is at 0 mA afterwards
+    assert all(c == 0.0 for c in res["sim"].ecu.driver.coil_currents_a(res["sim"].t_ns))
+
+
+def test_unknown_ids_are_counted_and_the_run_goes_on(base_cfg):
+    res, rows = run(base_cfg, [{"kind": "unknown_id", "at_s": T_FAULT, "duration_s": 1.0}], max_s=14.0)
+    app = res["node"].app
+    assert app.state == DONE and app.fault_bits == 0
+    n = res["sim"].faults.applied["unknown_id"]
+    assert n > 0 and res["node"].hw.rx.rejects["unknown_id"] == n
+
+
+def test_a_deaf_valve_driver_zeroes_its_coils_on_its_own(base_cfg):
+    """Row 10's other half: commands stop reaching the driver; it must drop every coil within its
+    own timeout, whatever the controller believes."""
+    cfg = with_overrides(base_cfg, {"faults": [{"kind": "deaf_driver", "at_s": T_FAULT}]})
+    from sim_hil.excavator_sim import ExcavatorSim
+    from drivers.can.bus import MemoryBus
+    from drivers.can.codec import Codec
+    clock = {"t": 0}
+    sim_end, ctrl_end = MemoryBus.pair(lambda: clock["t"])
+    codec = Codec(str(DBC))
+    sim = ExcavatorSim(cfg, sim_end, codec)
+    node = ControllerCore(cfg, ctrl_end, codec)
+    timeout_s = cfg["simulation"]["valve_driver_timeout_s"]
+    next_ctrl, zero_at = 5_000_000, None
+    while sim.t_ns < (T_FAULT + 1.0) * 1e9:
+        sim.tick()
+        clock["t"] = sim.t_ns
+        while next_ctrl <= sim.t_ns:
+            node.cycle()
+            next_ctrl += 10_000_000
+        t_s = sim.t_ns / 1e9
+        cur = sim.ecu.driver.coil_currents_a(sim.t_ns)
+        if t_s < T_FAULT - 0.1:
+            continue
+        if t_s < T_FAULT:
+            assert any(c > 0 for c in cur)            # the line is under way
+        elif zero_at is None and all(c == 0.0 for c in cur):
+            zero_at = t_s
+    assert zero_at is not None and zero_at - T_FAULT <= timeout_s + 0.004, zero_at - T_FAULT
+    assert sim.ecu.driver.timeouts >= 1
+
+
+def test_a_bad_scenario_is_refused_with_the_key(base_cfg):
+    from drivers.errors import ConfigError
+    with pytest.raises(ConfigError, match=r"faults\[0\]\.kind"):
+        run(base_cfg, [{"kind": "gremlins", "at_s": 1.0}])
+    with pytest.raises(ConfigError, match=r"faults\[0\]\.message"):
+        run(base_cfg, [{"kind": "drop", "at_s": 1.0}])
+
+
+@pytest.mark.system
+def test_runtime_injection_over_the_control_channel_read_back_from_mcap(tmp_path):
+    """Two real processes; a resolver is silenced mid-run through the simulator's control socket;
+    the controller's own MCAP shows every current at 0 mA within 4T of the injection (+1T for
+    the sensor period), and nothing it logged before the fault is lost."""
+    import json
+    import os
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    from drivers.mcap_read import read_mcap
+    from tests.conftest import CONFIG
+    bindir = os.path.dirname(sys.executable)
+    sets = ["--set", f"logging.directory={tmp_path}", "--set", "bus.port=43141"]
+    sim = subprocess.Popen([os.path.join(bindir, "sim-hil"), "excavator", "--config", str(CONFIG), *sets,
+                            "--set", "simulation.fault_control_port=43142"],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert sim.stdout.readline().strip() == "READY"
+    fw = subprocess.Popen([os.path.join(bindir, "firmware-py"), "run", "--config", str(CONFIG), *sets],
+                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        time.sleep(3.5)                                   # the line is under way
+        c = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        c.settimeout(2.0)
+        c.sendto(json.dumps({"kind": "drop", "message": "ANG_BOOM"}).encode(), ("127.0.0.1", 43142))
+        reply = json.loads(c.recv(4096))
+        c.sendto(b"{not json", ("127.0.0.1", 43142))
+        bad = json.loads(c.recv(4096))
+        out, _ = fw.communicate(timeout=30)
+    finally:
+        if fw.poll() is None:
+            fw.kill()
+        sim.send_signal(signal.SIGTERM)
+        sim_out, _ = sim.communicate(timeout=30)
+    assert reply["ok"] and "error" in bad
+    fw_sum, sim_sum = json.loads(out.strip().splitlines()[-1]), json.loads(sim_out.strip().splitlines()[-1])
+    assert fw_sum["final_state"] == "FAULT" and fw_sum["fault_bits"] & F_SENSOR_TIMEOUT
+    assert sim_sum["faults_applied"]["drop"] > 0
+    sim_log, fw_log = read_mcap(sim_sum["log"]), read_mcap(fw_sum["log"])
+    t_inj = next(t for t, r in sim_log.topic("/sim/faults"))
+    cmds = fw_log.topic("/ctrl/command")
+    t_safe = next(t for t, r in cmds if t >= t_inj and r["state"] == FAULT and all(x == 0.0 for x in r["currents_ma"]))
+    assert (t_safe - t_inj) / 1e9 <= 5 * T + 0.005, (t_safe - t_inj) / 1e9   # 4T + sensor period + scheduling
+    before = [r for t, r in cmds if t < t_inj]
+    assert len(before) > 250 and any(any(x > 0 for x in r["currents_ma"]) for r in before)
