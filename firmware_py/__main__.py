@@ -24,6 +24,10 @@ def main(argv: list[str] | None = None) -> int:
     e = sub.add_parser("experiment", help="the paper's experiment grids (lockstep), e.g. excavator-straight-line",
                        add_help=False)
     e.add_argument("name", choices=("excavator-straight-line", "aerial-collaborative"))
+    rp = sub.add_parser("replay", help="re-run the controller on a recorded log's inputs and compare outputs")
+    rp.add_argument("mcap", help="a controller log (logs/*_firmware_*.mcap)")
+    rp.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a config key for the replay")
+    rp.add_argument("--json", action="store_true")
     sub.add_parser("identify", help="identify the gravity parameters from static poses (lockstep)", add_help=False)
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["identify"]:
@@ -43,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "demo":
         from firmware_py.demo import main_demo
         return main_demo(args.config, args.set or [], args.json)
+    if args.cmd == "replay":
+        from firmware_py.replay import main as replay_main
+        return replay_main(args.mcap, _overrides(args.set), args.json)
     if args.cmd == "run" and _is_aerial(args.config):
         from firmware_py.aerial.service import run_aerial
         return run_aerial(args.config, _overrides(args.set), args.law, not args.no_dcc, args.duration)

@@ -114,6 +114,10 @@ def test_ready_watchdog_reload_and_stop_as_systemd_sees_them(tmp_path):
     assert "period_s" in events[2]["detail"]
     cmds = [r for _, r in log.topic("/ctrl/command")]
     assert cmds[-1]["currents_ma"] == [0.0] * 6 and not cmds[-1]["energise"]
+    # the recording replays bit for bit, the live reload included
+    from firmware_py.replay import replay
+    rep = replay(summary["log"])
+    assert rep["mismatched_cycles"] == 0 and rep["cycles"] > 500, rep["first_mismatch"]
 
 
 def _render_unit(tmp_path):

@@ -211,3 +211,20 @@ def test_python_can_and_cantools_read_the_simulator_frames(tmp_path, base_cfg):
         sim.send_signal(signal.SIGTERM)
         sim.communicate(timeout=30)
     assert {"ANG_BOOM", "ANG_ARM", "ANG_BUCKET", "ANG_SWING", "PRESS_1", "PRESS_2", "PRESS_3"} <= names
+
+
+def test_replay_of_the_recording_is_bit_exact_and_a_gain_change_shows(demo):
+    """firmware-py replay: the controller rebuilt from the recorded configuration, fed the
+    recorded inputs, reproduces every recorded command exactly; a changed gain does not."""
+    _, r, _ = demo
+    exe = os.path.join(BIN, "firmware-py")
+    same = subprocess.run([exe, "replay", r["firmware"]["log"], "--json"], capture_output=True, text=True, timeout=120)
+    assert same.returncode == 0, same.stderr
+    s = json.loads(same.stdout)
+    assert s["cycles"] > 900 and s["mismatched_cycles"] == 0 and s["max_abs_output_diff"] == 0.0 and s["first_mismatch"] is None
+    tuned = subprocess.run([exe, "replay", r["firmware"]["log"], "--set", "controller.boom.kw=0.003", "--json"],
+                           capture_output=True, text=True, timeout=120)
+    t = json.loads(tuned.stdout)
+    assert t["mismatched_cycles"] > 100 and t["max_abs_output_diff"] > 1.0
+    m = t["first_mismatch"]
+    assert m["signal"] in ("boom_up_ma", "boom_down_ma", "state") and m["recorded"] != m["replayed"]
