@@ -121,3 +121,27 @@ def test_our_own_command_id_from_another_sender_faults_immediately(cfg):
     assert node.app.state == FAULT and node.app.fault_bits & F_MASQUERADE
     assert node.hw.rx.rejects[cc.MASQUERADE] == 1
     assert node.run_cycles == 10   # the cycle that saw it is the one that faulted
+
+
+def test_k_overruns_in_a_row_latch_fault_but_isolated_ones_do_not(cfg):
+    """Row 11: the loop reports an overrun on its own inputs; max_overruns_in_row in a row latch
+    FAULT (and the service then stops petting the watchdog: firmware_py/service.py), while
+    isolated overruns are tolerated."""
+    from firmware_py.excavator import F_OVERRUN
+    k_max = cfg["controller"]["max_overruns_in_row"]
+
+    class Overrunning(ControllerCore):
+        def cycle(self, overrun=False):
+            if self.app.state == RUN and 150 <= self.app.k_run < 150 + 40:
+                overrun = self.app.k_run % 2 == 0            # every other cycle: tolerated
+            if self.app.state == RUN and self.app.k_run >= 300:
+                overrun = True                                # a run of them: FAULT
+            return super().cycle(overrun)
+
+    res = run_lockstep(cfg, str(DBC), lambda bus, codec: Overrunning(cfg, bus, codec), max_s=12.0)
+    app = res["node"].app
+    assert app.state == FAULT and app.fault_bits == F_OVERRUN, (app.state, app.fault_bits, app.reason)
+    k_fault = next(k for k, s, _ in app.transitions if s == FAULT)
+    k_run = next(k for k, s, _ in app.transitions if s == RUN)
+    assert k_fault - k_run == 300 + k_max - 1, (k_fault - k_run, k_max)
+    assert f"{k_max} loop overruns in a row" in app.reason
