@@ -28,6 +28,11 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("mcap", help="a controller log (logs/*_firmware_*.mcap)")
     rp.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a config key for the replay")
     rp.add_argument("--json", action="store_true")
+    ex = sub.add_parser("export", help="a run's raw CAN frames as candump -L text or BLF")
+    ex.add_argument("mcap")
+    ex.add_argument("--format", choices=("candump", "blf"), required=True)
+    ex.add_argument("--out", required=True)
+    ex.add_argument("--channel", default="vcan0", help="interface name written into the log")
     sub.add_parser("identify", help="identify the gravity parameters from static poses (lockstep)", add_help=False)
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["identify"]:
@@ -47,6 +52,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "demo":
         from firmware_py.demo import main_demo
         return main_demo(args.config, args.set or [], args.json)
+    if args.cmd == "export":
+        from drivers.can.recording import export
+        try:
+            n = export(args.mcap, args.out, args.format, args.channel)
+        except (ValueError, OSError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        print(f"{n} frames written to {args.out}")
+        return 0
     if args.cmd == "replay":
         from firmware_py.replay import main as replay_main
         return replay_main(args.mcap, _overrides(args.set), args.json)

@@ -19,6 +19,12 @@ def main(argv: list[str] | None = None) -> int:
     m.add_argument("--config", default="config/aerial.yaml")
     m.add_argument("--duration", type=float, default=0.0, help="seconds (0: until SIGTERM)")
     m.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key")
+    pl = sub.add_parser("play", help="play a run's recorded CAN frames onto the configured bus (like canplayer)")
+    pl.add_argument("mcap")
+    pl.add_argument("--config", default="config/excavator.yaml", help="which bus to play onto")
+    pl.add_argument("--rate", type=float, default=1.0, help="speed-up factor (2 = twice as fast)")
+    pl.add_argument("--directions", default="tx", help="rx, tx or rx,tx: which of the recorded frames to send")
+    pl.add_argument("--set", action="append", metavar="KEY=VALUE")
     a = sub.add_parser("accuracy", help="integration error: replay a run's coil currents at the configured "
                                         "step and at a 4x finer one, compare bucket tips")
     a.add_argument("mcap", help="a simulator log (logs/*_sim_*.mcap)")
@@ -26,6 +32,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.cmd == "accuracy":
         return _accuracy(args.mcap, args.config)
+    if args.cmd == "play":
+        return _play(args)
     if args.cmd == "multicopter":
         from sim_hil.multicopter.runner import run_multicopter
         return run_multicopter(args.config, args.duration, _overrides(args.set))
@@ -33,6 +41,28 @@ def main(argv: list[str] | None = None) -> int:
         from sim_hil.runner import run_excavator
         return run_excavator(args.config, args.dbc, args.duration, _overrides(args.set))
     return 2
+
+
+def _play(args) -> int:
+    from drivers.can.bus import open_bus
+    from drivers.can.recording import play
+    from drivers.errors import HilError
+    from drivers.process import load_config
+    try:
+        cfg = load_config(args.config, _overrides(args.set))
+        bus = open_bus(cfg["bus"])
+    except (HilError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        n = play(args.mcap, bus, args.rate, tuple(d for d in args.directions.split(",") if d))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        bus.close()
+    print(f"{n} frames played onto {cfg['bus']['interface']} {cfg['bus']['channel']}")
+    return 0
 
 
 def _accuracy(path: str, config: str | None) -> int:

@@ -228,3 +228,52 @@ def test_replay_of_the_recording_is_bit_exact_and_a_gain_change_shows(demo):
     assert t["mismatched_cycles"] > 100 and t["max_abs_output_diff"] > 1.0
     m = t["first_mismatch"]
     assert m["signal"] in ("boom_up_ma", "boom_down_ma", "state") and m["recorded"] != m["replayed"]
+
+
+def test_export_to_candump_and_blf_read_back_by_python_can_and_cantools(demo, tmp_path):
+    """The recorded frames in the formats other tools read: python-can's own readers get every
+    frame back, and cantools decodes the candump lines against our DBC."""
+    _, r, _ = demo
+    exe = os.path.join(BIN, "firmware-py")
+    log = r["firmware"]["log"]
+    from drivers.mcap_read import read_mcap
+    rec = read_mcap(log)
+    n = len(rec.topic("/can/rx")) + len(rec.topic("/can/tx"))
+    for fmt, name in (("candump", "run.log"), ("blf", "run.blf")):
+        out = subprocess.run([exe, "export", log, "--format", fmt, "--out", str(tmp_path / name)],
+                             capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+    assert sum(1 for _ in can.LogReader(str(tmp_path / "run.log"))) == n
+    assert sum(1 for _ in can.BLFReader(str(tmp_path / "run.blf"))) == n
+    first = (tmp_path / "run.log").read_text().splitlines()[:50]
+    dec = subprocess.run([sys.executable, "-m", "cantools", "decode", str(DBC)], input="\n".join(first) + "\n",
+                         capture_output=True, text=True, timeout=60)
+    assert dec.returncode == 0 and dec.stdout.count("ANG_BOOM(") >= 1 and "Unknown" not in dec.stdout
+
+
+def test_playback_puts_the_recorded_frames_back_on_the_bus_with_their_timing(demo):
+    """sim-hil play: the controller's recorded commands onto udp_multicast at 4x speed; a listener
+    gets them all, in order, and the playback takes a quarter of the recording's span."""
+    _, r, _ = demo
+    from drivers.mcap_read import read_mcap
+    all_tx = read_mcap(r["firmware"]["log"]).topic("/can/tx")
+    tx = all_tx[:400]
+    listener = UdpMulticastBus("239.74.163.2", PORT + 3, 4 << 20)
+    try:
+        t0 = time.monotonic()
+        p = subprocess.run([os.path.join(BIN, "sim-hil"), "play", r["firmware"]["log"], "--config", str(CONFIG),
+                            "--set", f"bus.port={PORT + 3}", "--rate", "4"], capture_output=True, text=True, timeout=120)
+        dt = time.monotonic() - t0
+        assert p.returncode == 0, p.stderr
+        got = []
+        while True:
+            f = listener.recv()
+            if f is None:
+                break
+            got.append((f.frame_id, f.data))
+    finally:
+        listener.close()
+    assert int(p.stdout.split()[0]) == len(all_tx)
+    assert got[:400] == [(rr["id"], bytes.fromhex(rr["data"])) for _, rr in tx]
+    span_s = (all_tx[-1][0] - all_tx[0][0]) / 1e9
+    assert span_s / 4 * 0.9 < dt < span_s / 4 + 5.0, (dt, span_s)
