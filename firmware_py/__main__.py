@@ -33,6 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     ex.add_argument("--format", choices=("candump", "blf"), required=True)
     ex.add_argument("--out", required=True)
     ex.add_argument("--channel", default="vcan0", help="interface name written into the log")
+    rep = sub.add_parser("report", help="PNG plots and a Markdown summary of an excavator run")
+    rep.add_argument("mcap", help="a controller log (logs/*_firmware_*.mcap)")
+    rep.add_argument("--out", default=None, help="folder (default: beside the log)")
     sub.add_parser("identify", help="identify the gravity parameters from static poses (lockstep)", add_help=False)
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["identify"]:
@@ -52,6 +55,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "demo":
         from firmware_py.demo import main_demo
         return main_demo(args.config, args.set or [], args.json)
+    if args.cmd == "report":
+        from firmware_py.report import main as report_main
+        return report_main(args.mcap, args.out)
     if args.cmd == "export":
         from drivers.can.recording import export
         try:

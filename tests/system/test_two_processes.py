@@ -277,3 +277,17 @@ def test_playback_puts_the_recorded_frames_back_on_the_bus_with_their_timing(dem
     assert got[:400] == [(rr["id"], bytes.fromhex(rr["data"])) for _, rr in tx]
     span_s = (all_tx[-1][0] - all_tx[0][0]) / 1e9
     assert span_s / 4 * 0.9 < dt < span_s / 4 + 5.0, (dt, span_s)
+
+
+def test_report_writes_the_plots_and_a_summary_with_the_runs_figures(demo, tmp_path):
+    _, r, _ = demo
+    out = subprocess.run([os.path.join(BIN, "firmware-py"), "report", r["firmware"]["log"], "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stderr
+    for name in ("joints_reference_vs_actual.png", "tip_path.png", "vertical_error.png", "eppr_currents.png",
+                 "pressures.png", "wake_latency_histogram.png", "state_timeline.png"):
+        png = tmp_path / name
+        assert png.stat().st_size > 5000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    md = (tmp_path / "report.md").read_text()
+    m = r["metrics"]["tip_error_truth"]
+    assert f"max {m['max_abs_m'] * 100:.2f} cm" in md and "final state: DONE" in md
