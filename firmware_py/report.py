@@ -12,6 +12,7 @@ import sys
 from drivers.geometry import FrontGeometry
 from drivers.mcap_read import read_mcap
 from firmware_py.analysis import hil_summary
+from firmware_py.plotting import FigureSink
 from firmware_py.trajectory.straight_line import StraightLine
 
 JOINTS = ("boom", "arm", "bucket")
@@ -33,10 +34,8 @@ def _sim_log_for(fw_path: str) -> str | None:
 
 
 def write_report(fw_path: str, out_dir: str, sim_path: str | None = None) -> dict:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    os.makedirs(out_dir, exist_ok=True)
+    sink = FigureSink(out_dir)
+    plt, save, figs = sink.plt, sink.save, sink.written
     fw = read_mcap(fw_path)
     cfg = json.loads(fw.metadata["config"]["resolved"]) if isinstance(fw.metadata["config"]["resolved"], str) \
         else fw.metadata["config"]["resolved"]
@@ -46,13 +45,6 @@ def write_report(fw_path: str, out_dir: str, sim_path: str | None = None) -> dic
     cmds = fw.topic("/ctrl/command")
     timing = [r for _, r in fw.topic("/ctrl/timing")]
     states = [(t, r) for t, r in fw.topic("/ctrl/state")]
-    figs = []
-
-    def save(fig, name):
-        fig.tight_layout()
-        fig.savefig(os.path.join(out_dir, name), dpi=100)
-        plt.close(fig)
-        figs.append(name)
 
     if ctl:
         t = [r["t_run_s"] for r in ctl]

@@ -55,10 +55,9 @@ def markdown(summary: dict, wall_s: float) -> str:
 
 
 def plots(out_dir: str, results: dict) -> list:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    names = []
+    from firmware_py.plotting import FigureSink
+    sink = FigureSink(out_dir)
+    plt = sink.plt
     for fig_no, (name, runs) in zip((4, 5, 6), results.items()):
         fig, axes = plt.subplots(2, 2, figsize=(9, 5), sharex=True)
         for r, style in zip(runs, ("k-", "r-")):
@@ -73,12 +72,8 @@ def plots(out_dir: str, results: dict) -> list:
         axes[1][1].set_xlabel("time (s)")
         axes[0][0].legend(fontsize=7)
         fig.suptitle(f"Fig. {fig_no}-style: {name}")
-        fig.tight_layout()
-        fn = f"fig{fig_no}_{name}.png"
-        fig.savefig(os.path.join(out_dir, fn), dpi=100)
-        plt.close(fig)
-        names.append(fn)
-    return names
+        sink.save(fig, f"fig{fig_no}_{name}.png")
+    return sink.written
 
 
 def main(argv: list[str]) -> int:

@@ -71,16 +71,9 @@ def write_report(out_dir: str, results: list, base_cfg: dict, variant: str, wall
 
 
 def _plots(out_dir: str, results: list) -> list:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    written = []
-
-    def save(fig, name):
-        fig.tight_layout()
-        fig.savefig(os.path.join(out_dir, name), dpi=110)
-        plt.close(fig)
-        written.append(name)
+    from firmware_py.plotting import FigureSink
+    sink = FigureSink(out_dir, dpi=110)
+    plt, save, written = sink.plt, sink.save, sink.written
 
     def err_axes(ax, title):
         ax.axhspan(-4, 4, color="0.93", zorder=0)

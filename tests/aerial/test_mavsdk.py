@@ -2,11 +2,12 @@
 connects to each of two vehicles, sees health OK, arms, starts offboard and flies a setpoint."""
 import json
 import os
-import signal
 import subprocess
 import sys
 
 import pytest
+
+from tests.aerial.conftest import vehicles
 
 pytestmark = pytest.mark.system
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -19,14 +20,8 @@ pytest.importorskip("mavsdk")
 
 @pytest.fixture
 def sim(tmp_path):
-    p = subprocess.Popen([os.path.join(BIN, "sim-hil"), "multicopter", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
-                          "--set", f"link.vehicle_base_port={VPORT}", "--set", f"link.client_base_port={CPORT}",
-                          "--set", f"logging.directory={tmp_path}", "--duration", "60"],
-                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    assert p.stdout.readline().strip() == "READY"
-    yield p
-    p.send_signal(signal.SIGTERM)
-    p.wait(timeout=20)
+    with vehicles(tmp_path, VPORT, CPORT, 60) as p:
+        yield p
 
 
 @pytest.mark.parametrize("i", [0, 1])

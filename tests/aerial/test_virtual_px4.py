@@ -14,6 +14,8 @@ from pymavlink import mavutil
 
 from drivers.mcap_read import read_mcap
 
+from tests.aerial.conftest import vehicles
+
 pytestmark = pytest.mark.system
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BIN = os.path.dirname(sys.executable)
@@ -63,15 +65,8 @@ class Client:
 
 @pytest.fixture
 def sim(tmp_path):
-    p = subprocess.Popen([os.path.join(BIN, "sim-hil"), "multicopter", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
-                          "--set", f"link.vehicle_base_port={VPORT}", "--set", f"link.client_base_port={CPORT}",
-                          "--set", f"logging.directory={tmp_path}", "--duration", "40"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert p.stdout.readline().strip() == "READY"
-    yield p
-    if p.poll() is None:
-        p.send_signal(signal.SIGTERM)
-    p.wait(timeout=20)
+    with vehicles(tmp_path, VPORT, CPORT, 40) as p:
+        yield p
 
 
 def _finish(p):

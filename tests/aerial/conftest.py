@@ -1,0 +1,24 @@
+import os
+import signal
+import subprocess
+import sys
+from contextlib import contextmanager
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+BIN = os.path.dirname(sys.executable)
+
+
+@contextmanager
+def vehicles(tmp_path, vport: int, cport: int, duration_s: float):
+    """`sim-hil multicopter` as its own process on the tests' own ports; SIGTERM at the end."""
+    p = subprocess.Popen([os.path.join(BIN, "sim-hil"), "multicopter", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
+                          "--set", f"link.vehicle_base_port={vport}", "--set", f"link.client_base_port={cport}",
+                          "--set", f"logging.directory={tmp_path}", "--duration", str(duration_s)],
+                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert p.stdout.readline().strip() == "READY"
+        yield p
+    finally:
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+        p.wait(timeout=20)
