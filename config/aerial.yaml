@@ -29,8 +29,6 @@ environment:
   seed: 2026
   wind_mean_n: [0.0, 0.0, 0.0]
   wind_gust_n: 0.3                # standard deviation of the gust force (Ornstein-Uhlenbeck, 1 s)
-  position_noise_m: 0.005
-  attitude_noise_rad: 0.002
 
 simulation:
   physics_rate_hz: 1000

@@ -57,7 +57,7 @@ SCHEMA = {
                  "arm": {"mass_kg": Num(0.0, 10.0), "rest_body_m": Vec(3, -2.0, 2.0), "swing": Bool(),
                          "swing_amplitude_m": Vec(3, 0.0, 1.0), "swing_period_s": Num(0.1, 100.0)}},
     "environment": {"seed": Num(0, 2**32 - 1, integer=True), "wind_mean_n": Vec(3, -100.0, 100.0),
-                    "wind_gust_n": Num(0.0, 100.0), "position_noise_m": Num(0.0, 1.0), "attitude_noise_rad": Num(0.0, 1.0)},
+                    "wind_gust_n": Num(0.0, 100.0)},
     "simulation": {"physics_rate_hz": Num(100, 10000, integer=True), "control_rate_hz": Num(50, 2000, integer=True),
                    "px4_params": ParamTable()},
     "controller": {"period_s": Num(0.001, 1.0), "dcc_phi": Num(0.0, 100.0), "nominal_mass_kg": GainList(1),

@@ -1,5 +1,4 @@
-"""Front dynamics from identified parameters (paper 003, Eqs. 3, 5, 7-9) and the feed-forward
-that turns the compensated cylinder forces into spool commands for a valve-controlled cylinder.
+"""Front dynamics from identified parameters (paper 003, Eqs. 3, 5, 7-8).
 
 tau = M(theta) theta_dd + c(theta, theta_d) + G(theta)                        (3)
 G from the six identified gravity groups (Eq. 5); M from the links' masses and centres of mass
@@ -74,25 +73,3 @@ class FrontModel:
         M = self.mass_matrix(q)
         c = self.coriolis(q, qd)
         return [sum(M[i][j] * qdd[j] for j in range(3)) + c[i] + g[i] for i in range(3)]
-
-
-def spool_for_force(force_n: float, speed_m_s: float, supply_pa: float, tank_pa: float, area_head_m2: float,
-                    area_rod_m2: float, meter_in_max_m2: float, out_in_ratio: float, cd: float, rho: float,
-                    area_exp: float) -> float:
-    """Spool travel past the overlap (0..1) at which a valve-controlled cylinder moves at
-    speed_m_s against force_n (positive: pushing the piston out), from the two orifice
-    equations with both edges of the same spool:
-        extending:  F = p_s A_h - p_t A_r - (rho v^2 / 2 Cd^2 a^2) (A_h^3 + A_r^3 / r^2)
-    (retracting: head and rod swap roles, F -> -F).  a = a_max * travel^n.  0 when at rest;
-    1 when the supply cannot move the load at that speed (the valve is simply opened fully)."""
-    if speed_m_s == 0.0:
-        return 0.0
-    if speed_m_s > 0.0:
-        a_in, a_out, drive = area_head_m2, area_rod_m2, supply_pa * area_head_m2 - tank_pa * area_rod_m2 - force_n
-    else:
-        a_in, a_out, drive = area_rod_m2, area_head_m2, supply_pa * area_rod_m2 - tank_pa * area_head_m2 + force_n
-    if drive <= 0.0:
-        return 1.0
-    a2 = rho * speed_m_s * speed_m_s * (a_in ** 3 + a_out ** 3 / out_in_ratio ** 2) / (2.0 * cd * cd * drive)
-    frac = math.sqrt(a2) / meter_in_max_m2
-    return min(frac, 1.0) ** (1.0 / area_exp)

@@ -39,7 +39,7 @@ class Vehicle:
             return tuple(r0), (0.0, 0.0, 0.0)
         w = 2 * math.pi / self.arm["swing_period_s"]
         amp = self.arm["swing_amplitude_m"]
-        s, c = math.sin(w * t), math.cos(w * t)
+        s = math.sin(w * t)
         return (tuple(r0[i] + amp[i] * s for i in range(3)), tuple(-amp[i] * w * w * s for i in range(3)))
 
 
@@ -47,7 +47,6 @@ class MulticopterSim:
     def __init__(self, cfg: dict):
         self.cfg = cfg
         s, env = cfg["simulation"], cfg["environment"]
-        self.rng = random.Random(env["seed"])
         self.vehicles = [Vehicle(i, cfg, random.Random(env["seed"] + 1000 * i)) for i in range(len(cfg["vehicles"]))]
         self.dt = 1.0 / s["physics_rate_hz"]
         self.substeps = s["physics_rate_hz"] // s["control_rate_hz"]
