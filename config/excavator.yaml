@@ -7,6 +7,8 @@ bus:
   channel: 239.74.163.2           # multicast group (udp_multicast), vcan0/can0 (socketcan)
   port: 43113                     # udp_multicast only
   receive_buffer_bytes: 4194304   # SO_RCVBUF for udp_multicast (the default holds ~256 frames)
+  kernel_filters: false           # socketcan: CAN_RAW_FILTER to our own ids (unknown ids then never reach us)
+  fd: false                       # CAN FD: the 64-byte message set (SENSORS_FD, VALVE_CMD_FD) for 500 Hz-1 kHz
 
 machine:
   links:   # planar; com = [along the link, perpendicular (+ CCW)] from the proximal pin
@@ -214,6 +216,10 @@ realtime:
   gc_freeze: true
   mlockall: false
   cpu_dma_latency_zero: false
+  # wall seconds per simulated second, read by both processes: 1 = real time (production);
+  # > 1 runs the whole rig in slow motion (same cycles, same frames, same results) on a host
+  # too slow for real time, such as the emulated vcan guest (config/rig-vcan-guest.yaml)
+  time_scale: 1.0
 
 logging:
   directory: logs

@@ -60,7 +60,8 @@ _GAINS = {"mbar_s2_m": Num(1e-5, 10.0), "omega_rad_s": Num(0.1, 100.0), "zeta": 
 
 SCHEMA = {
     "bus": {"interface": Choice(("socketcan", "udp_multicast", "virtual")), "channel": Text(),
-            "port": Num(1, 65535, integer=True), "receive_buffer_bytes": Num(65536, 1 << 28, integer=True)},
+            "port": Num(1, 65535, integer=True), "receive_buffer_bytes": Num(65536, 1 << 28, integer=True),
+            "kernel_filters": Bool(), "fd": Bool()},
     "machine": {
         "links": _per_joint(_LINK),
         "cylinders": _per_joint(_CYL),
@@ -133,7 +134,8 @@ SCHEMA = {
         "ready_hold_s": Num(0.0, 60.0), "exit_on_done": Bool(), "max_overruns_in_row": Num(1, 10000, integer=True),
     },
     "realtime": {"sched_fifo_priority": Num(0, 99, integer=True), "cpu": Num(-1, 1023, integer=True),
-                 "gc_freeze": Bool(), "mlockall": Bool(), "cpu_dma_latency_zero": Bool()},
+                 "gc_freeze": Bool(), "mlockall": Bool(), "cpu_dma_latency_zero": Bool(),
+                 "time_scale": Num(1.0, 100.0)},
     "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True)},
 }
 

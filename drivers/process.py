@@ -81,9 +81,10 @@ def _default_dbc(config_path: str) -> str:
 
 
 def start_node(config_path: str, dbc_path: str | None, overrides: dict, role: str, software: dict,
-               channels: dict, log_event) -> Node | int:
+               channels: dict, log_event, bus_names=()) -> Node | int:
     """Configuration, then the MCAP writer (before anything real-time), then DBC and bus.
-    Returns the pieces, or the exit code after saying what was wrong (2 config, 4 bus/DBC)."""
+    Returns the pieces, or the exit code after saying what was wrong (2 config, 4 bus/DBC).
+    bus_names(cfg): the DBC messages this node receives or sends (kernel filters, socketcan)."""
     try:
         cfg = load_config(config_path, overrides)
     except ConfigError as exc:
@@ -96,7 +97,8 @@ def start_node(config_path: str, dbc_path: str | None, overrides: dict, role: st
                         cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
     try:
         codec = Codec(dbc)
-        bus = open_bus(cfg["bus"])
+        names = bus_names(cfg) if callable(bus_names) else bus_names
+        bus = open_bus(cfg["bus"], {codec.frame_id(n) for n in names})
     except (BusInitError, OSError, ValueError) as exc:
         log_event("error", f"bus or DBC could not be opened: {exc}")
         logger.finish({"exit": "bus init failed"})

@@ -19,6 +19,7 @@ from drivers.sdnotify import Notifier
 from drivers.timing import CycleWaiter, TimingStats, apply_realtime
 from firmware_py import __version__
 from firmware_py.core import ControllerCore
+from firmware_py.hardware.excavator_can import bus_names as hw_names
 from firmware_py.excavator import DONE, F_OVERRUN, FAULT, READY, RUN, STATE_NAMES, STOPPING, ExcavatorController
 
 log_event = EventLog("firmware-py")
@@ -78,7 +79,7 @@ def _jsonable(v):
 
 def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     node = start_node(config_path, dbc_path, overrides, "firmware",
-                      {"name": "firmware-py", "version": __version__}, CHANNELS, log_event)
+                      {"name": "firmware-py", "version": __version__}, CHANNELS, log_event, hw_names)
     if isinstance(node, int):
         return node
     cfg, logger, bus, log_path = node.cfg, node.logger, node.bus, node.logger.path
@@ -92,8 +93,9 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     applied = apply_realtime(cfg["realtime"], log_event)
     log_event("info", f"started: bus {cfg['bus']['interface']} {cfg['bus']['channel']}, period "
                       f"{core.period_s * 1e3:.1f} ms, log {log_path}, rt: {', '.join(applied) or 'none'}")
-    period_ns = int(round(core.period_s * 1e9))
-    waiter = CycleWaiter(core.period_s, [bus.fileno()], core.hw.poll)
+    wall_period_s = core.period_s * cfg["realtime"]["time_scale"]   # > 1: slow-motion rig (see config)
+    period_ns = int(round(wall_period_s * 1e9))
+    waiter = CycleWaiter(wall_period_s, [bus.fileno()], core.hw.poll)
     stats = TimingStats(period_ns)
     exit_on_done = cfg["controller"]["exit_on_done"]
     seen_transitions = 0

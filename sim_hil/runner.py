@@ -13,6 +13,7 @@ from drivers.mcap_log import json_schema
 from drivers.process import CAN_CHANNELS, EventLog, StopFlag, start_node
 from drivers.timing import CycleWaiter, TimingStats
 from sim_hil import __version__
+from sim_hil.ecu.excavator_can import bus_names as ecu_names
 from sim_hil.excavator_sim import SIM_STOPPING, ExcavatorSim
 
 log_event = EventLog("sim-hil")
@@ -64,7 +65,7 @@ def _serve_faults(sock, sim, batch, now_ns):
 
 def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | None, overrides: dict) -> int:
     node = start_node(config_path, dbc_path, overrides, "sim", {"name": "sim-hil", "version": __version__},
-                      CHANNELS, log_event)
+                      CHANNELS, log_event, ecu_names)
     if isinstance(node, int):
         return node
     cfg, logger, bus, log_path = node.cfg, node.logger, node.bus, node.logger.path
@@ -72,10 +73,12 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
     sim = ExcavatorSim(cfg, bus, node.codec)
     stop = StopFlag()
     tick_s = sim.tick_ns * 1e-9
-    waiter = CycleWaiter(tick_s, [bus.fileno()], sim.poll)
-    stats = TimingStats(sim.tick_ns)
+    scale = cfg["realtime"]["time_scale"]        # wall seconds per simulated second
+    waiter = CycleWaiter(tick_s * scale, [bus.fileno()], sim.poll)
+    stats = TimingStats(waiter.period_ns)
     log_event("info", f"excavator running: bus {cfg['bus']['interface']} {cfg['bus']['channel']}, "
-                      f"tick {tick_s * 1e3:.1f} ms, plant step {sim.h_s * 1e3:.2f} ms, log {log_path}")
+                      f"tick {tick_s * 1e3:.1f} ms, plant step {sim.h_s * 1e3:.2f} ms"
+                      + (f", slow motion x{scale:g}" if scale != 1.0 else "") + f", log {log_path}")
     control = _fault_control(cfg["simulation"]["fault_control_port"]) if cfg["simulation"]["fault_control_port"] else None
     print("READY", flush=True)
     exit_code = 0

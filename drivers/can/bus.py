@@ -89,8 +89,9 @@ class UdpMulticastBus:
         return self._rx.fileno()
 
     def send(self, frame_id: int, data: bytes) -> bool:
+        fd = len(data) > 8
         return self.send_raw(self._Message(arbitration_id=frame_id, data=data, is_extended_id=True,
-                                           timestamp=time.time(), is_fd=False))
+                                           timestamp=time.time(), is_fd=fd, bitrate_switch=fd))
 
     def send_raw(self, msg) -> bool:
         """Send a python-can Message as is (fault injection: odd lengths, standard ids)."""
@@ -130,15 +131,27 @@ class UdpMulticastBus:
 
 
 class PythonCanBus:
-    """socketcan and virtual through python-can itself."""
+    """socketcan and virtual through python-can itself.
 
-    def __init__(self, interface: str, channel: str):
+    accept_ids (socketcan): install CAN_RAW_FILTER in the kernel so only these 29-bit ids reach
+    user space (a busy real bus costs nothing then); error frames pass a separate kernel mask
+    and still arrive.  Without it every frame arrives and the receiver counts what it rejects.
+    """
+
+    def __init__(self, interface: str, channel: str, accept_ids=None, fd: bool = False):
         import can
         self.stats = BusStats()
+        filters = None
+        if accept_ids:
+            filters = [{"can_id": i, "can_mask": 0x1FFFFFFF, "extended": True} for i in sorted(accept_ids)]
+        self.kernel_filtered = False
         try:
-            self._bus = can.Bus(interface=interface, channel=channel, receive_own_messages=False)
+            self._bus = can.Bus(interface=interface, channel=channel, receive_own_messages=False,
+                                can_filters=filters, fd=fd)
         except (OSError, can.CanError, ValueError) as exc:
             raise BusInitError(f"{interface} {channel}: {exc}") from exc
+        self.kernel_filtered = bool(filters) and bool(getattr(self._bus, "_is_filtered", False))
+        self.fd = fd
         self._Message = can.Message
         self._CanError = can.CanError
 
@@ -149,7 +162,9 @@ class PythonCanBus:
             return -1
 
     def send(self, frame_id: int, data: bytes) -> bool:
-        return self.send_raw(self._Message(arbitration_id=frame_id, data=data, is_extended_id=True))
+        fd = len(data) > 8      # a CAN FD frame (with bit-rate switch); 8-byte frames stay classic
+        return self.send_raw(self._Message(arbitration_id=frame_id, data=data, is_extended_id=True, is_fd=fd,
+                                           bitrate_switch=fd))
 
     def send_raw(self, msg) -> bool:
         try:
@@ -176,12 +191,16 @@ class PythonCanBus:
         self._bus.shutdown()
 
 
-def open_bus(bus_cfg: dict):
+def open_bus(bus_cfg: dict, accept_ids=None):
+    """accept_ids: the ids this node takes or sends (sending ones too, so a foreign sender of our
+    own id is still seen); used for kernel filters when bus.kernel_filters is set (socketcan)."""
     kind = bus_cfg["interface"]
+    fd = bool(bus_cfg.get("fd", False))
     if kind == "udp_multicast":
         return UdpMulticastBus(bus_cfg["channel"], bus_cfg["port"], bus_cfg["receive_buffer_bytes"])
     if kind in ("socketcan", "virtual"):
-        return PythonCanBus(kind, bus_cfg["channel"])
+        use = accept_ids if (kind == "socketcan" and bus_cfg.get("kernel_filters")) else None
+        return PythonCanBus(kind, bus_cfg["channel"], use, fd)
     raise BusInitError(f"bus.interface {kind!r}: expected socketcan, udp_multicast or virtual")
 
 

@@ -12,6 +12,17 @@ from drivers.can import codec as c
 from drivers.can.e2e import COUNTER_MODULO
 
 
+# error classes in the id of a SocketCAN error frame (linux/can/error.h)
+_ERROR_CLASSES = ((0x001, "tx-timeout"), (0x002, "lost-arbitration"), (0x004, "controller"), (0x008, "protocol"),
+                  (0x010, "transceiver"), (0x020, "no-ack"), (0x040, "bus-off"), (0x080, "bus-error"),
+                  (0x100, "restarted"))
+
+
+def error_classes(frame_id: int) -> str:
+    names = [n for bit, n in _ERROR_CLASSES if frame_id & bit]
+    return ",".join(names) or "unspecified"
+
+
 @dataclass(slots=True)
 class CacheEntry:
     record: object
@@ -44,7 +55,7 @@ class Receiver:
     def feed(self, frame_id: int, data: bytes, rx_ns: int, *, is_extended: bool = True,
              is_error: bool = False, is_remote: bool = False):
         if is_error:
-            return self._reject(c.ERROR_FRAME, frame_id, "error frame")
+            return self._reject(c.ERROR_FRAME, frame_id, f"error frame: {error_classes(frame_id)}")
         if is_remote:
             return self._reject(c.REMOTE_FRAME, frame_id, "remote frame")
         if not is_extended:

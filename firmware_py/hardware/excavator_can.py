@@ -20,6 +20,11 @@ TX = ("VALVE_CMD_1", "VALVE_CMD_2", "CTRL_HB")
 _ANG = ("ANG_BOOM", "ANG_ARM", "ANG_BUCKET", "ANG_SWING")
 
 
+def bus_names(cfg: dict) -> tuple:
+    """Every message the controller receives or sends (its kernel filter on socketcan)."""
+    return RX + TX
+
+
 class ExcavatorCanHardware:
     def __init__(self, bus, codec: cc.Codec, heartbeat_every: int = 10):
         self.bus = bus

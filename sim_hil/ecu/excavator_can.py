@@ -22,6 +22,11 @@ TX = ("ANG_BOOM", "ANG_ARM", "ANG_BUCKET", "ANG_SWING", "PRESS_1", "PRESS_2", "P
       "VALVE_FB_1", "VALVE_FB_2", "SIM_HB")
 
 
+def bus_names(cfg: dict) -> tuple:
+    """Every message the simulated ECUs receive or send (their kernel filter on socketcan)."""
+    return RX + TX
+
+
 class ValveDriver:
     """Two command groups (VALVE_CMD_1: coils 0-2, VALVE_CMD_2: coils 3-5)."""
 

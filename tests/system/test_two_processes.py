@@ -19,9 +19,10 @@ from mcap.reader import make_reader
 from drivers.can import codec as cc
 from drivers.can.bus import UdpMulticastBus
 from drivers.can.e2e import frame_crc
-from drivers.can.records import Pressures1, ValveCmd1
+from drivers.can.records import ValveCmd1
 from firmware_py.demo import run_demo
 from tests.conftest import CONFIG, DBC, lockstep_line
+from tests.injections import bad_frames, expected_counts
 
 pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
@@ -138,22 +139,20 @@ def _inject_during_run(tmp_path, base_cfg, send, until: str):
 
 
 def test_injected_bad_frames_are_counted_by_kind_and_never_crash(tmp_path, base_cfg):
+    """The same table of bad frames as the vcan test (tests/injections.py), as python-can messages."""
+    injections = bad_frames(cc.Codec(DBC))
+
     def send(bus, codec):
-        bad_crc = bytearray(codec.encode("PRESS_1", Pressures1(1e6, 1e6, 1e6), 3)[1])
-        bad_crc[0] ^= 0x80
-        for _ in range(3):
-            bus.send(codec.frame_id("PRESS_1"), bytes(bad_crc))                          # bad CRC
-        bus.send_raw(can.Message(arbitration_id=codec.frame_id("ANG_BOOM"), data=b"\x01\x02\x03\x04",
-                                 is_extended_id=True))                                   # 4 bytes
-        bus.send(0x0CFF9999, b"\x00" * 8)                                                # unknown id
-        bus.send(0x0CFF9999, b"\x00" * 8)
+        for inj in injections:
+            for _ in range(inj.repeat):
+                bus.send_raw(inj.message())
 
     fw_sum, sim_sum, rc = _inject_during_run(tmp_path, base_cfg, send, "state DONE")
-    rej = fw_sum["frames"]["rejects"]
-    assert (rej["crc"], rej["dlc"], rej["unknown_id"]) == (3, 1, 2)
     assert fw_sum["final_state"] == "DONE" and rc == 0
-    # the simulator sees them too (it is on the same bus) and rejects them as well, no crash
-    assert sim_sum["frames"]["rx_rejected"] >= 6
+    # every kind counted exactly: nothing else rejected, nothing lost, on either side
+    for side, summary in (("controller", fw_sum), ("simulator", sim_sum)):
+        rej = {k: v for k, v in summary["frames"]["rejects"].items() if v}
+        assert rej == dict(expected_counts(injections, side)), (side, rej)
 
 
 def test_foreign_valve_command_faults_the_controller(tmp_path, base_cfg):

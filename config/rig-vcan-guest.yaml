@@ -1,0 +1,8 @@
+# The vcan rig inside the emulated (TCG) virtme-ng guest that `make test` boots on a host whose
+# kernel has no CAN.  Python there runs ~16x slower than on the host, too slow for the real-time
+# deadlines, so the whole rig runs in slow motion: same 10 ms control cycles, same frames and
+# counters, same closed loop, each cycle spread over time_scale x the wall time.  The guest
+# tests check behaviour (states, frames, rejections), never timing.
+base: rig-vcan.yaml
+realtime:
+  time_scale: 8.0
