@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 CONFIG ?= config/excavator.yaml
 
-.PHONY: run test test-fast bench vcan clean-logs install-service
+.PHONY: run test test-fast bench vcan vcan-guest clean-logs install-service
 
 UNIT_DIR ?= /etc/systemd/system
 
@@ -19,8 +19,15 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(VENV)/bin/firmware-py demo --config $(CONFIG)
 
+# host tests, then the SocketCAN tests: on this kernel's vcan0 if it has CAN, else inside a
+# virtme-ng qemu guest booting Debian's kernel (provisioned here, idempotently; rig/vcan_guest.py)
 test: $(STAMP)
-	$(PY) -m pytest -ra tests
+	$(PY) -m pytest -ra tests --ignore=tests/vcan
+	$(PY) -m rig.vcan_guest
+
+# the SocketCAN tests alone (tests/vcan): guest or native, as above
+vcan-guest: $(STAMP)
+	$(PY) -m rig.vcan_guest
 
 # measurements that print figures (never part of `make test`); writes logs/bench/<date>.json
 bench: $(STAMP)

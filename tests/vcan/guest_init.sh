@@ -1,0 +1,13 @@
+#!/bin/sh
+# Runs as root inside the virtme-ng guest (Debian's kernel, the host's filesystem read-only):
+# bring up vcan0 and run tests/vcan.  $1 = the host directory shared read-write for results.
+set -e
+out="$1"
+modprobe vcan
+modprobe can-raw
+ip link add dev vcan0 type vcan 2>/dev/null || true
+ip link set vcan0 mtu 72          # CANFD_MTU: carries 64-byte CAN FD frames as well
+ip link set up vcan0
+echo "guest: $(uname -r), $(nproc) CPUs, vcan0 up (mtu $(cat /sys/class/net/vcan0/mtu))"
+export HIL_VCAN_CONFIG=config/rig-vcan-guest.yaml HIL_VCAN_OUT="$out" PYTHONDONTWRITEBYTECODE=1
+exec .venv/bin/python -m pytest -p no:cacheprovider -ra tests/vcan --junitxml="$out/junit.xml"
