@@ -201,6 +201,7 @@ controller:
   lag_comp_release: speed              # speed | pressure (pump above the loaded chamber + margin)
   lag_comp_pressure_margin_pa: 1.0e6
   accel_filter_hz: 40.0                # low-pass on the differentiated piston velocity (TDE)
+  tde_delay_s: 0.0                     # the time delay L of the estimate; 0 = one control period
   max_current_ma: 700.0
   spool_map: {crack_current_ma: 257.1, full_stroke_current_ma: 542.9}
   start_tolerance_m: 0.05

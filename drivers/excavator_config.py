@@ -127,6 +127,7 @@ SCHEMA = {
         "deadzone_band": Num(1e-4, 0.5), "lag_comp_release_m_s": Num(1e-4, 1.0),
         "lag_comp_decay_s": Num(1e-3, 10.0),
         "lag_comp_release": Choice(("speed", "pressure")), "lag_comp_pressure_margin_pa": Num(0.0, 1e7), "accel_filter_hz": Num(0.5, 200.0),
+        "tde_delay_s": Num(0.0, 0.1),
         "max_current_ma": Num(0.0, 2000.0),
         "spool_map": {"crack_current_ma": Num(0.0, 2000.0), "full_stroke_current_ma": Num(1.0, 2000.0)},
         "start_tolerance_m": Num(0.001, 5.0), "sensor_timeout_cycles": Num(1, 1000, integer=True),

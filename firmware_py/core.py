@@ -6,6 +6,7 @@ lockstep harness, so both run exactly the same code between the bus and the law.
 from __future__ import annotations
 
 from drivers.can.codec import Codec
+from drivers.can.records import message_set
 from firmware_py.excavator import DONE, FAULT, ExcavatorController
 from firmware_py.hardware.excavator_can import ExcavatorCanHardware
 
@@ -13,8 +14,9 @@ from firmware_py.hardware.excavator_can import ExcavatorCanHardware
 class ControllerCore:
     def __init__(self, cfg: dict, bus, codec: Codec, exit_states=(DONE,), reference=None):
         self.app = ExcavatorController(cfg, reference)
-        self.hw = ExcavatorCanHardware(bus, codec)
         self.period_s = self.app.period_s
+        heartbeat_every = max(1, round(0.1 / self.period_s))       # CTRL_HB every 100 ms at any rate
+        self.hw = ExcavatorCanHardware(bus, codec, heartbeat_every, kind=message_set(cfg["bus"]))
         self.exit_states = exit_states
         self.last = None
 

@@ -8,6 +8,7 @@ which is what makes log replay bit-exact.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 from drivers.geometry import FrontGeometry
@@ -57,7 +58,9 @@ class ExcavatorController:
         self.line = reference if reference is not None else StraightLine(self.geo, cfg["trajectory"])
         self.hold_after_s = cfg["trajectory"]["hold_after_s"]
         self.table = self.line.piston_table(self.period_s, extra_s=self.hold_after_s)
-        self.law = make_law(c["law"], tuple(AxisGains.from_config(c[a]) for a in AXES), self.period_s)
+        # TDE delay L: whole control periods, at least one (tde_delay_s = 0: one period)
+        self.tde_cycles = max(1, int(round(c["tde_delay_s"] / self.period_s)))
+        self.law = make_law(c["law"], tuple(AxisGains.from_config(c[a]) for a in AXES), self.period_s, self.tde_cycles)
         self.lag = tuple(LagCompensator(c[a]["lag_comp"], c["lag_comp_release_m_s"], c["lag_comp_decay_s"],
                                         self.period_s) for a in AXES)
         ramp_k = min(len(self.table) - 1, max(1, int(round(cfg["trajectory"]["ramp_s"] / self.period_s))))
@@ -71,7 +74,7 @@ class ExcavatorController:
         self.k_state = 0          # cycles in the current state
         self.k_run = 0
         self.overruns_in_row = 0
-        self.ld_prev = [0.0, 0.0, 0.0]
+        self.ld_hist = deque([[0.0, 0.0, 0.0]], maxlen=1)
         self.accel = [0.0, 0.0, 0.0]
         self.u_last = None            # spool command of the previous RUN cycle
         self.angle_last = [None, None, None]
@@ -147,8 +150,7 @@ class ExcavatorController:
 
     def _sensors_live(self, inp: Inputs) -> str:
         """'' if every required message is fresh, else the name of the first stale one."""
-        for name in REQUIRED:
-            m = inp.missed_cycles.get(name)
+        for name, m in inp.missed_cycles.items():   # the message set's sensor frames
             if m is None or m > self.timeout_cycles:
                 return name
         return ""
@@ -213,7 +215,8 @@ class ExcavatorController:
         for j in range(3):
             self.lag[j].start(self.first_direction[j])
         l, jac = self.geo.piston_displacements(*inp.angle_rad[:3])
-        self.ld_prev = [jac[j] * inp.rate_rad_s[j] for j in range(3)]
+        ld = [jac[j] * inp.rate_rad_s[j] for j in range(3)]
+        self.ld_hist = deque([ld] * self.tde_cycles, maxlen=self.tde_cycles)   # piston speeds, oldest first
         self.accel = [0.0, 0.0, 0.0]
 
     def _run(self, inp: Inputs) -> Outputs:
@@ -222,10 +225,11 @@ class ExcavatorController:
         l, jac = self.geo.piston_displacements(q[0], q[1], q[2])
         ld = [jac[j] * inp.rate_rad_s[j] for j in range(3)]
         a = self.accel_alpha
-        # l_dd(t - L): backward difference of the piston speed, first-order low-pass (see README)
+        # l_dd(t - L): backward difference of the piston speed over L, first-order low-pass (see README)
+        ld_old, span = self.ld_hist[0], self.tde_cycles * T
         for j in range(3):
-            self.accel[j] += a * ((ld[j] - self.ld_prev[j]) / T - self.accel[j])
-        self.ld_prev = ld
+            self.accel[j] += a * ((ld[j] - ld_old[j]) / span - self.accel[j])
+        self.ld_hist.append(ld)
         kk = min(self.k_run, len(self.table) - 1)
         ref = self.table[kk]
         t_run = self.k_run * T

@@ -9,6 +9,7 @@ import math
 import random
 
 from drivers.can.codec import Codec
+from drivers.can.records import message_set
 from drivers.geometry import FrontGeometry
 from sim_hil.ecu.excavator_can import ExcavatorEcus, ValveDriver
 from sim_hil.faults import FaultInjector
@@ -45,7 +46,8 @@ class ExcavatorSim:
                               sen["rate_filter_tau_s"], rng) for _ in range(4)]
         transducers = [PressureTransducer(sen["pressure_noise_pa"], rng) for _ in range(9)]
         self.ecu = ExcavatorEcus(codec, resolvers, transducers,
-                                 ValveDriver(int(s["valve_driver_timeout_s"] * 1e9)), s["scenario_id"])
+                                 ValveDriver(int(s["valve_driver_timeout_s"] * 1e9)), s["scenario_id"],
+                                 message_set(cfg["bus"]))
         self.faults = FaultInjector(codec, cfg["faults"], codec.frame_id("VALVE_CMD_1"))
         self.x = plant.holding_state(initial_joints(cfg), self.p)
         self.u = [0.0] * 6

@@ -1,9 +1,11 @@
-"""Pure codec between 8-byte CAN frames and typed records, driven by the DBC.
+"""Pure codec between CAN frames (8-byte classic, 64-byte FD) and typed records, driven by the DBC.
 
 cantools reads the DBC (the single source of truth); the per-frame work is plain integer
 bit operations, ~5x cheaper than cantools' encode and, unlike cantools' decode, it checks
 length, id, CRC and every signal's [min|max] range.  Stateless: the alive-counter sequence
-check lives in drivers.can.receiver.
+check lives in drivers.can.receiver.  Where the counter sits and how wide the CRC is (8 bits in
+the last byte of classic frames, 16 bits in the last two of FD frames) come from the DBC's
+`counter` and `crc` signals.
 """
 from __future__ import annotations
 
@@ -12,11 +14,12 @@ from pathlib import Path
 
 import cantools
 
-from drivers.can.e2e import frame_crc
+from drivers.can.e2e import frame_crc, frame_crc16
 from drivers.can.records import RECORD_OF_MESSAGE, si_name
 
-COUNTER_START, COUNTER_BITS, CRC_START = 48, 4, 56
-FRAME_LENGTH = 8
+COUNTER_BITS = 4
+FRAME_LENGTHS = (8, 64)          # classic frames, FD frames
+_CRC_OF_WIDTH = {8: frame_crc, 16: frame_crc16}
 
 # rejection kinds, reported and counted by name
 DLC = "dlc"
@@ -69,6 +72,11 @@ class _Message:
     frame_id: int
     signals: tuple
     record_cls: type
+    length: int
+    counter_start: int
+    crc_bytes: int
+    crc: object              # crc(frame_id, bytes before the CRC) -> int
+    is_fd: bool
 
 
 class Codec:
@@ -77,8 +85,13 @@ class Codec:
         self.by_id: dict[int, _Message] = {}
         self.by_name: dict[str, _Message] = {}
         for m in self.db.messages:
-            if m.length != FRAME_LENGTH or not m.is_extended_frame:
-                raise ValueError(f"{m.name}: expected an 8-byte extended frame")
+            if m.length not in FRAME_LENGTHS or not m.is_extended_frame or m.is_fd != (m.length > 8):
+                raise ValueError(f"{m.name}: expected an 8-byte classic or a 64-byte FD extended frame")
+            by_name = {s.name: s for s in m.signals}
+            counter, crc = by_name.get("counter"), by_name.get("crc")
+            if counter is None or counter.length != COUNTER_BITS or crc is None or crc.length not in _CRC_OF_WIDTH \
+                    or crc.start != 8 * m.length - crc.length:
+                raise ValueError(f"{m.name}: needs a 4-bit counter and an 8- or 16-bit crc in the last bytes")
             sigs = []
             for s in m.signals:
                 if s.name in ("counter", "crc"):
@@ -96,7 +109,8 @@ class Codec:
             fields = tuple(cls.__dataclass_fields__)
             if tuple(s.si_name for s in sigs) != fields:
                 raise ValueError(f"{m.name}: DBC signals {[s.si_name for s in sigs]} != {cls.__name__} {fields}")
-            msg = _Message(m.name, m.frame_id, tuple(sigs), cls)
+            msg = _Message(m.name, m.frame_id, tuple(sigs), cls, m.length, counter.start, crc.length // 8,
+                           _CRC_OF_WIDTH[crc.length], m.is_fd)
             self.by_id[m.frame_id] = msg
             self.by_name[m.name] = msg
 
@@ -107,9 +121,11 @@ class Codec:
         msg = self.by_id.get(frame_id)
         if msg is None:
             return Rejection(UNKNOWN_ID, frame_id, "id not in the DBC")
-        if len(data) != FRAME_LENGTH:
-            return Rejection(DLC, frame_id, f"{msg.name}: {len(data)} bytes, expected {FRAME_LENGTH}")
-        if frame_crc(frame_id, data[:7]) != data[7]:
+        n = msg.length
+        if len(data) != n:
+            return Rejection(DLC, frame_id, f"{msg.name}: {len(data)} bytes, expected {n}")
+        body = n - msg.crc_bytes
+        if msg.crc(frame_id, data[:body]) != int.from_bytes(data[body:], "little"):
             return Rejection(CRC, frame_id, f"{msg.name}: CRC mismatch")
         raw = int.from_bytes(data, "little")
         values = []
@@ -120,11 +136,11 @@ class Codec:
             if not s.raw_min <= v <= s.raw_max:
                 return Rejection(RANGE, frame_id, f"{msg.name}.{s.name}: raw {v} outside [{s.raw_min}, {s.raw_max}]")
             values.append(v if s.integer else (v * s.scale + s.offset) * s.si_factor)
-        counter = (raw >> COUNTER_START) & ((1 << COUNTER_BITS) - 1)
+        counter = (raw >> msg.counter_start) & ((1 << COUNTER_BITS) - 1)
         return Decoded(msg.name, frame_id, msg.record_cls(*values), counter)
 
     def encode(self, name: str, record, counter: int) -> tuple[int, bytes, int]:
-        """(frame id, 8 data bytes, number of signals clamped to their DBC range)."""
+        """(frame id, data bytes, number of signals clamped to their DBC range)."""
         msg = self.by_name[name]
         raw = 0
         clamped = 0
@@ -140,6 +156,10 @@ class Codec:
             elif v > s.raw_max:
                 v, clamped = s.raw_max, clamped + 1
             raw |= (v & s.mask) << s.start
-        raw |= (counter & 0xF) << COUNTER_START
-        payload = raw.to_bytes(8, "little")[:7]
-        return msg.frame_id, payload + bytes((frame_crc(msg.frame_id, payload),)), clamped
+        raw |= (counter & 0xF) << msg.counter_start
+        body = msg.length - msg.crc_bytes
+        payload = raw.to_bytes(msg.length, "little")[:body]
+        return msg.frame_id, payload + msg.crc(msg.frame_id, payload).to_bytes(msg.crc_bytes, "little"), clamped
+
+    def length(self, name: str) -> int:
+        return self.by_name[name].length

@@ -35,5 +35,33 @@ def frame_crc(arbitration_id: int, payload7: bytes) -> int:
     return crc8_j1850(bytes(payload7) + arbitration_id.to_bytes(4, "little"))
 
 
+def _table16() -> tuple:
+    out = []
+    for byte in range(256):
+        crc = byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+        out.append(crc)
+    return tuple(out)
+
+
+_TABLE16 = _table16()
+
+
+def crc16_ccitt_false(data: bytes, crc: int = 0xFFFF) -> int:
+    """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no xorout; check value of
+    b"123456789" = 0x29B1), the CRC of AUTOSAR E2E profile 5: for the 64-byte CAN FD frames,
+    where 8 bits would guard 512 bits too weakly."""
+    t = _TABLE16
+    for b in data:
+        crc = ((crc << 8) & 0xFFFF) ^ t[(crc >> 8) ^ b]
+    return crc
+
+
+def frame_crc16(arbitration_id: int, payload: bytes) -> int:
+    """CRC-16 of the bytes before the CRC, then the 4 id bytes (little-endian)."""
+    return crc16_ccitt_false(bytes(payload) + arbitration_id.to_bytes(4, "little"))
+
+
 def next_counter(counter: int) -> int:
     return (counter + 1) % COUNTER_MODULO

@@ -89,12 +89,61 @@ class SimHeartbeat:
     sim_time_ms: int
 
 
+@dataclass(frozen=True, slots=True)
+class SensorsFd:
+    """CAN FD: every sensor in one frame (boom, arm, bucket, swing; chambers, pumps, pilot)."""
+    boom_angle_rad: float
+    boom_rate_rad_s: float
+    arm_angle_rad: float
+    arm_rate_rad_s: float
+    bucket_angle_rad: float
+    bucket_rate_rad_s: float
+    swing_angle_rad: float
+    swing_rate_rad_s: float
+    boom_fom: int
+    arm_fom: int
+    bucket_fom: int
+    swing_fom: int
+    boom_head_pa: float
+    boom_rod_pa: float
+    arm_head_pa: float
+    arm_rod_pa: float
+    bucket_head_pa: float
+    bucket_rod_pa: float
+    pump1_pa: float
+    pump2_pa: float
+    pilot_pa: float
+
+
+@dataclass(frozen=True, slots=True)
+class ValveCmdFd:
+    """CAN FD: the six coil set points in one frame."""
+    boom_up_ma: float
+    boom_down_ma: float
+    arm_in_ma: float
+    arm_out_ma: float
+    bucket_curl_ma: float
+    bucket_dump_ma: float
+    enable: int
+
+
 RECORD_OF_MESSAGE = {
     "ANG_BOOM": ResolverAngle, "ANG_ARM": ResolverAngle, "ANG_BUCKET": ResolverAngle, "ANG_SWING": ResolverAngle,
     "PRESS_1": Pressures1, "PRESS_2": Pressures2, "PRESS_3": Pressures3,
     "VALVE_CMD_1": ValveCmd1, "VALVE_CMD_2": ValveCmd2, "VALVE_FB_1": ValveFb1, "VALVE_FB_2": ValveFb2,
     "CTRL_HB": CtrlHeartbeat, "SIM_HB": SimHeartbeat,
+    "SENSORS_FD": SensorsFd, "VALVE_CMD_FD": ValveCmdFd,
 }
+
+# which messages carry the per-cycle traffic, per message set (bus.fd selects "fd")
+SENSOR_MESSAGES = {"classic": ("ANG_BOOM", "ANG_ARM", "ANG_BUCKET", "ANG_SWING", "PRESS_1", "PRESS_2", "PRESS_3"),
+                   "fd": ("SENSORS_FD",)}
+COMMAND_MESSAGES = {"classic": ("VALVE_CMD_1", "VALVE_CMD_2"), "fd": ("VALVE_CMD_FD",)}
+SLOW_MESSAGES = ("VALVE_FB_1", "VALVE_FB_2", "CTRL_HB", "SIM_HB")   # their own DBC cycle time, both sets
+
+
+def message_set(bus_cfg: dict) -> str:
+    return "fd" if bus_cfg.get("fd") else "classic"
 
 ENABLE_ENERGISE = 0xA  # VALVE_CMD enable nibble that lets the driver energise coils
 

@@ -7,7 +7,9 @@ piston-displacement space (l in m, u dimensionless spool command in [-1, 1]):
     integral surface:  s = e_d + Kv e + Kp int_0^t e - e_d(0) - Kv e(0)   (11)
   Kv = 2 zeta omega, Kp = omega^2                                   (30)
 
-with e = l_d - l and L = one control period.  u(t-L) is the law's part of what actually
+with e = l_d - l and L = delay_cycles control periods (one by default; a faster loop keeps
+L near the valve's own lag by looking several cycles back, so the estimate's dynamics do not
+change with the sampling rate).  u(t-L) is the law's part of what actually
 reached the valve (total after clamping minus the compensators), so a saturated output does
 not wind the time-delay estimate up.  The PD surface's slope is lambda = Kv, so the two
 surfaces differ only by the integral term and share Kw and phi, as in the paper's comparison.
@@ -15,6 +17,7 @@ Pure maths: no I/O, no clock, plain floats.
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 
@@ -41,16 +44,22 @@ class Tdc:
     """Eq. 6: no switching action (s is kept at 0 for the logs)."""
     name = "tdc"
 
-    def __init__(self, gains: tuple, period_s: float):
+    def __init__(self, gains: tuple, period_s: float, delay_cycles: int = 1):
         self.gains = tuple(gains)
         self.period_s = period_s
+        self.delay_cycles = delay_cycles
         self.reset()
 
     def reset(self) -> None:
         n = len(self.gains)
-        self.u_prev = [0.0] * n          # u(t - L) as applied
+        self.u_hist = deque([[0.0] * n] * self.delay_cycles, maxlen=self.delay_cycles)  # applied u, oldest first
         self.s = [0.0] * n
         self.started = False
+
+    @property
+    def u_prev(self) -> list:
+        """u(t - L) as applied."""
+        return self.u_hist[0]
 
     def _surface(self, i: int, g: AxisGains, e: float, e_dot: float) -> float:
         return 0.0
@@ -70,16 +79,17 @@ class Tdc:
             self._start(e, e_dot)
             self.started = True
         out = []
+        u_prev = self.u_hist[0]
         for i, g in enumerate(self.gains):
             s = self._surface(i, g, e[i], e_dot[i])
             self.s[i] = s
-            out.append(g.mbar * (l_dd_ref[i] + g.kv * e_dot[i] + g.kp * e[i]) + self.u_prev[i]
+            out.append(g.mbar * (l_dd_ref[i] + g.kv * e_dot[i] + g.kp * e[i]) + u_prev[i]
                        - g.mbar * l_dd_prev[i] + self._switching(g, s))
         self._advance(e)
         return out
 
     def applied(self, u_applied: list) -> None:
-        self.u_prev = list(u_applied)
+        self.u_hist.append(list(u_applied))
 
 
 class TdcsaPdss(Tdc):
@@ -120,5 +130,5 @@ class TdcsaIss(TdcsaPdss):
 LAWS = {cls.name: cls for cls in (Tdc, TdcsaPdss, TdcsaIss)}
 
 
-def make_law(name: str, gains: tuple, period_s: float):
-    return LAWS[name](gains, period_s)
+def make_law(name: str, gains: tuple, period_s: float, delay_cycles: int = 1):
+    return LAWS[name](gains, period_s, delay_cycles)

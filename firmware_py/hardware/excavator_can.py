@@ -12,28 +12,42 @@ import math
 from drivers.can import codec as cc
 from drivers.can.e2e import next_counter
 from drivers.can.receiver import Receiver
-from drivers.can.records import ENABLE_ENERGISE, CtrlHeartbeat, ValveCmd1, ValveCmd2
-from firmware_py.excavator import REQUIRED, STOPPING, Inputs, Outputs
+from drivers.can.records import (COMMAND_MESSAGES, ENABLE_ENERGISE, SENSOR_MESSAGES, CtrlHeartbeat, ValveCmd1,
+                                 ValveCmd2, ValveCmdFd, message_set)
+from firmware_py.excavator import STOPPING, Inputs, Outputs
 
-RX = REQUIRED + ("VALVE_FB_1", "VALVE_FB_2", "SIM_HB")
-TX = ("VALVE_CMD_1", "VALVE_CMD_2", "CTRL_HB")
+RX_SLOW = ("VALVE_FB_1", "VALVE_FB_2", "SIM_HB")
+RX = SENSOR_MESSAGES["classic"] + RX_SLOW          # the classic set (the default)
+TX = COMMAND_MESSAGES["classic"] + ("CTRL_HB",)
 _ANG = ("ANG_BOOM", "ANG_ARM", "ANG_BUCKET", "ANG_SWING")
+_JOINTS = ("boom", "arm", "bucket", "swing")
+_PRESSURES = ("boom_head_pa", "boom_rod_pa", "arm_head_pa", "arm_rod_pa", "bucket_head_pa", "bucket_rod_pa",
+              "pump1_pa", "pump2_pa", "pilot_pa")
+
+
+def names(kind: str) -> tuple[tuple, tuple]:
+    """(received, sent) messages of the controller for a message set."""
+    return SENSOR_MESSAGES[kind] + RX_SLOW, COMMAND_MESSAGES[kind] + ("CTRL_HB",)
 
 
 def bus_names(cfg: dict) -> tuple:
     """Every message the controller receives or sends (its kernel filter on socketcan)."""
-    return RX + TX
+    rx, tx = names(message_set(cfg["bus"]))
+    return rx + tx
 
 
 class ExcavatorCanHardware:
-    def __init__(self, bus, codec: cc.Codec, heartbeat_every: int = 10):
+    def __init__(self, bus, codec: cc.Codec, heartbeat_every: int = 10, kind: str = "classic"):
         self.bus = bus
         self.codec = codec
-        self.rx = Receiver(codec, RX, TX)
-        self.counters = {n: 0 for n in TX}
+        self.fd = kind == "fd"
+        rx, tx = names(kind)
+        self.required = SENSOR_MESSAGES[kind]
+        self.rx = Receiver(codec, rx, tx)
+        self.counters = {n: 0 for n in tx}
         self.heartbeat_every = heartbeat_every
-        self.last_seq = {n: 0 for n in REQUIRED}
-        self.missed: dict = {n: None for n in REQUIRED}
+        self.last_seq = {n: 0 for n in self.required}
+        self.missed: dict = {n: None for n in self.required}
         self.pending_log: list = []    # raw frames received since the last read()
         self.masquerade_seen = 0
         self.clamped = 0
@@ -62,13 +76,24 @@ class ExcavatorCanHardware:
         slept through) is not evidence of a lost sensor — the overrun detector deals with it."""
         self.poll()
         cache = self.rx.cache
-        for n in REQUIRED:
+        for n in self.required:
             seq = self.rx.seq(n)
             if seq != self.last_seq[n]:
                 self.last_seq[n] = seq
                 self.missed[n] = 0
             elif self.missed[n] is not None:
                 self.missed[n] += 1
+        if self.fd:
+            angles, rates, pressures = self._fd_values(cache.get("SENSORS_FD"))
+        else:
+            angles, rates, pressures = self._classic_values(cache)
+        inp = Inputs(angles, rates, pressures, dict(self.missed), self.masquerade_seen, overrun)
+        self.masquerade_seen = 0
+        frames, self.pending_log = self.pending_log, []
+        return inp, frames
+
+    @staticmethod
+    def _classic_values(cache) -> tuple:
         angles, rates = [], []
         for n in _ANG:
             e = cache.get(n)
@@ -79,19 +104,27 @@ class ExcavatorCanHardware:
         pressures = list((p1.record.boom_head_pa, p1.record.boom_rod_pa, p1.record.arm_head_pa) if p1 else nan3) + \
             list((p2.record.arm_rod_pa, p2.record.bucket_head_pa, p2.record.bucket_rod_pa) if p2 else nan3) + \
             list((p3.record.pump1_pa, p3.record.pump2_pa, p3.record.pilot_pa) if p3 else nan3)
-        inp = Inputs(angles, rates, pressures, dict(self.missed), self.masquerade_seen, overrun)
-        self.masquerade_seen = 0
-        frames, self.pending_log = self.pending_log, []
-        return inp, frames
+        return angles, rates, pressures
+
+    @staticmethod
+    def _fd_values(entry) -> tuple:
+        if entry is None:
+            return [math.nan] * 4, [math.nan] * 4, [math.nan] * 9
+        r = entry.record
+        return ([getattr(r, f"{j}_angle_rad") for j in _JOINTS], [getattr(r, f"{j}_rate_rad_s") for j in _JOINTS],
+                [getattr(r, n) for n in _PRESSURES])
 
     def write(self, out: Outputs) -> list:
         self.cycle += 1
         c = out.currents_ma
         en = ENABLE_ENERGISE if out.energise else 0
         sent = []
-        for name, rec in (("VALVE_CMD_1", ValveCmd1(c[0], c[1], c[2], en)),
-                          ("VALVE_CMD_2", ValveCmd2(c[3], c[4], c[5], en))):
-            sent.append(self._send(name, rec))
+        if self.fd:
+            sent.append(self._send("VALVE_CMD_FD", ValveCmdFd(*c, en)))
+        else:
+            for name, rec in (("VALVE_CMD_1", ValveCmd1(c[0], c[1], c[2], en)),
+                              ("VALVE_CMD_2", ValveCmd2(c[3], c[4], c[5], en))):
+                sent.append(self._send(name, rec))
         if self.cycle % self.heartbeat_every == 0:
             hb = CtrlHeartbeat(out.state, out.fault_bits & 0xFFF, min(self.max_period_us, 65535),
                                min(self.overruns, 65535))

@@ -14,17 +14,23 @@ from __future__ import annotations
 from drivers.can import codec as cc
 from drivers.can.e2e import next_counter
 from drivers.can.receiver import Receiver
-from drivers.can.records import (ENABLE_ENERGISE, Pressures1, Pressures2, Pressures3, ResolverAngle, SimHeartbeat,
-                                 ValveFb1, ValveFb2)
+from drivers.can.records import (COMMAND_MESSAGES, ENABLE_ENERGISE, SENSOR_MESSAGES, Pressures1, Pressures2,
+                                 Pressures3, ResolverAngle, SensorsFd, SimHeartbeat, ValveFb1, ValveFb2, message_set)
 
-RX = ("VALVE_CMD_1", "VALVE_CMD_2", "CTRL_HB")
-TX = ("ANG_BOOM", "ANG_ARM", "ANG_BUCKET", "ANG_SWING", "PRESS_1", "PRESS_2", "PRESS_3",
-      "VALVE_FB_1", "VALVE_FB_2", "SIM_HB")
+TX_SLOW = ("VALVE_FB_1", "VALVE_FB_2", "SIM_HB")
+RX = COMMAND_MESSAGES["classic"] + ("CTRL_HB",)        # the classic set (the default)
+TX = SENSOR_MESSAGES["classic"] + TX_SLOW
+
+
+def names(kind: str) -> tuple[tuple, tuple]:
+    """(received, sent) messages of the simulated ECUs for a message set."""
+    return COMMAND_MESSAGES[kind] + ("CTRL_HB",), SENSOR_MESSAGES[kind] + TX_SLOW
 
 
 def bus_names(cfg: dict) -> tuple:
     """Every message the simulated ECUs receive or send (their kernel filter on socketcan)."""
-    return RX + TX
+    rx, tx = names(message_set(cfg["bus"]))
+    return rx + tx
 
 
 class ValveDriver:
@@ -63,13 +69,16 @@ class ValveDriver:
 
 class ExcavatorEcus:
     def __init__(self, codec: cc.Codec, resolvers: list, transducers: list, valve_driver: ValveDriver,
-                 scenario_id: int):
+                 scenario_id: int, kind: str = "classic"):
         self.codec = codec
-        self.rx = Receiver(codec, RX, TX)
+        self.fd = kind == "fd"
+        rx, tx = names(kind)
+        self.rx = Receiver(codec, rx, tx)
+        self.command_ids = {codec.frame_id(n): i for i, n in enumerate(COMMAND_MESSAGES[kind])}
         self.resolvers = resolvers          # boom, arm, bucket, swing
         self.transducers = transducers      # 9: six chambers, pump 1, pump 2, pilot
         self.driver = valve_driver
-        self.counters = {n: 0 for n in TX}
+        self.counters = {n: 0 for n in tx}
         self.scenario_id = scenario_id
         self.e2e_error = [False, False]
         self.controller_state = None
@@ -85,11 +94,19 @@ class ExcavatorEcus:
             elif out.name == "VALVE_CMD_2":
                 self.driver.command(1, (r.arm_out_ma, r.bucket_curl_ma, r.bucket_dump_ma), r.enable, t_ns)
                 self.e2e_error[1] = False
+            elif out.name == "VALVE_CMD_FD":       # one frame drives both coil groups
+                self.driver.command(0, (r.boom_up_ma, r.boom_down_ma, r.arm_in_ma), r.enable, t_ns)
+                self.driver.command(1, (r.arm_out_ma, r.bucket_curl_ma, r.bucket_dump_ma), r.enable, t_ns)
+                self.e2e_error = [False, False]
             elif out.name == "CTRL_HB":
                 self.controller_state = r.state
             return {"id": frame.frame_id, "data": frame.data.hex(), "rx_ns": frame.rx_ns, "result": "ok"}
-        if out.frame_id in (self.codec.frame_id("VALVE_CMD_1"), self.codec.frame_id("VALVE_CMD_2")):
-            self.e2e_error[0 if out.frame_id == self.codec.frame_id("VALVE_CMD_1") else 1] = True
+        group = self.command_ids.get(out.frame_id)
+        if group is not None:
+            if self.fd:
+                self.e2e_error = [True, True]
+            else:
+                self.e2e_error[group] = True
         return {"id": frame.frame_id, "data": frame.data.hex(), "rx_ns": frame.rx_ns, "result": out.kind}
 
     def _frame(self, name: str, record) -> tuple[int, bytes]:
@@ -98,6 +115,8 @@ class ExcavatorEcus:
         return fid, data
 
     def sensor_frames(self, angles_rad: list, pressures_pa: list) -> list:
+        if self.fd:
+            return [self._sensors_fd(angles_rad, pressures_pa)]
         out = []
         for name, res, ang in zip(("ANG_BOOM", "ANG_ARM", "ANG_BUCKET", "ANG_SWING"), self.resolvers, angles_rad):
             a, r = res.sample(ang)
@@ -107,6 +126,13 @@ class ExcavatorEcus:
         out.append(self._frame("PRESS_2", Pressures2(p[3], p[4], p[5])))
         out.append(self._frame("PRESS_3", Pressures3(p[6], p[7], p[8])))
         return out
+
+    def _sensors_fd(self, angles_rad: list, pressures_pa: list) -> tuple[int, bytes]:
+        ar = []
+        for res, ang in zip(self.resolvers, angles_rad):
+            ar += res.sample(ang)
+        p = [t.sample(v) for t, v in zip(self.transducers, pressures_pa)]
+        return self._frame("SENSORS_FD", SensorsFd(*ar, 3, 3, 3, 3, *p))
 
     def feedback_frames(self, coil_a: list) -> list:
         d = self.driver

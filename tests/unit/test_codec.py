@@ -41,19 +41,49 @@ def test_every_message_round_trips_and_cantools_agrees(codec, db):
         for counter in (0, 7, 14):
             rec, values = random_record(m, rng)
             fid, data, clamped = codec.encode(m.name, rec, counter)
-            assert clamped == 0 and fid == m.frame_id and len(data) == 8
+            assert clamped == 0 and fid == m.frame_id and len(data) == m.length
             out = codec.decode(fid, data)
             assert isinstance(out, cc.Decoded), out
             assert out.counter == counter
             # cantools, reading the same bytes on its own, sees the same physical values
             ref = db.decode_message(fid, data, decode_choices=False)
             assert ref["counter"] == counter
-            assert ref["crc"] == frame_crc(fid, data[:7])
+            if m.length == 8:
+                assert ref["crc"] == frame_crc(fid, data[:7])
+            else:   # FD: CRC-16 over everything before it, checked bit by bit
+                assert ref["crc"] == crc16_bitwise(data[:-2] + fid.to_bytes(4, "little"))
             for s in m.signals:
                 if s.name in ("counter", "crc"):
                     continue
                 name, factor = si_name(s.name)
                 assert getattr(out.record, name) == pytest.approx(ref[s.name] * factor, abs=1e-9)
+
+
+def crc16_bitwise(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE from its definition (poly 0x1021, init 0xFFFF, no xorout)."""
+    crc = 0xFFFF
+    for byte in data:
+        crc ^= byte << 8
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
+    return crc
+
+
+def test_crc16_catalogue_value():
+    from drivers.can.e2e import crc16_ccitt_false
+    assert crc16_bitwise(b"123456789") == 0x29B1 == crc16_ccitt_false(b"123456789")
+
+
+def test_fd_frames_are_64_bytes_with_a_16_bit_crc_and_reject_classic_lengths(codec):
+    from drivers.can.records import ValveCmdFd
+    fid, data, _ = codec.encode("VALVE_CMD_FD", ValveCmdFd(100.0, 0.0, 250.5, 0.0, 0.0, 999.9, 0xA), 5)
+    assert len(data) == 64 and fid == 0x0CFF5180
+    out = codec.decode(fid, data)
+    assert out.counter == 5 and out.record.arm_in_ma == pytest.approx(250.5) and out.record.enable == 0xA
+    assert codec.decode(fid, data[:8]).kind == cc.DLC
+    bad = bytearray(data)
+    bad[40] ^= 0x01             # a padding byte: still covered by the CRC
+    assert codec.decode(fid, bytes(bad)).kind == cc.CRC
 
 
 def test_encode_clamps_out_of_range_and_counts(codec):
