@@ -37,10 +37,14 @@ def main(argv: list[str] | None = None) -> int:
     rep.add_argument("mcap", help="a controller log (logs/*_firmware_*.mcap)")
     rep.add_argument("--out", default=None, help="folder (default: beside the log)")
     sub.add_parser("identify", help="identify the gravity parameters from static poses (lockstep)", add_help=False)
+    sub.add_parser("busload", help="bus load of the message set per rate and bit rate, classic and FD", add_help=False)
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["identify"]:
         from rig.identify import main as identify_main
         return identify_main(argv[1:])
+    if argv[:1] == ["busload"]:
+        from rig.busload import main as busload_main
+        return busload_main(argv[1:])
     if argv[:1] == ["experiment"] and len(argv) > 1 and not argv[1].startswith("-"):
         # the experiment has its own options; the rig package composes controller and plant
         # in one process, so it is reached only from this front door (never from the loop)
