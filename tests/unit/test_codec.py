@@ -9,6 +9,7 @@ from drivers.can.e2e import frame_crc
 from drivers.can.receiver import Receiver
 from drivers.can.records import RECORD_OF_MESSAGE, ResolverAngle, ValveCmd1, si_name
 from tests.conftest import DBC
+from tests.crc_reference import crc16_ccitt_false as crc16_ccitt_false_ref
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +52,7 @@ def test_every_message_round_trips_and_cantools_agrees(codec, db):
             if m.length == 8:
                 assert ref["crc"] == frame_crc(fid, data[:7])
             else:   # FD: CRC-16 over everything before it, checked bit by bit
-                assert ref["crc"] == crc16_bitwise(data[:-2] + fid.to_bytes(4, "little"))
+                assert ref["crc"] == crc16_ccitt_false_ref(data[:-2] + fid.to_bytes(4, "little"))
             for s in m.signals:
                 if s.name in ("counter", "crc"):
                     continue
@@ -59,19 +60,9 @@ def test_every_message_round_trips_and_cantools_agrees(codec, db):
                 assert getattr(out.record, name) == pytest.approx(ref[s.name] * factor, abs=1e-9)
 
 
-def crc16_bitwise(data: bytes) -> int:
-    """CRC-16/CCITT-FALSE from its definition (poly 0x1021, init 0xFFFF, no xorout)."""
-    crc = 0xFFFF
-    for byte in data:
-        crc ^= byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
-    return crc
-
-
 def test_crc16_catalogue_value():
     from drivers.can.e2e import crc16_ccitt_false
-    assert crc16_bitwise(b"123456789") == 0x29B1 == crc16_ccitt_false(b"123456789")
+    assert crc16_ccitt_false_ref(b"123456789") == 0x29B1 == crc16_ccitt_false(b"123456789")
 
 
 def test_fd_frames_are_64_bytes_with_a_16_bit_crc_and_reject_classic_lengths(codec):

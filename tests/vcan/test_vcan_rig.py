@@ -22,25 +22,17 @@ from drivers.can.bus import open_bus
 from drivers.can.records import ValveCmd1
 from firmware_py.analysis import hil_summary
 from tests.conftest import DBC
+from tests.crc_reference import crc8_sae_j1850, crc16_ccitt_false, frame_crc_ok
 from tests.injections import bad_frames, expected_counts
 
 BIN = os.path.dirname(sys.executable)
 IFACE = "vcan0"
-CANDUMP_LINE = re.compile(r"^\((\d+\.\d+)\) (\S+) ([0-9A-F]{3}|[0-9A-F]{8})#([0-9A-F]*)$")
+# candump -L: "(sec.usec) iface ID#DATA", CAN FD frames "ID##<flags nibble>DATA"
+CANDUMP_LINE = re.compile(r"^\((\d+\.\d+)\) (\S+) ([0-9A-F]{3}|[0-9A-F]{8})#(#[0-9A-F])?([0-9A-F]*)$")
 
 
-def crc8_sae_j1850(data: bytes) -> int:
-    """Bit by bit from the definition (poly 0x1D, init 0xFF, xorout 0xFF), not the codec's table."""
-    crc = 0xFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
-
-
-def test_independent_crc_matches_the_catalogue():
-    assert crc8_sae_j1850(b"123456789") == 0x4B
+def test_independent_crcs_match_the_catalogue():
+    assert crc8_sae_j1850(b"123456789") == 0x4B and crc16_ccitt_false(b"123456789") == 0x29B1
 
 
 class Rig:
@@ -116,12 +108,12 @@ def test_controller_reaches_run_and_closes_the_loop_on_vcan0(clean_run):
     assert m["driver_timeouts_while_controller_up"] == 0
 
 
-def test_every_candump_line_decodes_with_our_dbc_and_valid_counters_and_crcs(clean_run):
-    rig, fw, _, sim, _ = clean_run
+def check_candump(rig, fw, sim, fd: bool) -> dict:
+    """Every line candump wrote: decoded by cantools' own command line against our DBC, its CRC
+    and alive counter checked independently.  Returns frames seen per message name."""
     lines = rig.dump_path.read_text().splitlines()
     # candump saw every frame both processes sent, and nothing else
-    assert len(lines) == fw["frames"]["bus"]["tx"] + sim["frames"]["bus"]["tx"] > 9000
-    # cantools' own command line, as a user would run it
+    assert len(lines) == fw["frames"]["bus"]["tx"] + sim["frames"]["bus"]["tx"]
     out = subprocess.run([os.path.join(BIN, "cantools"), "decode", "--single-line", str(DBC)],
                          input="\n".join(lines) + "\n", capture_output=True, text=True, timeout=600 * rig.scale,
                          check=True).stdout.splitlines()
@@ -131,20 +123,43 @@ def test_every_candump_line_decodes_with_our_dbc_and_valid_counters_and_crcs(cle
     decoded = [re.search(r" :: ([A-Z][A-Z0-9_]*)\(", x) for x in out]   # "... :: ANG_BOOM(angle_deg: ..."
     undecoded = [x for x, m in zip(out, decoded) if m is None or m.group(1) not in names]
     assert not undecoded, undecoded[:5]
-    last = {}
-    gaps = defaultdict(int)
+    last, gaps, seen = {}, defaultdict(int), defaultdict(int)
     for line in lines:
-        _, iface, fid_hex, data_hex = CANDUMP_LINE.match(line).groups()
+        _, iface, fid_hex, fd_flags, data_hex = CANDUMP_LINE.match(line).groups()
         fid, data = int(fid_hex, 16), bytes.fromhex(data_hex)
-        assert iface == IFACE and len(fid_hex) == 8 and len(data) == 8
-        assert crc8_sae_j1850(data[:7] + fid.to_bytes(4, "little")) == data[7], line
+        msg = db.get_message_by_frame_id(fid)
+        assert iface == IFACE and len(fid_hex) == 8 and len(data) == msg.length
+        assert (fd_flags is not None) == msg.is_fd, line       # 64-byte frames went out as CAN FD
+        assert frame_crc_ok(fid, data), line
         counter = db.decode_message(fid, data)["counter"]
         assert 0 <= counter <= 14
         if fid in last:
             gaps[fid] += (counter - last[fid]) % 15 != 1
         last[fid] = counter
-    assert {db.get_message_by_frame_id(f).name for f in last} == {m.name for m in db.messages}
+        seen[msg.name] += 1
     assert not any(gaps.values()), dict(gaps)
+    return seen
+
+
+def test_every_candump_line_decodes_with_our_dbc_and_valid_counters_and_crcs(clean_run):
+    rig, fw, _, sim, _ = clean_run
+    seen = check_candump(rig, fw, sim, fd=False)
+    assert sum(seen.values()) > 9000
+    assert set(seen) == {m.name for m in cantools.database.load_file(str(DBC)).messages if not m.is_fd}
+
+
+def test_can_fd_message_set_closes_the_loop_on_vcan0(vcan_config, vcan_out):
+    """bus.fd: one 64-byte SENSORS_FD and one VALVE_CMD_FD frame per cycle over SocketCAN with
+    CAN FD enabled (vcan0 at CANFD_MTU), same closed loop."""
+    rig = Rig(vcan_config, vcan_out, "fd", extra=("bus.fd=true",))
+    fw, fw_rc, sim, sim_rc = rig.finish()
+    assert fw_rc == 0 and sim_rc == 0 and fw["final_state"] == "DONE", rig.events
+    assert fw["frames"]["rx_rejected"] == 0 and sim["frames"]["rx_rejected"] == 0
+    m = hil_summary(fw["log"], sim["log"])
+    assert m["tip_error_truth"]["max_abs_m"] < 0.10, m
+    seen = check_candump(rig, fw, sim, fd=True)
+    assert set(seen) == {"SENSORS_FD", "VALVE_CMD_FD", "VALVE_FB_1", "VALVE_FB_2", "CTRL_HB", "SIM_HB"}
+    assert seen["SENSORS_FD"] > 900 and seen["VALVE_CMD_FD"] > 900
 
 
 def test_frames_from_cansend_are_rejected_and_counted_exactly_as_on_udp_multicast(vcan_config, vcan_out):
