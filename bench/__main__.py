@@ -1,10 +1,12 @@
-"""python -m bench [names...]: run benchmarks, print a Markdown table, write logs/bench/<date>.json.
+"""`make bench` (python -m bench [--quick] [names...]): how close the loop, the plant, the bus and
+the log get to what this machine allows, each figure beside its target, measured side by side in
+one invocation.  Prints a Markdown table and writes logs/bench/<date>.json and .md.
 
-Each benchmark returns rows of (figure, value, unit, target-or-note).  Figures are medians of
-repeated runs where a run is short; everything is measured side by side in one invocation.
+Never part of `make test`: figures, not assertions.  A target missed is reported as MISSED.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
@@ -14,52 +16,184 @@ import time
 
 from rig.cells import ROOT
 
+ROWS: list = []
 
-def bench_experiment_grid() -> list:
-    """Wall time of the paper's 18-cell straight-line grid in lockstep, and one cell alone."""
+
+def row(bench, figure, value, unit, target="", met=None):
+    verdict = "" if met is None else ("met" if met else "MISSED")
+    ROWS.append({"bench": bench, "figure": figure, "value": value, "unit": unit, "target": target, "verdict": verdict})
+    print(f"  {figure}: {value:.4g} {unit} {target} {verdict}", file=sys.stderr, flush=True)
+
+
+def bench_loop(a):
+    """cyclictest and the controller process, at 100 Hz / 500 Hz / 1 kHz, idle and with a hog."""
+    from bench.loop import loop_runs
+    from bench.machine import cpu_hog, cyclictest
+    plan = [(100, True, True, a.duration_s)]                         # the 10-minute target row
+    for rate in (100, 500, 1000):
+        for hog in (False, True):
+            for rt in (True, False):
+                if (rate, hog, rt) != (100, True, True):
+                    plan.append((rate, hog, rt, a.matrix_s))
+    ct_cache = {}
+    for rate, hog, rt, dur in plan:
+        tag = f"{rate} Hz, {'hog on the other core' if hog else 'idle'}, {'rt options' if rt else 'no rt options'}"
+        with cpu_hog(1, hog):
+            key = (rate, hog, dur)
+            if key not in ct_cache:
+                ct_cache[key] = cyclictest(1.0 / rate, dur, 80, cpu=0)
+            ct = ct_cache[key]
+            r = loop_runs(rate, dur, rt)
+        b = f"loop {tag}"
+        row(b, f"cyclictest wake p50 / p99 / p99.9 / max ({dur:.0f} s, FIFO 80, cpu 0)", ct["p99_us"], "us p99",
+            f"p50 {ct['p50_us']:.0f}, p99.9 {ct['p999_us']:.0f}, max {ct['max_us']:.0f}; late {ct['late_fraction'] * 100:.3f} %")
+        row(b, f"loop wake p99 ({r['cycles']} cycles in {r['runs']} runs, {r['runs_done']} DONE)", r["wake_p99_us"], "us",
+            f"p50 {r['wake_p50_us']:.0f}, p99.9 {r['wake_p999_us']:.0f}, max {r['wake_max_us']:.0f}; "
+            f"{r['wake_p99_us'] / ct['p99_us']:.2f}x cyclictest p99"
+            + ("; target <= 1.5x" if (rate == 100 and hog and rt) else ""),
+            (r["wake_p99_us"] <= 1.5 * ct["p99_us"]) if (rate == 100 and hog and rt) else None)
+        row(b, "loop compute p50 / p99 / max", r["compute_p99_us"], "us p99",
+            f"p50 {r['compute_p50_us']:.0f}, max {r['compute_max_us']:.0f}")
+        target_misses = ""
+        met = None
+        if rate == 100 and hog and rt:
+            target_misses, met = "target 0 in 10 min", r["overruns"] == 0
+        elif rate == 1000 and rt:
+            limit = 1.5 * ct["late_fraction"]
+            target_misses, met = f"target <= 1.5 x cyclictest's late {ct['late_fraction'] * 100:.3f} %", r["miss_fraction"] <= limit
+        row(b, "deadline misses (overruns), fraction of cycles", r["miss_fraction"] * 100, "%",
+            f"{r['overruns']} overruns, {r['missed_releases']} missed releases; {target_misses}", met)
+
+
+def bench_costs(a):
+    """Per-cycle cost breakdown (lockstep, real objects); aerial controller with 2 and 8 vehicles."""
+    from bench.costs import aerial_costs, excavator_cycle_costs
+    for cfg_name, label in (("excavator.yaml", "100 Hz classic"), ("rig-fd-1khz.yaml", "1 kHz FD")):
+        parts = excavator_cycle_costs(cfg_name)
+        for k, v in parts.items():
+            whole = k == "whole cycle"
+            row(f"cost excavator {label}", f"{k} (p50 / p99 / max over {v['n']} RUN cycles)", v["p99_us"], "us p99",
+                f"p50 {v['p50_us']:.1f}, max {v['max_us']:.0f}" + ("; target p99 <= 100 us" if whole else ""),
+                (v["p99_us"] <= 100.0) if whole else None)
+    for n in (2, 8):
+        r = aerial_costs(n, duration_s=10.0 if a.quick else 20.0)
+        row("cost aerial", f"controller cycle, {n} vehicles (p50 / p99 / max over {r['cycles']} cycles)",
+            r["cycle_p99_us"], "us p99", f"p50 {r['cycle_p50_us']:.0f}, max {r['cycle_max_us']:.0f}"
+            + ("; target p99 <= 500 us" if n == 8 else ""), (r["cycle_p99_us"] <= 500.0) if n == 8 else None)
+        if n == 2:
+            row("plant multicopter", "2 vehicles, real-time factor (physics 1 kHz, PX4-like loops 250 Hz)",
+                r["sim_rt_factor"], "x", "target >= 50x", r["sim_rt_factor"] >= 50.0)
+
+
+def bench_plant(a):
+    """Excavator plant: real-time factor at the production step, tip error against a finer step."""
+    from bench.costs import excavator_plant_speed, tip_integration_error
+    runs = [excavator_plant_speed(5.0 if a.quick else 10.0) for _ in range(3)]
+    rt = statistics.median(r["rt_factor"] for r in runs)
+    row("plant excavator", f"real-time factor, RK4 {runs[0]['step_s'] * 1e3:.2f} ms step (median of 3)", rt, "x",
+        "target >= 20x", rt >= 20.0)
+    e = tip_integration_error()
+    row("plant excavator", f"tip integration error vs {e['reference_step_s'] * 1e3:.3f} ms steps (open loop, 6 s)",
+        e["max_tip_difference_m"] * 100, "cm", "target <= 0.5 cm", e["max_tip_difference_m"] <= 0.005)
+
+
+def bench_bus(a):
+    """udp_multicast latency and loss from a HIL run, sustainable frame rate, DBC bus load."""
+    from bench.bus import hil_latency, sustainable_rate
+    from rig.busload import compute, sample_lockstep
     from drivers import excavator_config
-    from rig.cells import run_cell
+    r = hil_latency()
+    row("bus udp_multicast", "sim -> controller one-way, p50 / p99", r["sim_to_ctrl_p99_us"], "us p99",
+        f"p50 {r['sim_to_ctrl_p50_us']:.0f}; {r['frames_matched']} frames matched")
+    row("bus udp_multicast", "controller -> sim one-way, p50 / p99", r["ctrl_to_sim_p99_us"], "us p99",
+        f"p50 {r['ctrl_to_sim_p50_us']:.0f}")
+    row("bus udp_multicast", "sensor-to-command (flight + work + flight, no wait for the cycle), p50 / p99",
+        r["sensor_to_command_p99_us"], "us p99", f"p50 {r['sensor_to_command_p50_us']:.0f}; target p99 <= 1000 us",
+        r["sensor_to_command_p99_us"] <= 1000.0)
+    row("bus udp_multicast", f"loss at 100 Hz ({r['sim_frames_sent']} sensor frames)", r["loss"] * 100, "%", "")
+    s = sustainable_rate()
+    for rate, v in s["per_rate"].items():
+        row("bus udp_multicast", f"paced {rate} frames/s for 1 s to another process: loss", v["loss"] * 100, "%",
+            f"{v['received']} of {v['sent']}")
+    row("bus udp_multicast", "sustainable frames/s (highest paced rate without loss)", s["sustainable_frames_s"], "1/s", "")
+    cfg = excavator_config.load(ROOT / "config" / "excavator.yaml")
+    bl = compute(sample_lockstep(cfg), rates_hz=(100,), classic_bps=(250_000, 500_000))
+    for x in bl["classic"]:
+        row("bus load (DBC)", f"classic, 100 Hz at {x['bitrate_bps'] // 1000} kbit/s", x["load"] * 100, "%",
+            f"worst-case stuffing {x['load_worst'] * 100:.1f} %")
+
+
+def bench_log(a):
+    """MCAP writer throughput, and what logging costs the loop's wake latency."""
+    from bench.loop import loop_runs
+    from bench.logbench import writer_throughput
+    runs = [writer_throughput(10_000 if a.quick else 20_000) for _ in range(3)]
+    rps = statistics.median(r["records_per_s"] for r in runs)
+    row("log MCAP", f"writer throughput, production channels ({runs[0]['records']} records, median of 3)", rps,
+        "records/s", f"read back {runs[0]['read_back']}; target >= 100,000", rps >= 100_000)
+    on = loop_runs(100, a.matrix_s, True)
+    off = loop_runs(100, a.matrix_s, True, fw_only=["logging.enabled=false"])
+    ratio = on["wake_p99_us"] / off["wake_p99_us"]
+    row("log MCAP", "loop wake p99 at 100 Hz with logging / without", ratio, "x",
+        f"{on['wake_p99_us']:.0f} vs {off['wake_p99_us']:.0f} us; target < 1.10x", ratio < 1.10)
+
+
+def bench_experiments(a):
+    """Wall time of the straight-line grid (18 cells) and the aerial experiments, in lockstep."""
+    from drivers import aerial_config, excavator_config
+    from rig.aerial import run_experiments
     from rig.experiment import run_grid
     cfg = excavator_config.load(ROOT / "config" / "excavator.yaml")
-    singles = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        sim_s = run_cell(cfg)["simulated_s"]
-        singles.append(time.perf_counter() - t0)
-    one = statistics.median(singles)
     grids = []
-    for _ in range(2):
+    for _ in range(1 if a.quick else 2):
         t0 = time.perf_counter()
         run_grid(cfg, progress=None)
         grids.append(time.perf_counter() - t0)
-    return [("straight-line grid, 18 cells, lockstep (median of 2)", statistics.median(grids), "s", "target < 60 s"),
-            (f"one cell ({sim_s:.1f} s simulated: ready hold, 8 s line, 1 s hold), median of 3", one, "s", ""),
-            ("lockstep real-time factor (simulated / wall, one core)", sim_s / one, "x", "")]
+    g = statistics.median(grids)
+    row("experiments", f"straight-line grid, 18 cells, lockstep (median of {len(grids)})", g, "s", "target <= 60 s",
+        g <= 60.0)
+    acfg = aerial_config.load(ROOT / "config" / "aerial.yaml")
+    t0 = time.perf_counter()
+    run_experiments(acfg, duration_s=40.0)
+    row("experiments", "aerial experiments 1-3 (6 flights of 40 s + take-off), lockstep, 2 workers",
+        time.perf_counter() - t0, "s", "")
 
 
-BENCHES = {"experiment_grid": bench_experiment_grid}
+BENCHES = {"loop": bench_loop, "costs": bench_costs, "plant": bench_plant, "bus": bench_bus, "log": bench_log,
+           "experiments": bench_experiments}
 
 
 def main(argv: list[str]) -> int:
-    names = argv or list(BENCHES)
+    ap = argparse.ArgumentParser(prog="python -m bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("names", nargs="*", help=f"benchmarks to run (default all): {', '.join(BENCHES)}")
+    ap.add_argument("--quick", action="store_true", help="short runs (10 s) to try the suite; not for the record")
+    ap.add_argument("--duration-s", type=float, default=600.0, help="the 100 Hz + hog target run (default 600)")
+    ap.add_argument("--matrix-s", type=float, default=30.0, help="every other loop-timing cell (default 30)")
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.duration_s, a.matrix_s = 10.0, 10.0
+    names = a.names or list(BENCHES)
     unknown = [n for n in names if n not in BENCHES]
     if unknown:
         print(f"unknown benchmark {unknown[0]!r}; available: {', '.join(BENCHES)}", file=sys.stderr)
         return 2
-    rows = []
+    t0 = time.monotonic()
     for n in names:
         print(f"running {n} ...", file=sys.stderr, flush=True)
-        rows += [(n, *r) for r in BENCHES[n]()]
-    lines = ["| benchmark | figure | value | unit | target / note |", "|---|---|---:|---|---|"]
-    lines += [f"| {b} | {f} | {v:.3g} | {u} | {t} |" for b, f, v, u, t in rows]
-    table = "\n".join(lines)
+        BENCHES[n](a)
+    lines = ["| benchmark | figure | value | unit | detail / target | verdict |", "|---|---|---:|---|---|---|"]
+    lines += [f"| {r['bench']} | {r['figure']} | {r['value']:.4g} | {r['unit']} | {r['target']} | {r['verdict']} |"
+              for r in ROWS]
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    head = (f"bench {stamp}: {platform.node()}, {os.cpu_count()} CPUs, kernel {platform.release()}, "
+            f"Python {platform.python_version()}; {time.monotonic() - t0:.0f} s" + (" (--quick)" if a.quick else ""))
+    table = head + "\n\n" + "\n".join(lines)
     print(table)
     out_dir = ROOT / "logs" / "bench"
     os.makedirs(out_dir, exist_ok=True)
-    stamp = time.strftime("%Y%m%d-%H%M%S")
     with open(out_dir / f"{stamp}.json", "w") as fh:
-        json.dump({"time": stamp, "host": platform.node(), "cpus": os.cpu_count(), "python": platform.python_version(),
-                   "rows": [dict(zip(("bench", "figure", "value", "unit", "target"), r)) for r in rows]}, fh, indent=1)
+        json.dump({"time": stamp, "host": platform.node(), "cpus": os.cpu_count(), "kernel": platform.release(),
+                   "python": platform.python_version(), "quick": a.quick, "rows": ROWS}, fh, indent=1)
     with open(out_dir / f"{stamp}.md", "w") as fh:
         fh.write(table + "\n")
     print(f"written: logs/bench/{stamp}.json and .md", file=sys.stderr)

@@ -226,3 +226,4 @@ logging:
   directory: logs
   flush_period_s: 0.1
   queue_records: 20000
+  enabled: true                        # false only to measure the logger's cost (make bench): no MCAP then

@@ -137,7 +137,8 @@ SCHEMA = {
     "realtime": {"sched_fifo_priority": Num(0, 99, integer=True), "cpu": Num(-1, 1023, integer=True),
                  "gc_freeze": Bool(), "mlockall": Bool(), "cpu_dma_latency_zero": Bool(),
                  "time_scale": Num(1.0, 100.0)},
-    "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True)},
+    "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True),
+                "enabled": Bool()},
 }
 
 

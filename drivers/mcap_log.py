@@ -141,6 +141,25 @@ class McapLogger:
         return self._finished
 
 
+class NullLogger:
+    """logging.enabled: false — the McapLogger surface, nothing written (benchmarks of the
+    logger's own cost on the loop; never the default)."""
+
+    def __init__(self, *_, **__):
+        self.path = ""
+        self.dropped = 0
+        self.enqueued = 0
+
+    def log(self, channel: str, log_ns: int, payload: dict) -> None:
+        pass
+
+    def log_batch(self, batch: list) -> None:
+        pass
+
+    def finish(self, summary: dict | None = None, timeout_s: float = 10.0) -> dict:
+        return {"records_written": 0, "writer_error": "", "records_dropped": 0, "path": "", "disabled": True}
+
+
 def run_log_path(directory: str | Path, role: str) -> Path:
     """logs/<UTC start time>_<role>.mcap"""
     stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())

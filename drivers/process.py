@@ -13,14 +13,14 @@ from drivers.config import set_path
 from drivers.can.bus import open_bus
 from drivers.can.codec import Codec
 from drivers.errors import BusInitError, ConfigError
-from drivers.mcap_log import McapLogger, json_schema, run_log_path
+from drivers.mcap_log import McapLogger, NullLogger, json_schema, run_log_path
 
 _PRIO = {"error": 3, "warning": 4, "info": 6}
 
 # raw bus traffic, logged the same way by every node
 CAN_CHANNELS = {
     "/can/rx": json_schema({"id": "integer", "data": "string", "rx_ns": "integer", "result": "string"}, "CanRxFrame"),
-    "/can/tx": json_schema({"id": "integer", "data": "string", "ok": "boolean"}, "CanTxFrame"),
+    "/can/tx": json_schema({"id": "integer", "data": "string", "ok": "boolean", "tx_ns": "integer"}, "CanTxFrame"),
 }
 
 
@@ -91,7 +91,8 @@ def start_node(config_path: str, dbc_path: str | None, overrides: dict, role: st
         log_event("error", f"configuration refused: {exc}")
         return 2
     dbc = dbc_path or _default_dbc(config_path)
-    logger = McapLogger(run_log_path(cfg["logging"]["directory"], role), channels,
+    make_logger = McapLogger if cfg["logging"].get("enabled", True) else NullLogger
+    logger = make_logger(run_log_path(cfg["logging"]["directory"], role), channels,
                         {"config": {"resolved": json.dumps(cfg), "path": str(config_path)},
                          "software": dict(software, dbc=dbc)},
                         cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])

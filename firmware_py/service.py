@@ -77,6 +77,26 @@ def _jsonable(v):
     return v
 
 
+def cycle_records(k: int, inp, out, rx_frames: list, tx_frames: list, expirations: int, wake: int, release: int,
+                  end: int, overrun: bool) -> list:
+    """One cycle's log records: the frames, what the controller saw, sent and computed, its timing."""
+    batch = [("/can/rx", f["rx_ns"], f) for f in rx_frames]
+    batch += [("/can/tx", end, f) for f in tx_frames]
+    batch.append(("/ctrl/inputs", wake, {"cycle": k, "angle_rad": [_jsonable(v) for v in inp.angle_rad],
+                                         "rate_rad_s": [_jsonable(v) for v in inp.rate_rad_s],
+                                         "pressure_pa": [_jsonable(v) for v in inp.pressure_pa],
+                                         "missed_cycles": inp.missed_cycles, "masquerade": inp.masquerade,
+                                         "overrun": inp.overrun}))
+    batch.append(("/ctrl/command", end, {"cycle": k, "state": out.state, "currents_ma": out.currents_ma,
+                                         "energise": out.energise, "fault_bits": out.fault_bits}))
+    if out.diag:
+        batch.append(("/ctrl/control", wake, dict(out.diag, cycle=k)))
+    batch.append(("/ctrl/timing", wake, {"cycle": k, "expirations": expirations,
+                                         "wake_latency_us": (wake - release) / 1e3,
+                                         "compute_us": (end - wake) / 1e3, "overrun": overrun}))
+    return batch
+
+
 def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     node = start_node(config_path, dbc_path, overrides, "firmware",
                       {"name": "firmware-py", "version": __version__}, CHANNELS, log_event, hw_names)
@@ -132,19 +152,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
         k = app.k
         core.hw.overruns = stats.overruns
         core.hw.max_period_us = max(core.hw.max_period_us, int(stats.period_us[-1]) if stats.period_us else 0)
-        batch += [("/can/rx", f["rx_ns"], f) for f in rx_frames]
-        batch += [("/can/tx", end, f) for f in tx_frames]
-        batch.append(("/ctrl/inputs", wake, {"cycle": k, "angle_rad": [_jsonable(v) for v in inp.angle_rad],
-                                             "rate_rad_s": [_jsonable(v) for v in inp.rate_rad_s],
-                                             "pressure_pa": [_jsonable(v) for v in inp.pressure_pa],
-                                             "missed_cycles": inp.missed_cycles, "masquerade": inp.masquerade,
-                                             "overrun": inp.overrun}))
-        batch.append(("/ctrl/command", end, {"cycle": k, "state": out.state, "currents_ma": out.currents_ma,
-                                             "energise": out.energise, "fault_bits": out.fault_bits}))
-        if out.diag:
-            batch.append(("/ctrl/control", wake, dict(out.diag, cycle=k)))
-        batch.append(("/ctrl/timing", wake, {"cycle": k, "expirations": n, "wake_latency_us": (wake - release) / 1e3,
-                                             "compute_us": (end - wake) / 1e3, "overrun": overrun}))
+        batch += cycle_records(k, inp, out, rx_frames, tx_frames, n, wake, release, end, overrun)
         while seen_transitions < len(app.transitions):
             kk, st, reason = app.transitions[seen_transitions]
             seen_transitions += 1

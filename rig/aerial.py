@@ -27,6 +27,9 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
         p.robust_parsing = True
     every = int(round(ctl["period_s"] / sim.period_s))
     wall0 = time.perf_counter()
+    clock = time.perf_counter_ns
+    cycle_ns: list = []                        # the controller's cycle (all vehicles), each
+    sim_ns = 0                                 # wall spent stepping the vehicles
     in_flight: list = []                       # controller -> vehicle bytes, delivered at the next tick
     while app.t_exp0 is None or sim.t < app.t_exp0 + duration_s:
         if sim.t > takeoff_s + duration_s + 30.0:
@@ -36,18 +39,24 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
                 for dm in parsers[i].parse_buffer(r.pack(sim.vehicles[i].link.mav)) or []:
                     app.receive(i, dm, sim.t)
         in_flight = []
-        for i, msgs in sim.tick():
+        t0 = clock()
+        ticked = sim.tick()
+        sim_ns += clock() - t0
+        for i, msgs in ticked:
             for m in msgs:
                 for dm in parsers[i].parse_buffer(m.pack(sim.vehicles[i].link.mav)) or []:
                     app.receive(i, dm, sim.t)
         if (sim.k - phase_ticks) % every:
             continue
         t = sim.t
-        for i, out in enumerate(app.cycle(t)):
+        t0 = clock()
+        outs = app.cycle(t)
+        cycle_ns.append(clock() - t0)
+        for i, out in enumerate(outs):
             # like the UDP path: what the controller sends reaches the vehicle at its next tick
             in_flight += [(i, m.pack(app.clients[i].mav)) for m in out]
     return {"rows": app.rows, "clients": [(c.state, c.reason) for c in app.clients],
-            "wall_s": time.perf_counter() - wall0, "sim": sim}
+            "wall_s": time.perf_counter() - wall0, "sim": sim, "cycle_ns": cycle_ns, "sim_wall_s": sim_ns / 1e9}
 
 
 EXPERIMENTS = {

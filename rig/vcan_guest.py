@@ -18,6 +18,7 @@ import argparse
 import glob
 import json
 import os
+import select
 import shutil
 import socket
 import subprocess
@@ -126,12 +127,29 @@ def run_guest(out: Path, memory: str, cpus: int) -> tuple[int, str]:
     env = dict(os.environ, PATH=f"{Path(vng).parent}:{os.environ.get('PATH', '')}")
     cmd = [vng, "--disable-kvm", "-r", kernel, "--user", "root", "--memory", memory, "--cpus", str(cpus),
            "--rwdir", str(out), "--cwd", str(ROOT), "--exec", f"sh tests/vcan/guest_init.sh {out}"]
-    try:
-        rc = subprocess.run(cmd, cwd=ROOT, env=env, timeout=GUEST_TIMEOUT_S, stdin=subprocess.DEVNULL).returncode
-    except subprocess.TimeoutExpired:
-        say(f"the guest did not finish within {GUEST_TIMEOUT_S} s")
-        rc = 124
-    return rc, f"Debian kernel {release} in a virtme-ng qemu guest (TCG)"
+    # the guest console goes through a pipe and is copied here: qemu reopens its stdout, which
+    # would truncate a log file that `make test > log` points it at
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + GUEST_TIMEOUT_S
+    os.set_blocking(proc.stdout.fileno(), False)
+    while True:
+        r, _, _ = select.select([proc.stdout], [], [], 1.0)
+        if r:
+            chunk = proc.stdout.read()
+            if chunk:
+                sys.stdout.buffer.write(chunk)
+                sys.stdout.flush()
+            elif proc.poll() is not None:
+                break
+        elif proc.poll() is not None:
+            break
+        if time.monotonic() > deadline:
+            proc.kill()
+            proc.wait()
+            say(f"the guest did not finish within {GUEST_TIMEOUT_S} s")
+            return 124, f"Debian kernel {release} in a virtme-ng qemu guest (TCG)"
+    return proc.wait(), f"Debian kernel {release} in a virtme-ng qemu guest (TCG)"
 
 
 def main(argv=None) -> int:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import random
+import time
 
 from drivers.can.codec import Codec
 from drivers.can.records import message_set
@@ -109,5 +110,6 @@ class ExcavatorSim:
         tx = self.faults.apply(tx, t_ns)
         for fid, data in tx:
             ok = self.bus.send(fid, data)
-            tx_log.append({"id": fid, "data": data.hex(), "ok": ok})
+            # tx_ns: monotonic time just after the send, for latency figures only (never read back)
+            tx_log.append({"id": fid, "data": data.hex(), "ok": ok, "tx_ns": time.monotonic_ns()})
         return rx_log, tx_log, gt

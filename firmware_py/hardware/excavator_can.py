@@ -8,6 +8,7 @@ as log records, so the caller logs exactly what the controller saw and sent.
 from __future__ import annotations
 
 import math
+import time
 
 from drivers.can import codec as cc
 from drivers.can.e2e import next_counter
@@ -136,7 +137,8 @@ class ExcavatorCanHardware:
         self.counters[name] = next_counter(self.counters[name])
         self.clamped += clamped
         ok = self.bus.send(fid, data)
-        return {"id": fid, "data": data.hex(), "ok": ok}
+        # tx_ns: monotonic time just after the send, for latency figures only (never read back)
+        return {"id": fid, "data": data.hex(), "ok": ok, "tx_ns": time.monotonic_ns()}
 
     def safe(self, repeats: int = 3) -> None:
         """Every coil to 0 mA, driver disabled; sent a few times so one lost frame can't matter."""

@@ -1,0 +1,148 @@
+"""What one cycle costs, part by part, measured on the real objects in lockstep (no wall-clock
+pacing, so nothing but the work is timed); and how fast the plants run.
+
+Excavator controller: decode (the codec on every frame of the cycle), checks (the receiver's
+id/counter/masquerade checks and the cache, i.e. feed minus decode), inputs (building the
+controller's inputs), control law (the state machine and TDCSA-ISS step), encode + send, log
+enqueue (building the cycle's records and one put on the real MCAP writer's queue).
+"""
+from __future__ import annotations
+
+import copy
+import tempfile
+import time
+
+from drivers import aerial_config, excavator_config
+from drivers.mcap_log import McapLogger
+from firmware_py.core import ControllerCore
+from firmware_py.excavator import RUN
+from firmware_py.service import CHANNELS, cycle_records
+from rig.cells import DBC, ROOT
+from sim_hil.excavator_sim import ExcavatorSim
+
+clock = time.perf_counter_ns
+
+
+def _pct(values, q):
+    s = sorted(values)
+    return s[min(len(s) - 1, int(q * (len(s) - 1) + 0.5))] if s else float("nan")
+
+
+class _TimedCore(ControllerCore):
+    """ControllerCore.cycle, with each part timed (same calls, same order)."""
+
+    def __init__(self, cfg, bus, codec, logger):
+        super().__init__(cfg, bus, codec)
+        self.codec = codec
+        self.logger = logger
+        self.parts = {k: [] for k in ("decode", "checks", "inputs", "control law", "encode + send", "log enqueue",
+                                      "whole cycle")}
+        self._seen = []
+        recv = bus.recv
+
+        def tapped():
+            f = recv()
+            if f is not None:
+                self._seen.append(f)
+            return f
+        bus.recv = tapped
+
+    def cycle(self, overrun: bool = False):
+        hw, app = self.hw, self.app
+        self._seen = []
+        t0 = clock()
+        hw.poll()
+        t1 = clock()
+        inp, rx_frames = hw.read(overrun)
+        t2 = clock()
+        out = app.step(inp)
+        t3 = clock()
+        tx = hw.write(out)
+        t4 = clock()
+        self.logger.log_batch(cycle_records(app.k, inp, out, rx_frames, tx, 1, t0, t0, t4, False))
+        t5 = clock()
+        td0 = clock()
+        for f in self._seen:                      # the codec alone on the same frames
+            self.codec.decode(f.frame_id, f.data)
+        decode = clock() - td0
+        if app.state == RUN:
+            p = self.parts
+            p["decode"].append(decode)
+            p["checks"].append(max(0, (t1 - t0) - decode))
+            p["inputs"].append(t2 - t1)
+            p["control law"].append(t3 - t2)
+            p["encode + send"].append(t4 - t3)
+            p["log enqueue"].append(t5 - t4)
+            p["whole cycle"].append(t5 - t0)
+        self.last = (inp, out, rx_frames, tx)
+        return self.last
+
+
+def excavator_cycle_costs(config="excavator.yaml", max_s=12.0) -> dict:
+    from sim_hil.lockstep import run_lockstep
+    cfg = excavator_config.load(ROOT / "config" / config)
+    with tempfile.TemporaryDirectory() as d:
+        logger = McapLogger(f"{d}/costs.mcap", CHANNELS, {}, 0.1, 20000)
+        try:
+            res = run_lockstep(cfg, str(DBC), lambda bus, codec: _TimedCore(cfg, bus, codec, logger), max_s=max_s)
+        finally:
+            logger.finish()
+    parts = res["node"].parts
+    return {k: {"p50_us": _pct(v, 0.5) / 1e3, "p99_us": _pct(v, 0.99) / 1e3, "max_us": max(v) / 1e3, "n": len(v)}
+            for k, v in parts.items()}
+
+
+def excavator_plant_speed(seconds=10.0) -> dict:
+    """Real-time factor of the simulator's tick (plant RK4 at the production step, sensors,
+    ECUs, codec) with the valve driver fed commands from a lockstep controller."""
+    from sim_hil.lockstep import run_lockstep
+    cfg = excavator_config.load(ROOT / "config" / "excavator.yaml")
+    spent = [0]
+
+    class TimedSim(ExcavatorSim):
+        def tick(self):
+            t0 = clock()
+            out = super().tick()
+            spent[0] += clock() - t0
+            return out
+
+    import sim_hil.lockstep as ls
+    orig = ls.ExcavatorSim
+    ls.ExcavatorSim = TimedSim
+    try:
+        res = run_lockstep(cfg, str(DBC), lambda bus, codec: ControllerCore(cfg, bus, codec), max_s=seconds)
+    finally:
+        ls.ExcavatorSim = orig
+    sim_s = res["sim"].t_ns / 1e9
+    return {"simulated_s": sim_s, "wall_s": spent[0] / 1e9, "rt_factor": sim_s / (spent[0] / 1e9),
+            "step_s": 1.0 / cfg["simulation"]["plant_rate_hz"]}
+
+
+def tip_integration_error() -> dict:
+    """Open-loop tip error of the production RK4 step against a 4x finer one (sim_hil.accuracy)."""
+    from sim_hil.accuracy import tip_error_vs_fine
+    cfg = excavator_config.load(ROOT / "config" / "excavator.yaml")
+    seq = [(0.45, 0, 0.40, 0, 0, 0.35), (0, 0.42, 0, 0.45, 0.40, 0), (0.50, 0, 0, 0.40, 0, 0.42), (0, 0, 0, 0, 0, 0)]
+    return tip_error_vs_fine(cfg, seq, hold_s=1.5)
+
+
+def aerial_config_for(n: int) -> dict:
+    cfg = aerial_config.load(ROOT / "config" / "aerial.yaml")
+    cfg = copy.deepcopy(cfg)
+    v0 = cfg["vehicles"]
+    cfg["vehicles"] = [{"mass_kg": v0[i % len(v0)]["mass_kg"], "start_ned_m": [0.0, 1.5 * i, 0.0]} for i in range(n)]
+    ctl = cfg["controller"]
+    for k in ("nominal_mass_kg", "ntsm", "pid"):
+        ctl[k] = [copy.deepcopy(ctl[k][i % len(ctl[k])]) for i in range(n)]
+    return aerial_config.load_dict(cfg)
+
+
+def aerial_costs(n: int, duration_s: float = 10.0) -> dict:
+    from rig.aerial import run
+    cfg = aerial_config_for(n)
+    r = run(cfg, cfg["controller"], "ntsm", True, duration_s=duration_s)
+    c = r["cycle_ns"]
+    sim_s = r["sim"].t
+    return {"vehicles": n, "cycle_p50_us": _pct(c, 0.5) / 1e3, "cycle_p99_us": _pct(c, 0.99) / 1e3,
+            "cycle_max_us": max(c) / 1e3, "cycles": len(c), "sim_rt_factor": sim_s / r["sim_wall_s"],
+            "clients": r["clients"]}

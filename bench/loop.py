@@ -1,0 +1,76 @@
+"""Loop timing of the real controller process (`firmware-py run` against `sim-hil excavator`,
+two processes on udp_multicast doing the whole straight-line task) at 100 Hz, 500 Hz and 1 kHz.
+
+A run lasts one task (~10 s); a duration is covered by back-to-back runs, and the figures are the
+median over runs of each run's percentile (max: the largest), misses and overruns summed.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+
+from rig.cells import ROOT
+
+PORT = 43141                     # the bench's own multicast port (make run uses 43113)
+RATES = {  # name: (config, overrides)
+    100: ("excavator.yaml", []),
+    500: ("rig-fd-1khz.yaml", ["controller.period_s=0.002", "simulation.ecu_rate_hz=500",
+                               "simulation.sensor_period_s=0.002", "controller.sensor_timeout_cycles=5"]),
+    1000: ("rig-fd-1khz.yaml", []),
+}
+RT_OPTIONS = ["realtime.sched_fifo_priority=80", "realtime.cpu=0", "realtime.mlockall=true",
+              "realtime.gc_freeze=true", "realtime.cpu_dma_latency_zero=true"]
+NO_RT = ["realtime.sched_fifo_priority=0", "realtime.cpu=-1", "realtime.mlockall=false",
+         "realtime.gc_freeze=false", "realtime.cpu_dma_latency_zero=false"]
+
+
+def _exe(name: str) -> str:
+    return os.path.join(os.path.dirname(sys.executable), name)
+
+
+def one_run(config: str, sets: list, fw_only: list) -> dict:
+    """sim-hil, then firmware-py for one task; the controller's JSON summary."""
+    args = lambda extra: [a for kv in sets + extra for a in ("--set", kv)]
+    sim = subprocess.Popen([_exe("sim-hil"), "excavator", "--config", config, *args([])],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        if sim.stdout.readline().strip() != "READY":
+            raise RuntimeError("simulator did not start")
+        fw = subprocess.run([_exe("firmware-py"), "run", "--config", config, *args(fw_only)], capture_output=True,
+                            text=True, timeout=120)
+    finally:
+        sim.send_signal(signal.SIGTERM)
+        sim.communicate(timeout=60)
+    return json.loads([x for x in fw.stdout.splitlines() if x.startswith("{")][-1])
+
+
+def loop_runs(rate_hz: int, duration_s: float, rt: bool, fw_only=()) -> dict:
+    config, over = RATES[rate_hz]
+    runs = []
+    with tempfile.TemporaryDirectory(prefix="bench-loop-") as logs:
+        sets = over + (RT_OPTIONS if rt else NO_RT) + [f"logging.directory={logs}", f"bus.port={PORT}"]
+        n = max(1, math.ceil(duration_s / 10.0))
+        for _ in range(n):
+            fw = one_run(str(ROOT / "config" / config), sets, list(fw_only))
+            runs.append({"state": fw["final_state"], "timing": fw["timing"]})
+    t = [x["timing"] for x in runs]
+    med = lambda f: statistics.median(f(x) for x in t)
+    cycles = sum(x["cycles"] for x in t)
+    overruns = sum(x["overruns"] for x in t)
+    return {"rate_hz": rate_hz, "rt": rt, "runs": len(runs), "runs_done": sum(x["state"] == "DONE" for x in runs),
+            "cycles": cycles, "loop_s": cycles / rate_hz,
+            "wake_p50_us": med(lambda x: x["wake_latency_us"]["p50"]),
+            "wake_p99_us": med(lambda x: x["wake_latency_us"]["p99"]),
+            "wake_p999_us": med(lambda x: x["wake_latency_us"]["p999"]),
+            "wake_max_us": max(x["wake_latency_us"]["max"] for x in t),
+            "compute_p50_us": med(lambda x: x["compute_us"]["p50"]),
+            "compute_p99_us": med(lambda x: x["compute_us"]["p99"]),
+            "compute_max_us": max(x["compute_us"]["max"] for x in t),
+            "overruns": overruns, "missed_releases": sum(x["missed_releases"] for x in t),
+            "miss_fraction": overruns / cycles if cycles else float("nan")}
