@@ -29,21 +29,25 @@ def bench_loop(a):
     """cyclictest and the controller process, at 100 Hz / 500 Hz / 1 kHz, idle and with a hog."""
     from bench.loop import loop_runs
     from bench.machine import cpu_hog, cyclictest
-    plan = [(100, True, True, a.duration_s)]                         # the 10-minute target row
-    for rate in (100, 500, 1000):
+    rates = [int(x) for x in a.loop_rates.split(",")]
+    plan = [(100, True, True, a.duration_s, False)] if 100 in rates else []     # the 10-minute target row
+    for rate in rates:
         for hog in (False, True):
             for rt in (True, False):
                 if (rate, hog, rt) != (100, True, True):
-                    plan.append((rate, hog, rt, a.matrix_s))
+                    plan.append((rate, hog, rt, a.matrix_s, False))
+        if rate >= 500:       # the rig's plant real time too (FIFO 70): does the loop then finish?
+            plan.append((rate, True, True, a.matrix_s, True))
     ct_cache = {}
-    for rate, hog, rt, dur in plan:
-        tag = f"{rate} Hz, {'hog on the other core' if hog else 'idle'}, {'rt options' if rt else 'no rt options'}"
+    for rate, hog, rt, dur, sim_rt in plan:
+        tag = (f"{rate} Hz, {'hog on the other core' if hog else 'idle'}, {'rt options' if rt else 'no rt options'}"
+               + (", simulator FIFO 70" if sim_rt else ""))
         with cpu_hog(1, hog):
             key = (rate, hog, dur)
             if key not in ct_cache:
                 ct_cache[key] = cyclictest(1.0 / rate, dur, 80, cpu=0)
             ct = ct_cache[key]
-            r = loop_runs(rate, dur, rt)
+            r = loop_runs(rate, dur, rt, sim_rt=sim_rt)
         b = f"loop {tag}"
         row(b, f"cyclictest wake p50 / p99 / p99.9 / max ({dur:.0f} s, FIFO 80, cpu 0)", ct["p99_us"], "us p99",
             f"p50 {ct['p50_us']:.0f}, p99.9 {ct['p999_us']:.0f}, max {ct['max_us']:.0f}; late {ct['late_fraction'] * 100:.3f} %")
@@ -169,6 +173,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--quick", action="store_true", help="short runs (10 s) to try the suite; not for the record")
     ap.add_argument("--duration-s", type=float, default=600.0, help="the 100 Hz + hog target run (default 600)")
     ap.add_argument("--matrix-s", type=float, default=30.0, help="every other loop-timing cell (default 30)")
+    ap.add_argument("--loop-rates", default="100,500,1000", help="loop-timing rates, Hz (the 10-minute row needs 100)")
     a = ap.parse_args(argv)
     if a.quick:
         a.duration_s, a.matrix_s = 10.0, 10.0

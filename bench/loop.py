@@ -26,6 +26,8 @@ RATES = {  # name: (config, overrides)
 }
 RT_OPTIONS = ["realtime.sched_fifo_priority=80", "realtime.cpu=0", "realtime.mlockall=true",
               "realtime.gc_freeze=true", "realtime.cpu_dma_latency_zero=true"]
+# the plant, when the rig runs real time: FIFO below the controller, unpinned
+SIM_RT = ["simulation.sched_fifo_priority=70"]
 NO_RT = ["realtime.sched_fifo_priority=0", "realtime.cpu=-1", "realtime.mlockall=false",
          "realtime.gc_freeze=false", "realtime.cpu_dma_latency_zero=false"]
 
@@ -50,11 +52,12 @@ def one_run(config: str, sets: list, fw_only: list) -> dict:
     return json.loads([x for x in fw.stdout.splitlines() if x.startswith("{")][-1])
 
 
-def loop_runs(rate_hz: int, duration_s: float, rt: bool, fw_only=()) -> dict:
+def loop_runs(rate_hz: int, duration_s: float, rt: bool, fw_only=(), sim_rt: bool = False) -> dict:
     config, over = RATES[rate_hz]
     runs = []
     with tempfile.TemporaryDirectory(prefix="bench-loop-") as logs:
-        sets = over + (RT_OPTIONS if rt else NO_RT) + [f"logging.directory={logs}", f"bus.port={PORT}"]
+        sets = over + (RT_OPTIONS if rt else NO_RT) + (SIM_RT if sim_rt else []) + \
+            [f"logging.directory={logs}", f"bus.port={PORT}"]
         n = max(1, math.ceil(duration_s / 10.0))
         for _ in range(n):
             fw = one_run(str(ROOT / "config" / config), sets, list(fw_only))
@@ -63,7 +66,7 @@ def loop_runs(rate_hz: int, duration_s: float, rt: bool, fw_only=()) -> dict:
     med = lambda f: statistics.median(f(x) for x in t)
     cycles = sum(x["cycles"] for x in t)
     overruns = sum(x["overruns"] for x in t)
-    return {"rate_hz": rate_hz, "rt": rt, "runs": len(runs), "runs_done": sum(x["state"] == "DONE" for x in runs),
+    return {"rate_hz": rate_hz, "rt": rt, "sim_rt": sim_rt, "runs": len(runs), "runs_done": sum(x["state"] == "DONE" for x in runs),
             "cycles": cycles, "loop_s": cycles / rate_hz,
             "wake_p50_us": med(lambda x: x["wake_latency_us"]["p50"]),
             "wake_p99_us": med(lambda x: x["wake_latency_us"]["p99"]),

@@ -171,6 +171,10 @@ simulation:
   heartbeat_period_s: 0.100
   duration_s: 0.0                      # 0 = run until SIGTERM
   valve_driver_timeout_s: 0.050        # the driver zeroes every coil on its own after this
+  # the simulator is the rig's real-time plant: at 1 kHz with a loaded machine it needs its own
+  # SCHED_FIFO priority (below the controller's) and CPU, or its sensor frames come late
+  sched_fifo_priority: 0               # 0 = normal scheduling
+  cpu: -1                              # pin (with SCHED_FIFO only); -1 = off
   initial_pose: start_of_line          # start_of_line | joints
   initial_joints_deg: [20.0, -90.0, -60.0]
   scenario_id: 1

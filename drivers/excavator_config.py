@@ -115,6 +115,7 @@ SCHEMA = {
                    "sensor_period_s": Num(0.001, 1.0), "feedback_period_s": Num(0.001, 10.0),
                    "heartbeat_period_s": Num(0.001, 10.0), "duration_s": Num(0.0, 86400.0),
                    "valve_driver_timeout_s": Num(0.005, 5.0),
+                   "sched_fifo_priority": Num(0, 99, integer=True), "cpu": Num(-1, 1023, integer=True),
                    "initial_pose": Choice(("start_of_line", "joints")),
                    "initial_joints_deg": Vec(3, -180.0, 180.0), "scenario_id": Num(0, 4095, integer=True),
                    "fault_control_port": Num(0, 65535, integer=True)},

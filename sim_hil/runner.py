@@ -11,7 +11,7 @@ import time
 
 from drivers.mcap_log import json_schema
 from drivers.process import CAN_CHANNELS, EventLog, StopFlag, start_node
-from drivers.timing import CycleWaiter, TimingStats
+from drivers.timing import CycleWaiter, TimingStats, apply_realtime
 from sim_hil import __version__
 from sim_hil.ecu.excavator_can import bus_names as ecu_names
 from sim_hil.excavator_sim import SIM_STOPPING, ExcavatorSim
@@ -72,13 +72,17 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
     duration = cfg["simulation"]["duration_s"] if duration_s is None else duration_s
     sim = ExcavatorSim(cfg, bus, node.codec)
     stop = StopFlag()
+    s = cfg["simulation"]
+    applied = apply_realtime({"sched_fifo_priority": s["sched_fifo_priority"], "cpu": s["cpu"], "mlockall": False,
+                              "cpu_dma_latency_zero": False, "gc_freeze": s["sched_fifo_priority"] > 0}, log_event)
     tick_s = sim.tick_ns * 1e-9
     scale = cfg["realtime"]["time_scale"]        # wall seconds per simulated second
     waiter = CycleWaiter(tick_s * scale, [bus.fileno()], sim.poll)
     stats = TimingStats(waiter.period_ns)
     log_event("info", f"excavator running: bus {cfg['bus']['interface']} {cfg['bus']['channel']}, "
                       f"tick {tick_s * 1e3:.1f} ms, plant step {sim.h_s * 1e3:.2f} ms"
-                      + (f", slow motion x{scale:g}" if scale != 1.0 else "") + f", log {log_path}")
+                      + (f", slow motion x{scale:g}" if scale != 1.0 else "") + f", log {log_path}"
+                      + (f", rt: {', '.join(applied)}" if applied else ""))
     control = _fault_control(cfg["simulation"]["fault_control_port"]) if cfg["simulation"]["fault_control_port"] else None
     print("READY", flush=True)
     exit_code = 0
