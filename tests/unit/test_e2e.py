@@ -1,14 +1,5 @@
 from drivers.can.e2e import COUNTER_MODULO, crc8_j1850, frame_crc, next_counter
-
-
-def crc8_bitwise(data: bytes) -> int:
-    """Independent bit-by-bit CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, xorout 0xFF)."""
-    crc = 0xFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
+from tests.crc_reference import crc8_sae_j1850 as crc8_bitwise
 
 
 def test_catalogue_check_value():
