@@ -81,7 +81,11 @@ def bench_costs(a):
                 (v["p99_us"] <= 100.0) if whole else None)
     for n in (2, 8):
         r = aerial_costs(n, duration_s=10.0 if a.quick else 20.0)
-        row("cost aerial", f"controller cycle, {n} vehicles (p50 / p99 / max over {r['cycles']} cycles)",
+        for k, v in r["parts"].items():
+            row("cost aerial", f"{k}, {n} vehicles (p50 / p99)", v["p99_us"], "us p99", f"p50 {v['p50_us']:.1f}"
+                + ("; all telemetry since the last cycle, parsed as it arrives (outside the cycle)"
+                   if k.startswith("decode") else ""))
+        row("cost aerial", f"controller cycle (law + setpoints + encode), {n} vehicles (p50 / p99 / max over {r['cycles']} cycles)",
             r["cycle_p99_us"], "us p99", f"p50 {r['cycle_p50_us']:.0f}, max {r['cycle_max_us']:.0f}"
             + ("; target p99 <= 500 us" if n == 8 else ""), (r["cycle_p99_us"] <= 500.0) if n == 8 else None)
         if n == 2:

@@ -145,4 +145,5 @@ def aerial_costs(n: int, duration_s: float = 10.0) -> dict:
     sim_s = r["sim"].t
     return {"vehicles": n, "cycle_p50_us": _pct(c, 0.5) / 1e3, "cycle_p99_us": _pct(c, 0.99) / 1e3,
             "cycle_max_us": max(c) / 1e3, "cycles": len(c), "sim_rt_factor": sim_s / r["sim_wall_s"],
-            "clients": r["clients"]}
+            "clients": r["clients"],
+            "parts": {k: {"p50_us": _pct(v, 0.5) / 1e3, "p99_us": _pct(v, 0.99) / 1e3} for k, v in r["parts_ns"].items()}}

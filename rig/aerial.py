@@ -30,33 +30,58 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
     clock = time.perf_counter_ns
     cycle_ns: list = []                        # the controller's cycle (all vehicles), each
     sim_ns = 0                                 # wall spent stepping the vehicles
+    # the controller's side of one cycle, part by part: parsing what arrived since the last cycle
+    # (MAVLink decode + client bookkeeping), the law, the rest of the cycle, packing what it sends
+    parts = {"decode + receive": [], "law": [], "setpoints + client state": [], "encode": []}
+    pending_decode = [0]
+    law_ns = [0]
+    update = app.law.update
+
+    def timed_update(*a):
+        t_law = clock()
+        out = update(*a)
+        law_ns[0] += clock() - t_law
+        return out
+    app.law.update = timed_update
+
+    def deliver(i, data, t):
+        t_dec = clock()
+        for dm in parsers[i].parse_buffer(data) or []:
+            app.receive(i, dm, t)
+        pending_decode[0] += clock() - t_dec
     in_flight: list = []                       # controller -> vehicle bytes, delivered at the next tick
     while app.t_exp0 is None or sim.t < app.t_exp0 + duration_s:
         if sim.t > takeoff_s + duration_s + 30.0:
             break                              # never came up: the result says so
         for i, data in in_flight:
             for r in sim.receive(i, data):
-                for dm in parsers[i].parse_buffer(r.pack(sim.vehicles[i].link.mav)) or []:
-                    app.receive(i, dm, sim.t)
+                deliver(i, r.pack(sim.vehicles[i].link.mav), sim.t)
         in_flight = []
         t0 = clock()
         ticked = sim.tick()
         sim_ns += clock() - t0
         for i, msgs in ticked:
             for m in msgs:
-                for dm in parsers[i].parse_buffer(m.pack(sim.vehicles[i].link.mav)) or []:
-                    app.receive(i, dm, sim.t)
+                deliver(i, m.pack(sim.vehicles[i].link.mav), sim.t)
         if (sim.k - phase_ticks) % every:
             continue
         t = sim.t
+        law_ns[0] = 0
         t0 = clock()
         outs = app.cycle(t)
-        cycle_ns.append(clock() - t0)
+        t1 = clock()
         for i, out in enumerate(outs):
             # like the UDP path: what the controller sends reaches the vehicle at its next tick
             in_flight += [(i, m.pack(app.clients[i].mav)) for m in out]
+        t2 = clock()
+        cycle_ns.append(t2 - t0)        # the cycle itself; telemetry is parsed as it arrives, between cycles
+        for k, v in (("decode + receive", pending_decode[0]), ("law", law_ns[0]),
+                     ("setpoints + client state", t1 - t0 - law_ns[0]), ("encode", t2 - t1)):
+            parts[k].append(v)
+        pending_decode[0] = 0
     return {"rows": app.rows, "clients": [(c.state, c.reason) for c in app.clients],
-            "wall_s": time.perf_counter() - wall0, "sim": sim, "cycle_ns": cycle_ns, "sim_wall_s": sim_ns / 1e9}
+            "wall_s": time.perf_counter() - wall0, "sim": sim, "cycle_ns": cycle_ns, "parts_ns": parts,
+            "sim_wall_s": sim_ns / 1e9}
 
 
 EXPERIMENTS = {
