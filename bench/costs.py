@@ -18,7 +18,6 @@ from firmware_py.core import ControllerCore
 from firmware_py.excavator import RUN
 from firmware_py.service import CHANNELS, cycle_records
 from rig.cells import DBC, ROOT
-from sim_hil.excavator_sim import ExcavatorSim
 
 clock = time.perf_counter_ns
 
@@ -94,27 +93,24 @@ def excavator_cycle_costs(config="excavator.yaml", max_s=12.0) -> dict:
 
 def excavator_plant_speed(seconds=10.0) -> dict:
     """Real-time factor of the simulator's tick (plant RK4 at the production step, sensors,
-    ECUs, codec) with the valve driver fed commands from a lockstep controller."""
+    ECUs, codec) with the valve driver fed commands from a lockstep controller: the lockstep
+    run's wall time less the controller's own cycles."""
     from sim_hil.lockstep import run_lockstep
     cfg = excavator_config.load(ROOT / "config" / "excavator.yaml")
-    spent = [0]
+    ctrl_ns = [0]
 
-    class TimedSim(ExcavatorSim):
-        def tick(self):
+    class TimedCore(ControllerCore):
+        def cycle(self, overrun: bool = False):
             t0 = clock()
-            out = super().tick()
-            spent[0] += clock() - t0
+            out = super().cycle(overrun)
+            ctrl_ns[0] += clock() - t0
             return out
 
-    import sim_hil.lockstep as ls
-    orig = ls.ExcavatorSim
-    ls.ExcavatorSim = TimedSim
-    try:
-        res = run_lockstep(cfg, str(DBC), lambda bus, codec: ControllerCore(cfg, bus, codec), max_s=seconds)
-    finally:
-        ls.ExcavatorSim = orig
+    t0 = clock()
+    res = run_lockstep(cfg, str(DBC), lambda bus, codec: TimedCore(cfg, bus, codec), max_s=seconds)
+    plant_s = (clock() - t0 - ctrl_ns[0]) / 1e9
     sim_s = res["sim"].t_ns / 1e9
-    return {"simulated_s": sim_s, "wall_s": spent[0] / 1e9, "rt_factor": sim_s / (spent[0] / 1e9),
+    return {"simulated_s": sim_s, "wall_s": plant_s, "rt_factor": sim_s / plant_s,
             "step_s": 1.0 / cfg["simulation"]["plant_rate_hz"]}
 
 

@@ -6,15 +6,11 @@ median over runs of each run's percentile (max: the largest), misses and overrun
 """
 from __future__ import annotations
 
-import json
 import math
-import os
-import signal
 import statistics
-import subprocess
-import sys
 import tempfile
 
+from firmware_py.demo import run_demo
 from rig.cells import ROOT
 
 PORT = 43141                     # the bench's own multicast port (make run uses 43113)
@@ -32,26 +28,6 @@ NO_RT = ["realtime.sched_fifo_priority=0", "realtime.cpu=-1", "realtime.mlockall
          "realtime.gc_freeze=false", "realtime.cpu_dma_latency_zero=false"]
 
 
-def _exe(name: str) -> str:
-    return os.path.join(os.path.dirname(sys.executable), name)
-
-
-def one_run(config: str, sets: list, fw_only: list) -> dict:
-    """sim-hil, then firmware-py for one task; the controller's JSON summary."""
-    args = lambda extra: [a for kv in sets + extra for a in ("--set", kv)]
-    sim = subprocess.Popen([_exe("sim-hil"), "excavator", "--config", config, *args([])],
-                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    try:
-        if sim.stdout.readline().strip() != "READY":
-            raise RuntimeError("simulator did not start")
-        fw = subprocess.run([_exe("firmware-py"), "run", "--config", config, *args(fw_only)], capture_output=True,
-                            text=True, timeout=120)
-    finally:
-        sim.send_signal(signal.SIGTERM)
-        sim.communicate(timeout=60)
-    return json.loads([x for x in fw.stdout.splitlines() if x.startswith("{")][-1])
-
-
 def loop_runs(rate_hz: int, duration_s: float, rt: bool, fw_only=(), sim_rt: bool = False) -> dict:
     config, over = RATES[rate_hz]
     runs = []
@@ -60,7 +36,9 @@ def loop_runs(rate_hz: int, duration_s: float, rt: bool, fw_only=(), sim_rt: boo
             [f"logging.directory={logs}", f"bus.port={PORT}"]
         n = max(1, math.ceil(duration_s / 10.0))
         for _ in range(n):
-            fw = one_run(str(ROOT / "config" / config), sets, list(fw_only))
+            _, r = run_demo(str(ROOT / "config" / config), sets, timeout_s=120.0, quiet=True, fw_extra=fw_only,
+                            summarise=False)
+            fw = r["firmware"]
             runs.append({"state": fw["final_state"], "timing": fw["timing"]})
     t = [x["timing"] for x in runs]
     med = lambda f: statistics.median(f(x) for x in t)

@@ -30,10 +30,14 @@ def _bin(name: str) -> str:
     return path if os.path.exists(path) else name
 
 
-def run_demo(config: str, extra: list[str], timeout_s: float = 90.0, quiet: bool = False) -> tuple[int, dict]:
+def run_demo(config: str, extra: list[str], timeout_s: float = 90.0, quiet: bool = False, fw_extra=(),
+             summarise: bool = True) -> tuple[int, dict]:
+    """extra: overrides for both processes; fw_extra: for the controller only (benchmarks);
+    summarise=False skips reading the logs back (a controller run without logging has none)."""
     sets = []
     for kv in extra:
         sets += ["--set", kv]
+    fw_sets = [a for kv in fw_extra for a in ("--set", kv)]
     sim = subprocess.Popen([_bin("sim-hil"), "excavator", "--config", config, *sets],
                            stdout=subprocess.PIPE, stderr=None if not quiet else subprocess.DEVNULL, text=True)
     line = sim.stdout.readline()
@@ -41,8 +45,8 @@ def run_demo(config: str, extra: list[str], timeout_s: float = 90.0, quiet: bool
         sim.kill()
         raise RuntimeError(f"simulator did not start (said {line!r})")
     try:
-        fw = subprocess.run([_bin("firmware-py"), "run", "--config", config, *sets], capture_output=True, text=True,
-                            timeout=timeout_s)
+        fw = subprocess.run([_bin("firmware-py"), "run", "--config", config, *sets, *fw_sets], capture_output=True,
+                            text=True, timeout=timeout_s)
     finally:
         sim.send_signal(signal.SIGTERM)
     sim_out, _ = sim.communicate(timeout=30)
@@ -50,7 +54,7 @@ def run_demo(config: str, extra: list[str], timeout_s: float = 90.0, quiet: bool
         sys.stderr.write(fw.stderr)
     fw_summary, sim_summary = _last_json(fw.stdout), _last_json(sim_out)
     result = {"firmware": fw_summary, "sim": sim_summary, "firmware_rc": fw.returncode, "sim_rc": sim.returncode}
-    result["metrics"] = hil_summary(fw_summary["log"], sim_summary["log"])
+    result["metrics"] = hil_summary(fw_summary["log"], sim_summary["log"]) if summarise else {}
     ok = fw.returncode == 0 and sim.returncode == 0 and fw_summary["final_state"] == "DONE"
     return (0 if ok else 1), result
 

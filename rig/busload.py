@@ -18,7 +18,6 @@ from collections import defaultdict
 
 from drivers import excavator_config
 from drivers.can import busload as bl
-from drivers.can.bus import MemoryBus
 from drivers.can.codec import Codec
 from drivers.can.records import COMMAND_MESSAGES, SENSOR_MESSAGES, SLOW_MESSAGES
 from rig.cells import DBC, ROOT, with_overrides
@@ -28,38 +27,25 @@ FD_BPS = ((500_000, 2_000_000), (1_000_000, 5_000_000))
 RATES_HZ = (100, 200, 500, 1000)
 
 
-class _Tap(MemoryBus):
-    """A MemoryBus end that keeps a copy of what it sends."""
-
-    def __init__(self, clock_ns, sent):
-        super().__init__(clock_ns)
-        self.sent = sent
-
-    def send(self, frame_id, data):
-        self.sent.append((frame_id, bytes(data)))
-        return super().send(frame_id, data)
-
-
 def sample_lockstep(cfg: dict, seconds: float = 3.0) -> list:
     """Frames both nodes send in the first seconds of a straight-line run (lockstep, no clock)."""
     from firmware_py.core import ControllerCore
-    from sim_hil.excavator_sim import ExcavatorSim
+    from sim_hil.lockstep import run_lockstep
     sent: list = []
-    clock = {"t_ns": 0}
-    a, b = _Tap(lambda: clock["t_ns"], sent), _Tap(lambda: clock["t_ns"], sent)
-    a.peer, b.peer = b, a
-    codec = Codec(str(DBC))
-    sim = ExcavatorSim(cfg, a, codec)
-    node = ControllerCore(cfg, b, codec)
-    period_ns = int(round(node.period_s * 1e9))
-    next_ctrl = period_ns // 2
-    while sim.t_ns < seconds * 1e9:
-        sim.tick()
-        while next_ctrl <= sim.t_ns:
-            clock["t_ns"] = next_ctrl
-            node.cycle()
-            next_ctrl += period_ns
-        clock["t_ns"] = sim.t_ns
+
+    def tap(end):
+        send = end.send
+
+        def tapped(frame_id, data):
+            sent.append((frame_id, bytes(data)))
+            return send(frame_id, data)
+        end.send = tapped
+
+    def make_node(bus, codec):
+        tap(bus)          # the controller's end ...
+        tap(bus.peer)     # ... and the simulator's
+        return ControllerCore(cfg, bus, codec)
+    run_lockstep(cfg, str(DBC), make_node, max_s=seconds)
     return sent
 
 

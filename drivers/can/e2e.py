@@ -9,17 +9,19 @@ from __future__ import annotations
 COUNTER_MODULO = 15  # alive counter runs 0..14; 15 never appears on a healthy bus
 
 
-def _table() -> tuple:
+def _table(poly: int, width: int) -> tuple:
+    """Lookup table of a non-reflected CRC: the register after shifting in one byte."""
+    top, mask = 1 << (width - 1), (1 << width) - 1
     out = []
     for byte in range(256):
-        crc = byte
+        crc = byte << (width - 8)
         for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+            crc = ((crc << 1) ^ poly) & mask if crc & top else (crc << 1) & mask
         out.append(crc)
     return tuple(out)
 
 
-_TABLE = _table()
+_TABLE = _table(0x1D, 8)
 
 
 def crc8_j1850(data: bytes, crc: int = 0xFF) -> int:
@@ -35,17 +37,7 @@ def frame_crc(arbitration_id: int, payload7: bytes) -> int:
     return crc8_j1850(bytes(payload7) + arbitration_id.to_bytes(4, "little"))
 
 
-def _table16() -> tuple:
-    out = []
-    for byte in range(256):
-        crc = byte << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1021) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
-        out.append(crc)
-    return tuple(out)
-
-
-_TABLE16 = _table16()
+_TABLE16 = _table(0x1021, 16)
 
 
 def crc16_ccitt_false(data: bytes, crc: int = 0xFFFF) -> int:

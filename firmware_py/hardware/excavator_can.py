@@ -22,6 +22,8 @@ RX = SENSOR_MESSAGES["classic"] + RX_SLOW          # the classic set (the defaul
 TX = COMMAND_MESSAGES["classic"] + ("CTRL_HB",)
 _ANG = ("ANG_BOOM", "ANG_ARM", "ANG_BUCKET", "ANG_SWING")
 _JOINTS = ("boom", "arm", "bucket", "swing")
+_FD_ANGLES = tuple(f"{j}_angle_rad" for j in _JOINTS)    # SensorsFd fields, looked up every cycle
+_FD_RATES = tuple(f"{j}_rate_rad_s" for j in _JOINTS)
 _PRESSURES = ("boom_head_pa", "boom_rod_pa", "arm_head_pa", "arm_rod_pa", "bucket_head_pa", "bucket_rod_pa",
               "pump1_pa", "pump2_pa", "pilot_pa")
 
@@ -112,8 +114,7 @@ class ExcavatorCanHardware:
         if entry is None:
             return [math.nan] * 4, [math.nan] * 4, [math.nan] * 9
         r = entry.record
-        return ([getattr(r, f"{j}_angle_rad") for j in _JOINTS], [getattr(r, f"{j}_rate_rad_s") for j in _JOINTS],
-                [getattr(r, n) for n in _PRESSURES])
+        return [getattr(r, n) for n in _FD_ANGLES], [getattr(r, n) for n in _FD_RATES], [getattr(r, n) for n in _PRESSURES]
 
     def write(self, out: Outputs) -> list:
         self.cycle += 1
