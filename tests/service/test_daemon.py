@@ -7,6 +7,7 @@ import re
 import shutil
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -43,13 +44,22 @@ def test_notifier_sends_datagrams_and_paces_the_watchdog(tmp_path):
     assert not gone.ready() and gone.errors == 1               # counted, never raised
 
 
+SO_TIMESTAMPNS = 35   # <asm-generic/socket.h>; not exported by Python's socket module
+
+
 def _collect(sock, until, out):
+    """Gather datagrams with the kernel's arrival stamp (the sender's send time, give or take the
+    syscall), not the moment this busy test process gets round to reading them."""
+    sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
     sock.settimeout(0.05)
     while time.monotonic() < until:
         try:
-            out.append((time.monotonic(), sock.recv(4096).decode()))
+            data, anc, _, _ = sock.recvmsg(4096, socket.CMSG_SPACE(16))
         except socket.timeout:
-            pass
+            continue
+        stamp = [struct.unpack("qq", d[:16]) for lvl, typ, d in anc if lvl == socket.SOL_SOCKET and typ == SO_TIMESTAMPNS]
+        assert stamp, "no SO_TIMESTAMPNS on a datagram"
+        out.append((stamp[0][0] + stamp[0][1] * 1e-9, data.decode()))
 
 
 @pytest.mark.system
@@ -102,6 +112,7 @@ def test_ready_watchdog_reload_and_stop_as_systemd_sees_them(tmp_path):
     assert texts[-1] == "STOPPING=1"
     pets = [t for t, m in got if m == "WATCHDOG=1"]
     gaps = [b - a for a, b in zip(pets, pets[1:])]
+    print(f"watchdog pets {len(pets)}, gap max {max(gaps) * 1e3:.1f} ms")
     assert len(pets) > 40 and max(gaps) < 0.2, max(gaps)               # every 100 ms, never a 200 ms hole
     assert any(m.startswith("STATUS=RUN") or "STATUS=RUN" in m for m in texts)
     # what was wrong, in the journal line and in the log; the old gains stayed
