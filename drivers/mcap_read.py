@@ -22,6 +22,10 @@ class McapContents:
     def topic(self, name: str) -> list:
         return self.messages.get(name, [])
 
+    @property
+    def topics(self) -> set:
+        return set(self.messages)
+
 
 def _decode_meta(data: dict) -> dict:
     out = {}

@@ -29,6 +29,9 @@ def _floats(values) -> list:
 
 def replay(path: str, overrides: dict | None = None) -> dict:
     log = read_mcap(path)
+    from firmware_py.aerial.replay import is_aerial_log, replay_aerial
+    if is_aerial_log(log):
+        return replay_aerial(log, path, overrides)
     meta = log.metadata.get("config")
     if not meta or "resolved" not in meta:
         raise ValueError(f"{path}: no recorded configuration (metadata 'config'); is this a controller log?")
@@ -93,8 +96,9 @@ def main(path: str, overrides: dict, as_json: bool) -> int:
     if as_json:
         print(json.dumps(r))
     else:
+        unit = "(setpoint field units)" if r.get("kind") == "aerial" else "mA"
         print(f"{r['cycles']} cycles replayed from {path}: {r['mismatched_cycles']} differ, "
-              f"max |output difference| {r['max_abs_output_diff']:.3f} mA")
+              f"max |output difference| {r['max_abs_output_diff']:.6g} {unit}")
         if r["first_mismatch"]:
             m = r["first_mismatch"]
             print(f"first difference at cycle {m['cycle']}: {m['signal']} recorded {m['recorded']} replayed {m['replayed']}")

@@ -19,9 +19,11 @@ def main(argv: list[str] | None = None) -> int:
     m.add_argument("--config", default="config/aerial.yaml")
     m.add_argument("--duration", type=float, default=0.0, help="seconds (0: until SIGTERM)")
     m.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key")
-    pl = sub.add_parser("play", help="play a run's recorded CAN frames onto the configured bus (like canplayer)")
+    pl = sub.add_parser("play", help="play a run's recorded CAN frames onto the configured bus (like canplayer), "
+                                     "or an aerial run's MAVLink datagrams onto UDP")
     pl.add_argument("mcap")
-    pl.add_argument("--config", default="config/excavator.yaml", help="which bus to play onto")
+    pl.add_argument("--config", default=None, help="which bus or ports to play onto (default: config/excavator.yaml, "
+                                                   "config/aerial.yaml for an aerial log)")
     pl.add_argument("--rate", type=float, default=1.0, help="speed-up factor (2 = twice as fast)")
     pl.add_argument("--directions", default="tx", help="rx, tx or rx,tx: which of the recorded frames to send")
     pl.add_argument("--set", action="append", metavar="KEY=VALUE")
@@ -44,6 +46,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _play(args) -> int:
+    from drivers.mcap_read import read_mcap
+    if "/mavlink/tx" in read_mcap(args.mcap).topics:
+        return _play_mavlink(args)
+    args.config = args.config or "config/excavator.yaml"
     from drivers.can.bus import open_bus
     from drivers.can.recording import play
     from drivers.errors import HilError
@@ -62,6 +68,27 @@ def _play(args) -> int:
     finally:
         bus.close()
     print(f"{n} frames played onto {cfg['bus']['interface']} {cfg['bus']['channel']}")
+    return 0
+
+
+def _play_mavlink(args) -> int:
+    from drivers import aerial_config
+    from drivers.config import set_path
+    from drivers.errors import HilError
+    from drivers.mavlink_recording import play
+    try:
+        cfg = aerial_config.load(args.config or "config/aerial.yaml")
+        for k, v in _overrides(args.set).items():
+            cfg = set_path(cfg, k, v)
+        cfg = aerial_config.load_dict(cfg)
+        link = cfg["link"]
+        n = play(args.mcap, link["host"], link["vehicle_base_port"], link["client_base_port"], args.rate,
+                 tuple(d for d in args.directions.split(",") if d))
+    except (HilError, OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"{n} MAVLink datagrams played to {link['host']} (vehicles from port {link['vehicle_base_port']}, "
+          f"clients from {link['client_base_port']})")
     return 0
 
 

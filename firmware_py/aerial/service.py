@@ -25,7 +25,15 @@ log_event = EventLog("firmware-py")
 CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:array:number",
                                              "p_ref_ned_m": "array:array:number"}, "AerialTracking"),
             "/aerial/client": json_schema({"t_s": "number", "sysid": "integer", "state": "string", "reason": "string"},
-                                          "OffboardClientState")}
+                                          "OffboardClientState"),
+            # what replay needs to re-run the loop bit for bit (firmware_py/aerial/replay.py): every
+            # datagram as received and as sent (hex), and every cycle's clock, with one sequence
+            # number across the three so their interleaving is kept
+            "/mavlink/rx": json_schema({"seq": "integer", "t_s": "number", "vehicle": "integer", "data": "string"},
+                                       "MavlinkDatagram"),
+            "/mavlink/tx": json_schema({"seq": "integer", "t_s": "number", "vehicle": "integer", "data": "string"},
+                                       "MavlinkDatagram"),
+            "/aerial/cycle": json_schema({"seq": "integer", "cycle": "integer", "t_s": "number"}, "AerialCycle")}
 
 
 def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool = True, duration_s: float = 40.0) -> int:
@@ -51,6 +59,8 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
         logger.finish({"exit": "bind failed"})
         return 4
     t0 = time.monotonic()
+    seq = [0]
+    rx_batch = []
 
     def drain():
         now = time.monotonic() - t0
@@ -60,6 +70,8 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                     data, _ = s.recvfrom(65536)
                 except BlockingIOError:
                     break
+                rx_batch.append(("/mavlink/rx", time.monotonic_ns(), {"seq": seq[0], "t_s": now, "vehicle": i, "data": data.hex()}))
+                seq[0] += 1
                 for m in parsers[i].parse_buffer(data) or []:
                     app.receive(i, m, now)
 
@@ -71,15 +83,22 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     log_event("info", f"aerial controller: {app.n} vehicles, law {law}{' + DCC' if dcc and law == 'ntsm' else ''}, "
                       f"{period * 1e3:.0f} ms loop, log {logger.path}")
     exit_code = 0
+    k = 0
     try:
         while not stop.signal_name:
             n, wake, release = waiter.wait()
             t = time.monotonic() - t0
             drain()
-            batch = []
+            batch = rx_batch[:]
+            rx_batch.clear()
+            batch.append(("/aerial/cycle", wake, {"seq": seq[0], "cycle": k, "t_s": t}))
+            seq[0] += 1
             for i, out in enumerate(app.cycle(t)):
                 for m in out:
-                    socks[i].sendto(m.pack(app.clients[i].mav), peers[i])
+                    data = m.pack(app.clients[i].mav)
+                    socks[i].sendto(data, peers[i])
+                    batch.append(("/mavlink/tx", wake, {"seq": seq[0], "t_s": t, "vehicle": i, "data": data.hex()}))
+                    seq[0] += 1
                 c = app.clients[i]
                 if seen[i] != c.state:
                     seen[i] = c.state
@@ -91,6 +110,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                                                          "p_ref_ned_m": [list(x) for x in r["p_d"]]}))
             stats.record(n, wake, release, time.monotonic_ns())
             logger.log_batch(batch)
+            k += 1
             if app.faulted:
                 exit_code = 3
                 break

@@ -5,6 +5,7 @@ import json
 import os
 import signal
 import struct
+import subprocess
 import sys
 import time
 
@@ -161,18 +162,14 @@ def test_garbage_nan_and_foreign_targets_are_counted_not_fatal(sim):
     assert summary["vehicles"][0]["armed"] is False
 
 
-def test_hil_and_lockstep_are_comparable(tmp_path):
-    """Same controller (NTSM + DCC) and vehicles, once over real UDP as two processes and once in
-    lockstep at every timer phase.  Issue 5 asks for 10 % on IAE; measured here the HIL IAE is
-    0.9-1.3x the lockstep spread (the VM's scheduling stalls delay telemetry in bursts while the
-    controller's reference runs on the wall clock), so this checks the 40 % that holds and the
-    10 % stays an open target (README).  The reaching-law gains are halved from
-    Table 2 here: with the paper's own gains our vehicles settle into a 0.5 Hz limit cycle whose
-    amplitude (and so the IAE) depends on the timing jitter of the real-time run (README)."""
+@pytest.fixture(scope="module")
+def aerial_hil(tmp_path_factory):
+    """One 16 s HIL flight (NTSM + DCC, two vehicles, two processes on loopback UDP), shared by
+    the comparison with lockstep and the replay and playback checks."""
     import copy
     from drivers import aerial_config
-    from rig.aerial import metrics, run
     from rig.aerial_experiment import hil_run
+    tmp = tmp_path_factory.mktemp("aerial_hil")
     cfg_path = os.path.join(ROOT, "config", "aerial.yaml")
     cfg = aerial_config.load(cfg_path)
     ctl = copy.deepcopy(cfg["controller"])
@@ -180,11 +177,105 @@ def test_hil_and_lockstep_are_comparable(tmp_path):
         g["sigma1"] = [v * 0.5 for v in g["sigma1"]]
         g["sigma2"] = [v * 0.5 for v in g["sigma2"]]
     sets = (f"link.vehicle_base_port={VPORT + 10}", f"link.client_base_port={CPORT + 10}",
-            f"logging.directory={tmp_path}", "controller.ntsm=" + json.dumps(ctl["ntsm"]))
+            f"logging.directory={tmp}", "controller.ntsm=" + json.dumps(ctl["ntsm"]))
     hil = hil_run(cfg_path, "NTSM", "ntsm", True, False, 16.0, sets)
+    return {"hil": hil, "cfg": cfg, "ctl": ctl, "dir": tmp}
+
+
+def test_hil_and_lockstep_are_comparable(aerial_hil):
+    """Same controller (NTSM + DCC) and vehicles, once over real UDP as two processes and once in
+    lockstep at every timer phase.  Issue 5 asks for 10 % on IAE; measured here the HIL IAE is
+    0.9-1.3x the lockstep spread (the VM's scheduling stalls delay telemetry in bursts while the
+    controller's reference runs on the wall clock), so this checks the 40 % that holds and the
+    10 % stays an open target (README).  The reaching-law gains are halved from
+    Table 2 here: with the paper's own gains our vehicles settle into a 0.5 Hz limit cycle whose
+    amplitude (and so the IAE) depends on the timing jitter of the real-time run (README)."""
+    from rig.aerial import metrics, run
+    hil, cfg, ctl = aerial_hil["hil"], aerial_hil["cfg"], aerial_hil["ctl"]
     assert hil["rc"] == 0 and hil["clients"] == [["FLYING", ""], ["FLYING", ""]], hil
     locks = [metrics(run(cfg, ctl, "ntsm", True, duration_s=16.0, phase_ticks=ph)["rows"], 2, ctl["period_s"])
              for ph in range(5)]
     for k in ("Xe1", "Ye1", "Xe2", "Ye2"):
         lo, hi = min(x[k]["IAE"] for x in locks), max(x[k]["IAE"] for x in locks)
         assert 0.6 * lo <= hil["metrics"][k]["IAE"] <= 1.4 * hi, (k, hil["metrics"][k]["IAE"], lo, hi)
+
+
+def test_replay_of_the_aerial_recording_is_bit_exact_and_a_gain_change_shows(aerial_hil):
+    """firmware-py replay of the HIL controller log: every datagram the loop sent is rebuilt
+    byte for byte from the datagrams it received; a changed DCC gain differs from the first
+    trajectory cycle on, never before (take-off is position setpoints, which DCC does not touch)."""
+    import glob
+    log = glob.glob(os.path.join(str(aerial_hil["dir"]), "*_aerial_*.mcap"))
+    assert len(log) == 1, log
+    run = lambda *extra: json.loads(subprocess.run([os.path.join(BIN, "firmware-py"), "replay", log[0], "--json", *extra],
+                                                   capture_output=True, text=True, timeout=120).stdout)
+    same = run()
+    assert same["kind"] == "aerial" and same["missing_records"] == 0 and same["recording_complete"]
+    assert same["cycles"] > 700 and same["mismatched_cycles"] == 0 and same["max_abs_output_diff"] == 0.0
+    assert same["first_mismatch"] is None
+    changed = run("--set", "controller.dcc_phi=0.9")
+    first_trajectory_cycle = min(_trajectory_cycles(log[0]))
+    assert changed["mismatched_cycles"] > 0 and changed["max_abs_output_diff"] > 0.0
+    assert changed["first_mismatch"]["cycle"] >= first_trajectory_cycle, (changed["first_mismatch"], first_trajectory_cycle)
+    assert "SET_ATTITUDE_TARGET" in changed["first_mismatch"]["signal"]
+
+
+def _trajectory_cycles(path):
+    """Cycle numbers whose datagrams include an attitude setpoint: the law's output, after take-off."""
+    import bisect
+    from pymavlink.dialects.v20 import common as mav
+    log = read_mcap(path)
+    cycle_at = {r["seq"]: r["cycle"] for _, r in log.topic("/aerial/cycle")}
+    starts = sorted(cycle_at)
+    out = []
+    for _, r in log.topic("/mavlink/tx"):
+        m = (mav.MAVLink(None).parse_buffer(bytes.fromhex(r["data"])) or [None])[0]
+        if m is not None and m.get_type() == "SET_ATTITUDE_TARGET":
+            out.append(cycle_at[starts[bisect.bisect_right(starts, r["seq"]) - 1]])
+    return out
+
+
+def test_playback_sends_the_recorded_setpoints_with_their_timing(aerial_hil):
+    """sim-hil play of the aerial log at 8x: every datagram the controller sent reaches the
+    vehicles' ports, in order, as MAVLink from system 245, at 1/8 of the recorded span."""
+    import glob
+    import socket as so
+    log = glob.glob(os.path.join(str(aerial_hil["dir"]), "*_aerial_*.mcap"))[0]
+    recorded = [r for _, r in sorted(read_mcap(log).topic("/mavlink/tx"), key=lambda x: x[1]["seq"])]
+    base = VPORT + 30
+    socks = []
+    for i in range(2):
+        s = so.socket(so.AF_INET, so.SOCK_DGRAM)
+        s.bind(("127.0.0.1", base + i))
+        s.settimeout(0.2)
+        socks.append(s)
+    p = subprocess.Popen([os.path.join(BIN, "sim-hil"), "play", log, "--rate", "8",
+                          "--set", f"link.vehicle_base_port={base}", "--set", f"link.client_base_port={base + 10}"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    got = [[], []]
+    t_first = t_last = None
+    deadline = time.monotonic() + 60
+    import select
+    while time.monotonic() < deadline and (p.poll() is None or any(select.select(socks, [], [], 0)[0])):
+        for i, s in enumerate(socks):
+            try:
+                data = s.recv(4096)
+            except so.timeout:
+                continue
+            now = time.monotonic()
+            t_first = t_first or now
+            t_last = now
+            got[i].append(data)
+    out, err = p.communicate(timeout=10)
+    for s in socks:
+        s.close()
+    assert p.returncode == 0, err
+    for i in range(2):
+        want = [bytes.fromhex(r["data"]) for r in recorded if r["vehicle"] == i]
+        assert got[i] == want, (i, len(got[i]), len(want))
+    from pymavlink.dialects.v20 import common as mav
+    parser = mav.MAVLink(None)
+    msgs = [m for d in got[0] for m in (parser.parse_buffer(d) or [])]
+    assert msgs and all(m.get_srcSystem() == 245 for m in msgs)
+    span = recorded[-1]["t_s"] - recorded[0]["t_s"]
+    assert span / 8 * 0.8 < t_last - t_first < span / 8 + 5.0, (t_last - t_first, span)

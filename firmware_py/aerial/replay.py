@@ -1,0 +1,122 @@
+"""Replay of an aerial controller log: the collaborative loop re-run on the datagrams it received.
+
+The service records every datagram it received (`/mavlink/rx`, with the loop clock at which it
+was drained), every cycle's clock (`/aerial/cycle`) and every datagram it sent (`/mavlink/tx`),
+all under one sequence number.  Replay rebuilds AerialApp from the recorded configuration, law
+and DCC switch, feeds the received datagrams through a fresh MAVLink parser and runs `cycle(t)`
+at the recorded clock, in the recorded order, and compares what it would send with what was
+sent: the same bytes when nothing changed; with --set, the first differing message field.
+"""
+from __future__ import annotations
+
+import json
+import math
+
+from pymavlink.dialects.v20 import common as mav
+
+from drivers import aerial_config
+from drivers.config import set_path
+from firmware_py.aerial.app import AerialApp
+
+
+def _fields(msg) -> dict:
+    """A message's numeric fields, arrays flattened, for a field-by-field comparison."""
+    out = {}
+    for name in msg.get_fieldnames():
+        v = getattr(msg, name)
+        if isinstance(v, (list, tuple)):
+            for i, x in enumerate(v):
+                out[f"{name}[{i}]"] = float(x)
+        elif isinstance(v, (int, float)):
+            out[name] = float(v)
+    return out
+
+
+def _decode(parser, data: bytes) -> list:
+    return parser.parse_buffer(data) or []
+
+
+def _unpack(data: bytes):
+    """One datagram's first message, decoded by a parser of its own (no sequence state)."""
+    p = mav.MAVLink(None)
+    p.robust_parsing = True
+    return (p.parse_buffer(data) or [None])[0]
+
+
+def is_aerial_log(log) -> bool:
+    return any(t in log.topics for t in ("/aerial/cycle", "/aerial/tracking"))
+
+
+def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
+    meta = log.metadata.get("config", {})
+    if "resolved" not in meta:
+        raise ValueError(f"{path}: no recorded configuration (metadata 'config')")
+    cfg = json.loads(meta["resolved"]) if isinstance(meta["resolved"], str) else meta["resolved"]
+    for k, v in (overrides or {}).items():
+        cfg = set_path(cfg, k, v)
+    cfg = aerial_config.load_dict(cfg)
+    sw = log.metadata.get("software", {})
+    law = sw.get("law", "ntsm")
+    dcc = str(sw.get("dcc", "True")).lower() in ("true", "1")
+    cycles = [r for _, r in log.topic("/aerial/cycle")]
+    if not cycles:
+        raise ValueError(f"{path}: no /aerial/cycle records; recorded before aerial replay existed?")
+    timeline = sorted([("rx", r) for _, r in log.topic("/mavlink/rx")] + [("cycle", r) for r in cycles]
+                      + [("tx", r) for _, r in log.topic("/mavlink/tx")], key=lambda e: e[1]["seq"])
+    seqs = [e[1]["seq"] for e in timeline]
+    gaps = (seqs[-1] + 1 - seqs[0]) - len(set(seqs))       # records the writer dropped
+    sent_after = {}                                       # a cycle's datagrams follow its seq
+    cur = None
+    for kind, r in timeline:
+        if kind == "cycle":
+            cur = r["seq"]
+            sent_after[cur] = []
+        elif kind == "tx" and cur is not None:
+            sent_after[cur].append((r["vehicle"], bytes.fromhex(r["data"])))
+    app = AerialApp(cfg, law, dcc)
+    rx_parsers = []
+    for _ in range(app.n):
+        p = mav.MAVLink(None, srcSystem=245, srcComponent=190)
+        p.robust_parsing = True
+        rx_parsers.append(p)
+    mismatched, max_diff, first, compared = 0, 0.0, None, 0
+    for kind, r in timeline:
+        if kind == "rx":
+            for m in _decode(rx_parsers[r["vehicle"]], bytes.fromhex(r["data"])):
+                app.receive(r["vehicle"], m, r["t_s"])
+            continue
+        if kind != "cycle":
+            continue
+        out = app.cycle(r["t_s"])
+        replayed = [(i, m.pack(app.clients[i].mav)) for i, msgs in enumerate(out) for m in msgs]
+        recorded = sent_after[r["seq"]]
+        compared += 1
+        bad = False
+        if len(recorded) != len(replayed):
+            bad = True
+            if first is None:
+                first = {"cycle": r["cycle"], "signal": "message count", "recorded": len(recorded), "replayed": len(replayed)}
+        for (vi, a), (vj, b) in zip(recorded, replayed):
+            if a == b and vi == vj:
+                continue
+            bad = True
+            ma, mb = _unpack(a), _unpack(b)
+            if ma is None or mb is None or ma.get_type() != mb.get_type() or vi != vj:
+                if first is None:
+                    first = {"cycle": r["cycle"], "signal": f"vehicle {vi + 1} message",
+                             "recorded": ma.get_type() if ma else None, "replayed": mb.get_type() if mb else None}
+                continue
+            fa, fb = _fields(ma), _fields(mb)
+            for name in fa:
+                d = abs(fa[name] - fb.get(name, math.nan))
+                if d > 0.0 or math.isnan(d):
+                    if not math.isnan(d):
+                        max_diff = max(max_diff, d)
+                    if first is None:
+                        first = {"cycle": r["cycle"], "signal": f"vehicle {vi + 1} {ma.get_type()}.{name}",
+                                 "recorded": fa[name], "replayed": fb.get(name)}
+        mismatched += bad
+    return {"log": path, "kind": "aerial", "law": law, "dcc": dcc, "cycles": compared,
+            "mismatched_cycles": mismatched, "max_abs_output_diff": max_diff, "first_mismatch": first,
+            "overrides": overrides or {}, "recording_complete": log.complete and gaps == 0,
+            "records": len(timeline), "missing_records": gaps}
