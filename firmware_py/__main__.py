@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
     ex.add_argument("--format", choices=("candump", "blf"), required=True)
     ex.add_argument("--out", required=True)
     ex.add_argument("--channel", default="vcan0", help="interface name written into the log")
-    rep = sub.add_parser("report", help="PNG plots and a Markdown summary of an excavator run")
+    rep = sub.add_parser("report", help="PNG plots and a Markdown summary of an excavator or aerial run")
     rep.add_argument("mcap", help="a controller log (logs/*_firmware_*.mcap)")
     rep.add_argument("--out", default=None, help="folder (default: beside the log)")
     sub.add_parser("identify", help="identify the gravity parameters from static poses (lockstep)", add_help=False)

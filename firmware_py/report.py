@@ -34,9 +34,12 @@ def _sim_log_for(fw_path: str) -> str | None:
 
 
 def write_report(fw_path: str, out_dir: str, sim_path: str | None = None) -> dict:
+    fw = read_mcap(fw_path)
+    if "/aerial/tracking" in fw.topics:
+        from firmware_py.aerial.report import write_aerial_report
+        return write_aerial_report(fw, fw_path, out_dir)
     sink = FigureSink(out_dir)
     plt, save, figs = sink.plt, sink.save, sink.written
-    fw = read_mcap(fw_path)
     cfg = json.loads(fw.metadata["config"]["resolved"]) if isinstance(fw.metadata["config"]["resolved"], str) \
         else fw.metadata["config"]["resolved"]
     sim_path = sim_path or _sim_log_for(fw_path)

@@ -279,3 +279,21 @@ def test_playback_sends_the_recorded_setpoints_with_their_timing(aerial_hil):
     assert msgs and all(m.get_srcSystem() == 245 for m in msgs)
     span = recorded[-1]["t_s"] - recorded[0]["t_s"]
     assert span / 8 * 0.8 < t_last - t_first < span / 8 + 5.0, (t_last - t_first, span)
+
+
+def test_report_of_the_aerial_recording(aerial_hil, tmp_path):
+    """firmware-py report on the aerial log: the four plots and a table whose IAE of vehicle 1's
+    X error is the one summed here straight from the recorded positions."""
+    import glob
+    log = glob.glob(os.path.join(str(aerial_hil["dir"]), "*_aerial_*.mcap"))[0]
+    out = tmp_path / "rep"
+    r = subprocess.run([os.path.join(BIN, "firmware-py"), "report", log, "--out", str(out)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    for png in ("xy_paths.png", "axis_errors.png", "sync_errors.png", "client_states.png"):
+        assert (out / png).stat().st_size > 10_000, png
+    rows = [rec for _, rec in read_mcap(log).topic("/aerial/tracking")]
+    dt = (rows[-1]["t_s"] - rows[0]["t_s"]) / (len(rows) - 1)
+    iae = sum(abs(rec["p_ref_ned_m"][0][0] - rec["p_ned_m"][0][0]) for rec in rows) * 100 * dt
+    line = next(ln for ln in (out / "report.md").read_text().splitlines() if ln.startswith("| Xe1 |"))
+    assert float(line.split("|")[2]) == pytest.approx(iae, abs=0.01)
