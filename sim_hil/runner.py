@@ -7,19 +7,25 @@ Ground truth goes to this process's own MCAP file, never onto the bus.
 from __future__ import annotations
 
 import json
+import math
 import time
 
+from drivers.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms, scene_update
 from drivers.mcap_log import json_schema
 from drivers.process import CAN_CHANNELS, EventLog, StopFlag, start_node
 from drivers.timing import CycleWaiter, TimingStats, apply_realtime
 from sim_hil import __version__
 from sim_hil.ecu.excavator_can import bus_names as ecu_names
 from sim_hil.excavator_sim import SIM_STOPPING, ExcavatorSim
+from sim_hil.plants.excavator import SWING
 
 log_event = EventLog("sim-hil")
 
 CHANNELS = {
     **CAN_CHANNELS,
+    # Foxglove's 3D panel: the machine's frames at the sensor rate, its bodies once a second
+    "/tf": FRAME_TRANSFORMS_SCHEMA,
+    "/scene": SCENE_UPDATE_SCHEMA,
     "/sim/ground_truth": json_schema({"t_s": "number", "tip_x_m": "number", "tip_y_m": "number",
                                       "joint_angle_rad": "array:number", "joint_rate_rad_s": "array:number",
                                       "cyl_length_m": "array:number", "chamber_pressure_pa": "array:number",
@@ -84,6 +90,12 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
                       + (f", slow motion x{scale:g}" if scale != 1.0 else "") + f", log {log_path}"
                       + (f", rt: {', '.join(applied)}" if applied else ""))
     control = _fault_control(cfg["simulation"]["fault_control_port"]) if cfg["simulation"]["fault_control_port"] else None
+    links = tuple(cfg["machine"]["links"][j]["length_m"] for j in ("boom", "arm", "bucket"))
+    tr = cfg["trajectory"]
+    a = math.radians(tr["incline_deg"])
+    x0, y0 = tr["start_tip_m"]
+    task_line = [(x0, y0), (x0 - tr["distance_m"] * math.cos(a), y0 - tr["distance_m"] * math.sin(a))]
+    next_scene_ns = 0
     print("READY", flush=True)
     exit_code = 0
     while not stop.signal_name and (duration <= 0 or sim.t_ns < duration * 1e9):
@@ -99,6 +111,10 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
                 batch += [("/can/tx", now, f) for f in tx_log]
                 if gt is not None:
                     batch.append(("/sim/ground_truth", now, gt))
+                    batch.append(("/tf", now, frame_transforms(now, gt["joint_angle_rad"], sim.x[SWING], links)))
+                    if now >= next_scene_ns:
+                        batch.append(("/scene", now, scene_update(now, links, task_line)))
+                        next_scene_ns = now + 1_000_000_000
                     d = sim.ecu.driver
                     batch.append(("/sim/valve_driver", now, {"t_s": sim.t_ns * 1e-9, "setpoint_ma": list(d.setpoint_ma),
                                                              "armed": list(d.armed), "timed_out": list(d.timed_out)}))

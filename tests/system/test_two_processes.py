@@ -46,7 +46,7 @@ def test_demo_runs_to_done_and_leaves_two_readable_mcap_files(demo):
     assert len(files) == 2 and any("_firmware_" in f for f in files) and any("_sim_" in f for f in files)
     for path, topics in ((r["firmware"]["log"], {"/can/rx", "/can/tx", "/ctrl/inputs", "/ctrl/command",
                                                  "/ctrl/control", "/ctrl/timing", "/ctrl/state"}),
-                         (r["sim"]["log"], {"/can/rx", "/can/tx", "/sim/ground_truth", "/sim/timing"})):
+                         (r["sim"]["log"], {"/can/rx", "/can/tx", "/sim/ground_truth", "/sim/timing", "/tf", "/scene"})):
         with open(path, "rb") as f:
             reader = make_reader(f)
             summary = reader.get_summary()
@@ -56,6 +56,10 @@ def test_demo_runs_to_done_and_leaves_two_readable_mcap_files(demo):
         assert all(counts[t] > 0 for t in topics)
         assert {"config", "software", "run_summary"} <= meta
         assert summary.schemas and all(s.encoding == "jsonschema" for s in summary.schemas.values())
+        if path == r["sim"]["log"]:     # Foxglove's 3D panel knows these channels by schema name
+            names = {summary.channels[c].topic: summary.schemas[summary.channels[c].schema_id].name for c in summary.channels}
+            assert names["/tf"] == "foxglove.FrameTransforms" and names["/scene"] == "foxglove.SceneUpdate"
+            assert counts["/tf"] == counts["/sim/ground_truth"]
 
 
 def test_frames_accounted_and_nothing_rejected(demo):
