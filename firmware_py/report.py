@@ -12,7 +12,7 @@ import sys
 from drivers.geometry import FrontGeometry
 from drivers.mcap_read import read_mcap
 from firmware_py.analysis import hil_summary
-from firmware_py.plotting import FigureSink
+from firmware_py.plotting import FigureSink, state_timeline
 from firmware_py.trajectory.straight_line import StraightLine
 
 JOINTS = ("boom", "arm", "bucket")
@@ -108,12 +108,12 @@ def write_report(fw_path: str, out_dir: str, sim_path: str | None = None) -> dic
         save(fig, "wake_latency_histogram.png")
     if states and cmds:
         t0 = cmds[0][0]
-        fig, ax = plt.subplots(figsize=(8, 1.8))
+        fig, ax = plt.subplots(figsize=(8, 2.0))
         ends = [t for t, _ in states[1:]] + [cmds[-1][0]]
-        for (t, r), t_end in zip(states, ends):
-            ax.barh(0, (t_end - t) / 1e9, left=(t - t0) / 1e9, color="C3" if r["name"] == "FAULT" else "C0", alpha=0.6)
-            ax.text((t - t0) / 1e9, 0, r["name"], fontsize=7, va="center")
-        ax.set_yticks([])
+        spans = [((t - t0) / 1e9, (t_end - t0) / 1e9, r["name"]) for (t, r), t_end in zip(states, ends)]
+        state_timeline(plt, ax, [("controller", spans)],
+                       {"BOOT": "0.7", "WAIT_SENSORS": "C8", "READY": "C1", "RUN": "C2", "DONE": "C0",
+                        "STOPPING": "C4", "FAULT": "C3"})
         ax.set_xlabel("time (s)")
         save(fig, "state_timeline.png")
     summary = hil_summary(fw_path, sim_path) if sim_path else {}

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 
 from firmware_py.aerial.metrics import metrics
-from firmware_py.plotting import FigureSink
+from firmware_py.plotting import FigureSink, state_timeline
 
 
 def write_aerial_report(log, path: str, out_dir: str) -> dict:
@@ -57,14 +57,12 @@ def write_aerial_report(log, path: str, out_dir: str) -> dict:
         if cycles:
             t_end = max(t_end, max(r["t_s"] for _, r in cycles))
         colours = {"WAIT": "0.8", "STREAM": "C8", "ARMING": "C1", "SWITCHING": "C4", "FLYING": "C2", "FAULT": "C3"}
+        lanes = []
         for i in range(n):
             mine = [s for s in states if s["sysid"] == i + 1]
-            for s, nxt in zip(mine, mine[1:] + [None]):
-                end = nxt["t_s"] if nxt else t_end
-                ax.barh(i, end - s["t_s"], left=s["t_s"], color=colours.get(s["state"], "C7"))
-        ax.legend(handles=[plt.Rectangle((0, 0), 1, 1, color=c) for c in colours.values()], labels=list(colours),
-                  fontsize=6, ncol=6, loc="upper center", bbox_to_anchor=(0.5, -0.45))
-        ax.set_yticks(range(n), [f"vehicle {i + 1}" for i in range(n)])
+            ends = [s["t_s"] for s in mine[1:]] + [t_end]
+            lanes.append((f"vehicle {i + 1}", [(s["t_s"], e, s["state"]) for s, e in zip(mine, ends)]))
+        state_timeline(plt, ax, lanes, colours)
         ax.set_xlabel("loop time (s)")
         save(fig, "client_states.png")
     dt = (t[-1] - t[0]) / max(1, len(t) - 1)

@@ -7,6 +7,7 @@ or stop coming while the loop runs.
 import copy
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -248,10 +249,37 @@ def test_export_to_candump_and_blf_read_back_by_python_can_and_cantools(demo, tm
         assert out.returncode == 0, out.stderr
     assert sum(1 for _ in can.LogReader(str(tmp_path / "run.log"))) == n
     assert sum(1 for _ in can.BLFReader(str(tmp_path / "run.blf"))) == n
-    first = (tmp_path / "run.log").read_text().splitlines()[:50]
-    dec = subprocess.run([sys.executable, "-m", "cantools", "decode", str(DBC)], input="\n".join(first) + "\n",
-                         capture_output=True, text=True, timeout=60)
-    assert dec.returncode == 0 and dec.stdout.count("ANG_BOOM(") >= 1 and "Unknown" not in dec.stdout
+    lines = (tmp_path / "run.log").read_text().splitlines()
+    dec = subprocess.run([sys.executable, "-m", "cantools", "decode", "--single-line", str(DBC)],
+                         input="\n".join(lines) + "\n", capture_output=True, text=True, timeout=300)
+    out_lines = dec.stdout.splitlines()
+    # every line decoded: one output line per input line, each naming a message of our DBC
+    assert dec.returncode == 0 and len(out_lines) == len(lines) == n
+    assert all(re.search(r" :: [A-Z_0-9]+\(", ln) for ln in out_lines), [ln for ln in out_lines if " :: " not in ln][:3]
+    # python-can's own player takes the BLF and puts every frame onto udp_multicast, where our bus hears it
+    listener = UdpMulticastBus("239.74.163.2", PORT + 5, 8 << 20)
+    got = 0
+    try:
+        p = subprocess.Popen([sys.executable, "-m", "can.player", "-i", "udp_multicast", "-c", "239.74.163.2",
+                              "--bus-kwargs", f"port={PORT + 5}", "-g", "0.0001", str(tmp_path / "run.blf")],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            f = listener.recv()
+            if f is not None:
+                got += 1
+            elif p.poll() is not None:
+                time.sleep(0.2)
+                while listener.recv() is not None:
+                    got += 1
+                break
+            else:
+                time.sleep(0.001)
+        err = p.communicate(timeout=30)[1]
+    finally:
+        listener.close()
+    assert p.returncode == 0, err
+    assert got == n, (got, n)
 
 
 def test_playback_puts_the_recorded_frames_back_on_the_bus_with_their_timing(demo):
