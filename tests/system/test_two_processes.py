@@ -232,6 +232,11 @@ def test_replay_of_the_recording_is_bit_exact_and_a_gain_change_shows(demo):
     assert t["mismatched_cycles"] > 100 and t["max_abs_output_diff"] > 1.0
     m = t["first_mismatch"]
     assert m["signal"] in ("boom_up_ma", "boom_down_ma", "state") and m["recorded"] != m["replayed"]
+    # the switching gain acts from RUN on, once the integral surface has left zero: the
+    # difference must begin within the first cycles of RUN, never before
+    from drivers.mcap_read import read_mcap
+    k_run = next(rec["cycle"] for _, rec in read_mcap(r["firmware"]["log"]).topic("/ctrl/state") if rec["name"] == "RUN")
+    assert k_run <= m["cycle"] <= k_run + 5, (m, k_run)
 
 
 def test_export_to_candump_and_blf_read_back_by_python_can_and_cantools(demo, tmp_path):
