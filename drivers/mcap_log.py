@@ -6,9 +6,12 @@ controller's process would fight the loop for the GIL: see shared/reference/real
 Create the logger before raising the loop's priority: the queue's feeder thread starts on
 the first put and inherits the scheduling policy of its creator.
 
-Flushes at least every `flush_period_s` (a kill -9 loses at most that much); `finish()`
-writes the summary so the file is complete; records that did not fit the queue are
-counted as dropped, never waited for.
+Flushes at least every `flush_period_s` (a kill -9 of the writer loses at most that much);
+`finish()` writes the summary so the file is complete; records that did not fit the queue are
+counted as dropped, never waited for.  If the process that owns the logger dies (kill -9),
+the writer notices within one flush period, writes what reached it and finishes the file
+itself.  A write error (disk full) stops writing but never the draining, and raises
+`degraded` for the caller to report; control goes on.
 """
 from __future__ import annotations
 
@@ -35,7 +38,8 @@ def json_schema(properties: dict, title: str) -> dict:
     return {"title": title, "type": "object", "properties": props}
 
 
-def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_period_s: float) -> None:
+def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_period_s: float,
+                 parent_pid: int = 0, degraded=None) -> None:
     import signal
 
     from mcap.writer import CompressionType, Writer
@@ -58,6 +62,26 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
     encode = json.JSONEncoder(separators=(",", ":"), check_circular=False).encode   # ~17 % faster than dumps
     next_flush = time.monotonic() + flush_period_s
     summary = {}
+
+    def fail(exc) -> str:
+        if degraded is not None:
+            degraded.set()
+        result_q.put({"writer_error": str(exc)})      # the owner reads it when it sees `degraded`
+        return str(exc)
+
+    def write(batch) -> None:
+        nonlocal seq, written, error
+        for channel, log_ns, payload in batch:
+            if error:
+                return          # degraded: keep draining so the caller never blocks
+            try:
+                writer.add_message(ids[channel], log_time=log_ns, publish_time=log_ns, sequence=seq,
+                                   data=encode(payload).encode())
+                seq += 1
+                written += 1
+            except OSError as exc:  # disk full
+                error = fail(exc)
+
     while True:
         timeout = max(0.0, next_flush - time.monotonic())
         try:
@@ -68,16 +92,7 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
             if item[0] == _FINISH:
                 summary = item[1]
                 break
-            for channel, log_ns, payload in item:
-                if error:
-                    continue
-                try:
-                    writer.add_message(ids[channel], log_time=log_ns, publish_time=log_ns, sequence=seq,
-                                       data=encode(payload).encode())
-                    seq += 1
-                    written += 1
-                except OSError as exc:  # disk full: degrade, keep draining so the caller never blocks
-                    error = str(exc)
+            write(item)
         if time.monotonic() >= next_flush:
             next_flush = time.monotonic() + flush_period_s
             if not error:
@@ -86,7 +101,19 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
                     f.flush()
                     os.fsync(f.fileno())
                 except OSError as exc:
-                    error = str(exc)
+                    error = fail(exc)
+            if parent_pid and os.getppid() != parent_pid:
+                # the owner is gone (kill -9): take what is still in the pipe, then finish
+                while True:
+                    try:
+                        item = q.get(timeout=0.05)
+                    except (queue.Empty, OSError, EOFError):
+                        break
+                    if item[0] == _FINISH:
+                        break
+                    write(item)
+                summary = {"exit": f"the logging process {parent_pid} died; finished by the writer"}
+                break
     try:
         summary = dict(summary, records_written=written, writer_error=error)
         writer.add_metadata("run_summary", {k: json.dumps(v) for k, v in summary.items()})
@@ -105,12 +132,28 @@ class McapLogger:
         ctx = mp.get_context("spawn")
         self._q = ctx.Queue(maxsize=queue_records)
         self._result_q = ctx.Queue()
+        self._degraded = ctx.Event()
         self._proc = ctx.Process(target=_writer_main, name="mcap-writer",
-                                 args=(self.path, channels, metadata, self._q, self._result_q, flush_period_s))
+                                 args=(self.path, channels, metadata, self._q, self._result_q, flush_period_s,
+                                       os.getpid(), self._degraded))
         self._proc.start()
         self.dropped = 0
         self.enqueued = 0
         self._finished = None
+        self.error = ""
+
+    @property
+    def degraded(self) -> bool:
+        """True once the writer could not write (disk full...); `error` then says why.  Cheap
+        enough to ask once a second from the loop."""
+        if not self._degraded.is_set():
+            return False
+        if not self.error:
+            try:
+                self.error = self._result_q.get_nowait().get("writer_error", "") or "write failed"
+            except queue.Empty:
+                self.error = "write failed"
+        return True
 
     def log(self, channel: str, log_ns: int, payload: dict) -> None:
         self.log_batch([(channel, log_ns, payload)])
@@ -133,6 +176,8 @@ class McapLogger:
         try:
             self._q.put((_FINISH, summary), timeout=timeout_s)
             result = self._result_q.get(timeout=timeout_s)
+            while "records_written" not in result:          # an earlier error notice
+                result = self._result_q.get(timeout=timeout_s)
         except (queue.Full, queue.Empty):
             pass
         self._proc.join(timeout=timeout_s)
@@ -156,6 +201,9 @@ class NullLogger:
 
     def log_batch(self, batch: list) -> None:
         pass
+
+    degraded = False
+    error = ""
 
     def finish(self, summary: dict | None = None, timeout_s: float = 10.0) -> dict:
         return {"records_written": 0, "writer_error": "", "records_dropped": 0, "path": "", "disabled": True}

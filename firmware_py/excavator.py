@@ -22,6 +22,7 @@ STATE_NAMES = {BOOT: "BOOT", WAIT_SENSORS: "WAIT_SENSORS", READY: "READY", RUN: 
 
 # fault bits (CTRL_HB.fault_bits)
 F_SENSOR_TIMEOUT, F_MASQUERADE, F_NON_FINITE, F_START_POSE, F_OVERRUN, F_STUCK = 1, 2, 4, 8, 16, 32
+F_RESTART = 64     # started after an unclean stop of the previous instance (drivers/run_marker.py)
 
 AXES = ("boom", "arm", "bucket")
 # coil order on the bus: boom up/down, arm in/out, bucket curl/dump.  + u extends the cylinder,

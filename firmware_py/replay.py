@@ -18,7 +18,7 @@ from drivers import excavator_config
 from drivers.config import set_path
 from drivers.errors import ConfigError
 from drivers.mcap_read import read_mcap
-from firmware_py.excavator import ExcavatorController, Inputs
+from firmware_py.excavator import F_RESTART, ExcavatorController, Inputs
 
 SIGNALS = ("boom_up_ma", "boom_down_ma", "arm_in_ma", "arm_out_ma", "bucket_curl_ma", "bucket_dump_ma")
 
@@ -55,6 +55,9 @@ def replay(path: str, overrides: dict | None = None) -> dict:
     reloads = {r["cycle"]: r for _, r in log.topic("/ctrl/config") if r["event"] == "reloaded"}
     # a stop request (SIGTERM) is an input from outside the loop too: apply it where it came
     stops = {r["cycle"]: r["reason"] for _, r in log.topic("/ctrl/state") if r["name"] == "STOPPING"}
+    # so is the latch after an unclean restart (the service's run marker, not the loop, decides it)
+    latches = {r["cycle"]: r["reason"] for _, r in log.topic("/ctrl/state")
+               if r["name"] == "FAULT" and r["fault_bits"] & F_RESTART}
     if not inputs:
         raise ValueError(f"{path}: no /ctrl/inputs records to replay")
     mismatched, max_diff, first = 0, 0.0, None
@@ -63,6 +66,8 @@ def replay(path: str, overrides: dict | None = None) -> dict:
             app.reconfigure(excavator_config.check({**cfg, "controller": reloads[app.k]["controller"]})["controller"])
         if app.k in stops:
             app.stop(stops[app.k])
+        if app.k in latches:
+            app.fault(F_RESTART, latches[app.k])
         inp = Inputs(_floats(rec["angle_rad"]), _floats(rec["rate_rad_s"]), _floats(rec["pressure_pa"]),
                      dict(rec["missed_cycles"]), rec["masquerade"], rec["overrun"])
         out = app.step(inp)

@@ -14,13 +14,15 @@ import time
 
 from drivers.errors import ConfigError
 from drivers.mcap_log import json_schema
+from drivers.run_marker import RunMarker
 from drivers.process import CAN_CHANNELS, EventLog, StopFlag, load_config, start_node
 from drivers.sdnotify import Notifier
 from drivers.timing import CycleWaiter, TimingStats, apply_realtime
 from firmware_py import __version__
 from firmware_py.core import ControllerCore
 from firmware_py.hardware.excavator_can import bus_names as hw_names
-from firmware_py.excavator import DONE, F_OVERRUN, FAULT, READY, RUN, STATE_NAMES, STOPPING, ExcavatorController
+from firmware_py.excavator import (DONE, F_OVERRUN, F_RESTART, FAULT, READY, RUN, STATE_NAMES, STOPPING,
+                                   ExcavatorController)
 
 log_event = EventLog("firmware-py")
 
@@ -110,6 +112,14 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     status_every = max(1, int(round(1.0 / core.period_s)))
     reloads_seen = 0
     stopping_sent = False
+    log_degraded = False
+    marker = RunMarker.from_environment()
+    previous = marker.previous()
+    marker.arm("running")
+    if previous:
+        # never re-energise after a crash, a watchdog kill or a FAULT exit: hold safe, stay up
+        core.app.fault(F_RESTART, f"restarted after an unclean stop ({previous}); outputs held safe until "
+                                  f"an operator stops and starts the service")
     applied = apply_realtime(cfg["realtime"], log_event)
     log_event("info", f"started: bus {cfg['bus']['interface']} {cfg['bus']['channel']}, period "
                       f"{core.period_s * 1e3:.1f} ms, log {log_path}, rt: {', '.join(applied) or 'none'}")
@@ -166,9 +176,14 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
         if not app.fault_bits & F_OVERRUN and not stopping_sent:   # an overrunning loop stops petting
             sd.pet(end)
         if k % status_every == 0 and not stopping_sent:
+            if not log_degraded and logger.degraded:       # disk full: say so, keep controlling
+                log_degraded = True
+                log_event("error", f"MCAP log degraded, no more records are written ({logger.error}); control continues")
             sd.status(f"{STATE_NAMES[app.state]} cycle {k}, overruns {stats.overruns}, rx rejected {core.hw.rx.rejected}"
-                      + (f", log drops {logger.dropped}" if logger.dropped else ""))
-        if app.state == STOPPING or (exit_on_done and app.state in (DONE, FAULT)):
+                      + (f", log drops {logger.dropped}" if logger.dropped else "")
+                      + (f", LOG DEGRADED: {logger.error}" if log_degraded else ""))
+        if app.state == STOPPING or stop.signal_name or (exit_on_done and app.state in (DONE, FAULT)
+                                                         and not app.fault_bits & F_RESTART):
             linger += 1
             if app.state == STOPPING or linger > 10:   # keep sending safe outputs for 10 cycles first
                 break
@@ -191,4 +206,8 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     print(json.dumps(summary), flush=True)
     log_event("info", f"stopped in {STATE_NAMES[app.state]}; log {log_path} "
                       f"({result['records_written']} records, {result['records_dropped']} dropped)")
-    return 3 if app.state == FAULT else 0
+    if stop.signal_name or app.state != FAULT:      # an operator's stop, or the task done: clean
+        marker.clear()
+        return 0
+    marker.arm(f"exited in FAULT: {app.reason}")
+    return 3

@@ -1,0 +1,61 @@
+"""Reliability row 21: the log disk fills up mid-run.  Logging degrades and says so (journal
+line, STATUS=), the loop is unaffected and the task finishes."""
+import json
+import os
+import socket
+import subprocess
+import sys
+
+import pytest
+
+from tests.conftest import CONFIG
+
+pytestmark = pytest.mark.system
+BIN = os.path.dirname(sys.executable)
+PORT = 43139
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 96 KiB tmpfs: room for the file's start, not for a run."""
+    if os.geteuid() != 0:
+        pytest.skip("mounting a small tmpfs needs root")
+    d = tmp_path / "full"
+    d.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(d)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+    yield d
+    subprocess.run(["umount", "-l", str(d)])
+
+
+def test_disk_full_degrades_logging_and_control_goes_on(tmp_path, small_disk):
+    notify = str(tmp_path / "notify")
+    rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    rx.bind(notify)
+    rx.settimeout(0.2)
+    sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG),
+                            "--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}"],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert sim.stdout.readline().strip() == "READY"
+        fw = subprocess.run([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG),
+                             "--set", f"logging.directory={small_disk}", "--set", f"bus.port={PORT}"],
+                            capture_output=True, text=True, timeout=120, env=dict(os.environ, NOTIFY_SOCKET=notify))
+    finally:
+        sim.terminate()
+        sim.communicate(timeout=30)
+    statuses = []
+    while True:
+        try:
+            statuses.append(rx.recv(4096).decode())
+        except socket.timeout:
+            break
+    rx.close()
+    summary = json.loads(fw.stdout.strip().splitlines()[-1])
+    assert fw.returncode == 0 and summary["final_state"] == "DONE", fw.stderr[-2000:]
+    assert summary["timing"]["overruns"] == 0
+    assert "No space left on device" in summary["log_records"]["writer_error"]
+    degraded = [ln for ln in fw.stderr.splitlines() if "MCAP log degraded" in ln]
+    assert len(degraded) == 1 and degraded[0].startswith("<3>"), fw.stderr[-2000:]
+    assert any("LOG DEGRADED" in m for m in statuses)
