@@ -22,6 +22,7 @@ run: $(STAMP)
 # host tests, then the SocketCAN tests: on this kernel's vcan0 if it has CAN, else inside a
 # virtme-ng qemu guest booting Debian's kernel (provisioned here, idempotently; rig/vcan_guest.py)
 test: $(STAMP)
+	$(PY) -m rig.provision host
 	$(PY) -m pytest -ra tests --ignore=tests/vcan
 	$(PY) -m rig.vcan_guest
 
@@ -46,11 +47,7 @@ vcan:
 
 # Install the controller as a systemd service (root); the unit is checked before it is installed.
 install-service: $(STAMP)
-	sed -e 's|@PREFIX@|$(CURDIR)|g' -e 's|@CONFIG@|$(CURDIR)/$(CONFIG)|g' config/systemd/firmware-py.service > .venv/firmware-py.service
-	systemd-analyze verify .venv/firmware-py.service
-	install -m 0644 .venv/firmware-py.service $(UNIT_DIR)/firmware-py.service
-	@if [ -d /run/systemd/system ]; then systemctl daemon-reload && echo "installed; start with: systemctl start firmware-py"; \
-	 else echo "installed in $(UNIT_DIR) (systemd is not running here)"; fi
+	$(PY) -m rig.install_service
 
 clean-logs:
 	rm -f logs/*.mcap

@@ -173,6 +173,10 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
         if not ready_sent and app.state in (READY, RUN):
             sd.ready(f"{STATE_NAMES[app.state]}: sensors live")
             ready_sent = True
+        elif not ready_sent and app.fault_bits & F_RESTART:
+            # up and holding safe after an unclean restart: started, as far as systemd goes
+            sd.ready(f"FAULT: {app.reason}")
+            ready_sent = True
         if not app.fault_bits & F_OVERRUN and not stopping_sent:   # an overrunning loop stops petting
             sd.pet(end)
         if k % status_every == 0 and not stopping_sent:

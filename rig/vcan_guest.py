@@ -19,7 +19,6 @@ import glob
 import json
 import os
 import select
-import shutil
 import socket
 import subprocess
 import sys
@@ -27,42 +26,21 @@ import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from rig.provision import ProvisionError
+from rig.provision import ensure_packages as ensure_packages_for
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"qemu-system-x86": "qemu-system-x86_64", "linux-image-amd64": None, "busybox-static": "busybox",
             "can-utils": "candump"}
 GUEST_TIMEOUT_S = 1800        # boot + the slow-motion runs take ~6 min; a hang must not eat CI's 90 min
 
 
-class ProvisionError(RuntimeError):
-    pass
-
-
 def say(msg: str) -> None:
     print(f"vcan-guest: {msg}", flush=True)
 
 
-def _installed(pkg: str) -> bool:
-    r = subprocess.run(["dpkg-query", "-W", "-f=${Status}", pkg], capture_output=True, text=True)
-    return r.returncode == 0 and r.stdout.strip() == "install ok installed"
-
-
 def ensure_packages() -> None:
-    missing = [p for p in PACKAGES if not _installed(p)]
-    if not missing:
-        return
-    if os.geteuid() != 0 or shutil.which("apt-get") is None:
-        raise ProvisionError(f"missing Debian packages {' '.join(missing)}; install them as root: "
-                             f"apt-get install --no-install-recommends {' '.join(missing)}")
-    say(f"installing {' '.join(missing)} (apt-get)")
-    env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
-    cmd = ["apt-get", "install", "-y", "-q", "--no-install-recommends", *missing]
-    if subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL).returncode != 0:
-        subprocess.run(["apt-get", "update", "-q"], env=env, stdout=subprocess.DEVNULL)
-        if subprocess.run(cmd, env=env, stdout=subprocess.DEVNULL).returncode != 0:
-            raise ProvisionError(f"apt-get could not install {' '.join(missing)}")
-    still = [p for p in missing if not _installed(p)]
-    if still:
-        raise ProvisionError(f"still missing after apt-get: {' '.join(still)}")
+    ensure_packages_for(PACKAGES, "vcan-guest")
 
 
 def ensure_vng() -> str:

@@ -132,9 +132,14 @@ def test_ready_watchdog_reload_and_stop_as_systemd_sees_them(tmp_path):
 
 
 def _render_unit(tmp_path):
-    text = (ROOT / "config" / "systemd" / "firmware-py.service").read_text()
+    """The unit as make install-service renders it, for a prefix whose venv has the binary
+    (verify fails on a missing ExecStart binary)."""
+    from rig.install_service import render
+    prefix = tmp_path / "opt"
+    (prefix / "venv" / "bin").mkdir(parents=True)
+    (prefix / "venv" / "bin" / "firmware-py").symlink_to(os.path.join(BIN, "firmware-py"))
     unit = tmp_path / "firmware-py.service"
-    unit.write_text(text.replace("@PREFIX@", str(ROOT)).replace("@CONFIG@", str(CONFIG)))
+    unit.write_text(render(prefix, CONFIG))
     return unit
 
 

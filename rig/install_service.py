@@ -1,0 +1,125 @@
+"""`make install-service`: deploy the controller as a systemd service, the way a rig runs it.
+
+Not from the development checkout: the unit is sandboxed (DynamicUser, ProtectHome,
+ProtectSystem=strict, PrivateTmp), so an interpreter or a checkout under /root, /home or /tmp
+is invisible to it — the service would die with 203/EXEC.  Instead, idempotently:
+  1. a virtual environment at <prefix>/venv from a system interpreter under /usr (default
+     /usr/bin/python3), with this checkout installed into it (not editable);
+  2. the configuration and the DBC in <etc> (an existing configuration is kept: it is the
+     operator's; the DBC is the protocol and is replaced);
+  3. the unit rendered from config/systemd/firmware-py.service, gated by `systemd-analyze
+     verify` (stderr must be empty) and `security --offline=true` (exposure <= 5.0), then
+     installed into <unit-dir> and systemd reloaded if it is running.
+"""
+from __future__ import annotations
+
+import argparse
+import filecmp
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TEMPLATE = ROOT / "config" / "systemd" / "firmware-py.service"
+
+
+class InstallError(RuntimeError):
+    pass
+
+
+def say(msg: str) -> None:
+    print(f"install-service: {msg}", flush=True)
+
+
+def render(prefix: Path, config: Path, extra_sets=(), install_section: bool = True) -> str:
+    text = TEMPLATE.read_text().replace("@PREFIX@", str(prefix)).replace("@CONFIG@", str(config))
+    text = text.replace("@DOCS@", str(prefix / "README.md"))
+    if extra_sets:
+        text = re.sub(r"^(ExecStart=.*)$", lambda m: m.group(1) + "".join(f" --set {s}" for s in extra_sets),
+                      text, count=1, flags=re.M)
+    if not install_section:
+        text = text.split("[Install]")[0]
+    return text
+
+
+def gate(unit: Path) -> float:
+    """systemd-analyze verify and security; returns the exposure score."""
+    v = subprocess.run(["systemd-analyze", "verify", str(unit)], capture_output=True, text=True, timeout=120)
+    if v.returncode != 0 or v.stderr.strip():
+        raise InstallError(f"systemd-analyze verify {unit}: {v.stderr.strip() or v.returncode}")
+    s = subprocess.run(["systemd-analyze", "security", "--offline=true", "--threshold=50", str(unit)],
+                       capture_output=True, text=True, timeout=120)
+    m = re.search(r"Overall exposure level for \S+: ([0-9.]+)", s.stdout)
+    if s.returncode != 0 or not m:
+        raise InstallError(f"systemd-analyze security {unit}: exposure above 5.0 or unreadable:\n{s.stdout[-800:]}")
+    return float(m.group(1))
+
+
+def deploy_venv(prefix: Path, python: str) -> Path:
+    if not Path(python).exists():
+        raise InstallError(f"--python {python}: no such interpreter (a system Python under /usr is needed)")
+    if not python.startswith("/usr/"):
+        raise InstallError(f"--python {python}: the sandboxed service cannot see it; use one under /usr")
+    venv = prefix / "venv"
+    if not (venv / "bin" / "python").exists():
+        say(f"creating {venv} with {python}")
+        subprocess.run([python, "-m", "venv", str(venv)], check=True)
+    say(f"installing {ROOT} into {venv}")
+    r = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet", "--upgrade",
+                        "--force-reinstall", "--no-deps", str(ROOT)], capture_output=True, text=True)
+    if r.returncode == 0:
+        r = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet", str(ROOT)],
+                           capture_output=True, text=True)
+    if r.returncode != 0:
+        raise InstallError(f"pip install into {venv} failed:\n{r.stderr[-1500:]}")
+    shutil.copy2(ROOT / "README.md", prefix / "README.md")
+    return venv
+
+
+def install_config(etc: Path) -> Path:
+    etc.mkdir(parents=True, exist_ok=True)
+    cfg = etc / "excavator.yaml"
+    src = ROOT / "config" / "excavator.yaml"
+    if not cfg.exists():
+        shutil.copy2(src, cfg)
+    elif not filecmp.cmp(src, cfg, shallow=False):
+        say(f"{cfg} differs from this checkout's and is kept (the operator's); compare with {src}")
+    shutil.copy2(ROOT / "config" / "excavator.dbc", etc / "excavator.dbc")
+    return cfg
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m rig.install_service")
+    ap.add_argument("--prefix", default="/opt/firmware-py")
+    ap.add_argument("--etc", default="/etc/firmware-py")
+    ap.add_argument("--unit-dir", default="/etc/systemd/system")
+    ap.add_argument("--python", default="/usr/bin/python3")
+    ap.add_argument("--set", action="append", default=[], help="a --set KEY=VALUE added to ExecStart")
+    ap.add_argument("--no-install-section", action="store_true", help="leave out [Install] (tests)")
+    ap.add_argument("--no-reload", action="store_true")
+    a = ap.parse_args(argv)
+    prefix, etc, unit_dir = Path(a.prefix), Path(a.etc), Path(a.unit_dir)
+    try:
+        prefix.mkdir(parents=True, exist_ok=True)
+        deploy_venv(prefix, a.python)
+        cfg = install_config(etc)
+        unit_dir.mkdir(parents=True, exist_ok=True)
+        unit = unit_dir / "firmware-py.service"
+        unit.write_text(render(prefix, cfg, a.set, not a.no_install_section))
+        score = gate(unit)
+    except (InstallError, OSError, subprocess.CalledProcessError) as exc:
+        print(f"install-service: error: {exc}", file=sys.stderr)
+        return 2
+    say(f"{unit} installed (systemd-analyze verify clean, exposure {score:.1f})")
+    if not a.no_reload and Path("/run/systemd/system").is_dir():
+        subprocess.run(["systemctl", "daemon-reload"], check=False)
+        say("systemd reloaded; start with: systemctl start firmware-py")
+    elif not a.no_reload:
+        say("systemd is not running here; the unit takes effect at its next start")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,161 @@
+"""The controller under a real systemd (reliability rows 12, 14, 15): systemd 252 booted as PID 1
+of a systemd-nspawn container over the host's own root (--volatile=yes: a throw-away /, /usr
+from the host), the service deployed as `make install-service` deploys it (rig/install_service.py)
+to a prefix bound into the container, the simulator on the host (the container shares its
+network).  start -> READY, reload, a hang (SIGSTOP) killed by the watchdog and restarted into
+the safe state, stop.  Skips, saying why, where systemd-nspawn cannot run."""
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from drivers.mcap_read import read_mcap
+from tests.conftest import CONFIG
+
+pytestmark = pytest.mark.system
+BIN = os.path.dirname(sys.executable)
+PORT = 43141
+PREFIX = Path("/opt/hil-nspawn-test")       # outside /tmp: the unit's PrivateTmp hides /tmp
+
+
+def _children(pid):
+    try:
+        return [int(c) for c in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
+    except OSError:
+        return []
+
+
+class Container:
+    def __init__(self, unit: Path, console: Path):
+        self.console = console.open("w")
+        self.p = subprocess.Popen(["systemd-nspawn", "-D", "/", "--volatile=yes", "-b", "--register=no", "--keep-unit",
+                                   "-M", f"hiltest{os.getpid()}", f"--bind-ro={PREFIX}",
+                                   f"--bind-ro={unit}:/etc/systemd/system/firmware-py.service",
+                                   "--", "systemd.firstboot=off"],
+                                  stdin=subprocess.DEVNULL, stdout=self.console, stderr=subprocess.STDOUT,
+                                  start_new_session=True)
+        self.leader = None
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and self.p.poll() is None:
+            kids = _children(self.p.pid)
+            if kids:
+                self.leader = kids[0]
+                r = self.run("systemctl", "is-system-running", check=False)
+                if r.stdout.strip() in ("running", "degraded"):
+                    return
+            time.sleep(0.5)
+        raise RuntimeError(f"the container did not boot: {console.read_text()[-2000:]}")
+
+    def run(self, *cmd, check=True, timeout=60):
+        r = subprocess.run(["nsenter", "-t", str(self.leader), "-m", "-u", "-i", "-p", "--", *cmd],
+                           capture_output=True, text=True, timeout=timeout)
+        if check and r.returncode != 0:
+            raise AssertionError(f"{' '.join(cmd)}: rc {r.returncode}: {r.stderr}")
+        return r
+
+    def show(self, *props):
+        out = self.run("systemctl", "show", "-p", ",".join(props), "firmware-py").stdout
+        return dict(line.split("=", 1) for line in out.strip().splitlines())
+
+    def journal(self, wait_for: str = "", timeout_s: float = 10.0):
+        """The unit's journal; with wait_for, once that text is in it (journald lags the pipe)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            text = self.run("journalctl", "-u", "firmware-py", "--no-pager", "-o", "cat").stdout
+            if not wait_for or wait_for in text or time.monotonic() > deadline:
+                return text
+            time.sleep(0.3)
+
+    def path(self, inside: str) -> Path:
+        return Path(f"/proc/{self.leader}/root") / inside.lstrip("/")
+
+    def close(self):
+        if self.leader and self.p.poll() is None:
+            self.run("systemctl", "poweroff", check=False)
+            try:
+                self.p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                pass
+        if self.p.poll() is None:
+            os.killpg(self.p.pid, signal.SIGKILL)
+            self.p.wait(timeout=10)
+        self.console.close()
+
+
+@pytest.fixture
+def container(tmp_path):
+    if os.geteuid() != 0:
+        pytest.skip("systemd-nspawn needs root")
+    if shutil.which("systemd-nspawn") is None:
+        pytest.skip("systemd-nspawn is not installed (Debian: systemd-container; make test installs it as root)")
+    if not Path("/lib/systemd/systemd").exists() or not Path("/usr/bin/python3").exists():
+        pytest.skip("no systemd or no system python3 on this host to boot a container with")
+    from rig.install_service import main as install
+    rc = install(["--prefix", str(PREFIX), "--etc", str(PREFIX / "etc"), "--unit-dir", str(PREFIX / "unit"),
+                  "--no-install-section", "--no-reload", "--set", f"bus.port={PORT}",
+                  "--set", "controller.exit_on_done=false"])
+    assert rc == 0
+    sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG),
+                            "--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}"],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    c = None
+    try:
+        assert sim.stdout.readline().strip() == "READY"
+        try:
+            c = Container(PREFIX / "unit" / "firmware-py.service", tmp_path / "console.log")
+        except RuntimeError as exc:
+            pytest.skip(f"systemd-nspawn could not boot systemd here: {exc}")
+        yield c
+    finally:
+        if c is not None:
+            c.close()
+        sim.send_signal(signal.SIGTERM)
+        sim.communicate(timeout=30)
+        shutil.rmtree(PREFIX, ignore_errors=True)
+
+
+def test_start_reload_watchdog_restart_and_stop_under_real_systemd(container):
+    c = container
+    # start: Type=notify, so systemctl returns once READY=1 came (sensors live)
+    c.run("systemctl", "start", "firmware-py", timeout=60)
+    s = c.show("ActiveState", "SubState", "StatusText", "MainPID", "NRestarts")
+    assert s["ActiveState"] == "active" and s["SubState"] == "running", s
+    assert s["StatusText"].startswith(("READY", "RUN")), s
+    time.sleep(2.0)
+    assert c.show("StatusText")["StatusText"].startswith("RUN cycle"), c.show("StatusText")
+    # reload: SIGHUP through ExecReload, RELOADING=1 ... READY=1 seen by systemd
+    c.run("systemctl", "reload", "firmware-py", timeout=30)
+    assert "configuration reloaded" in c.journal("configuration reloaded")
+    # a hang: SIGSTOP the main process; WatchdogSec=2 -> SIGABRT, RestartSec=2 -> a new instance
+    first_pid = s["MainPID"]
+    c.run("kill", "-STOP", first_pid)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        s = c.show("ActiveState", "SubState", "StatusText", "MainPID", "NRestarts")
+        if s["NRestarts"] != "0" and s["MainPID"] not in ("0", first_pid) and s["ActiveState"] == "active":
+            break
+        time.sleep(0.5)
+    assert s["NRestarts"] == "1" and s["ActiveState"] == "active", s
+    j = c.journal("restarted after an unclean stop")
+    assert "Watchdog timeout" in j and "Failed with result 'watchdog'" in j, j[-3000:]
+    # the new instance: latched safe from its first cycle, up and reporting, nothing energised
+    assert "restarted after an unclean stop" in j and s["StatusText"].startswith("FAULT"), s
+    time.sleep(2.0)
+    c.run("systemctl", "stop", "firmware-py", timeout=30)
+    s = c.show("ActiveState", "Result", "ExecMainStatus")
+    assert s["ActiveState"] == "inactive" and s["Result"] == "success" and s["ExecMainStatus"] == "0", s
+    logs = sorted(c.path("/var/log/private/firmware-py").glob("*_firmware_*.mcap"))
+    assert len(logs) == 2, logs
+    hung, restarted = (read_mcap(str(p)) for p in logs)
+    # the hung instance was SIGKILLed with its writer (KillMode=mixed): readable up to its last flush
+    assert any(r["name"] == "RUN" for _, r in hung.topic("/ctrl/state")), hung.warning
+    assert any(max(r["currents_ma"]) > 0 for _, r in hung.topic("/ctrl/command"))
+    cmds = [r for _, r in restarted.topic("/ctrl/command")]
+    assert len(cmds) > 150 and all(max(r["currents_ma"]) == 0.0 and not r["energise"] for r in cmds)
+    summary = restarted.metadata["run_summary"]
+    assert summary["final_state"] == "FAULT" and summary["fault_bits"] & 64, summary
