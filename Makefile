@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 CONFIG ?= config/excavator.yaml
 
-.PHONY: run test test-fast bench vcan vcan-guest clean-logs install-service
+.PHONY: run test test-fast bench soak vcan vcan-guest clean-logs install-service
 
 UNIT_DIR ?= /etc/systemd/system
 
@@ -33,6 +33,10 @@ vcan-guest: $(STAMP)
 # measurements that print figures (never part of `make test`); writes logs/bench/<date>.json
 bench: $(STAMP)
 	$(PY) -m bench
+
+# one hour of the HIL rig under the production real-time options: deadline misses, memory growth
+soak: $(STAMP)
+	$(PY) -m bench.soak
 
 # unit tests only (seconds)
 test-fast: $(STAMP)

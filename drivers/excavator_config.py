@@ -121,7 +121,7 @@ SCHEMA = {
                    "fault_control_port": Num(0, 65535, integer=True)},
     "trajectory": {"start_tip_m": Vec(2, -15.0, 15.0), "incline_deg": Num(-60.0, 60.0),
                    "distance_m": Num(0.01, 10.0), "duration_s": Num(0.1, 120.0), "ramp_s": Num(0.0, 60.0),
-                   "bucket_attitude_deg": Num(-360.0, 360.0), "hold_after_s": Num(0.0, 60.0)},
+                   "bucket_attitude_deg": Num(-360.0, 360.0), "hold_after_s": Num(0.0, 86400.0)},
     "controller": {
         "period_s": Num(0.0005, 0.1), "law": Choice(("tdc", "tdcsa_pdss", "tdcsa_iss")),
         **_per_joint(_GAINS),

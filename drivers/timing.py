@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import math
 import os
 import select
 import time
@@ -109,24 +110,69 @@ class CycleWaiter:
         self.timer.close()
 
 
+class Histogram:
+    """Fixed-size histogram for times in microseconds: 1 us bins below 1 ms, 1 % bins above (to
+    100 s), exact count, min and max.  A daemon that runs for days keeps a constant footprint
+    (~16 KiB) instead of an array growing by 8 bytes a cycle; a percentile is the upper edge of
+    its bin (at most 1 us or 1 % high)."""
+    LINEAR_US = 1000
+    RATIO = 1.01
+    _LOG_RATIO = math.log(RATIO)
+    N = LINEAR_US + int(math.log(1e8 / LINEAR_US) / math.log(RATIO)) + 2
+
+    def __init__(self):
+        self.bins = array("q", bytes(8 * self.N))
+        self.count = 0
+        self.min = math.inf
+        self.max = -math.inf
+
+    def add(self, v: float) -> None:
+        if v < self.LINEAR_US:
+            i = int(v) if v > 0.0 else 0
+        else:
+            i = min(self.N - 1, self.LINEAR_US + int(math.log(v / self.LINEAR_US) / self._LOG_RATIO))
+        self.bins[i] += 1
+        self.count += 1
+        if v < self.min:
+            self.min = v
+        if v > self.max:
+            self.max = v
+
+    def _upper(self, i: int) -> float:
+        return float(i + 1) if i < self.LINEAR_US else self.LINEAR_US * self.RATIO ** (i - self.LINEAR_US + 1)
+
+    def pct(self, q: float) -> float:
+        if not self.count:
+            return float("nan")
+        rank = min(self.count, int(q * (self.count - 1) + 0.5) + 1)     # 1-based rank of the sample
+        seen = 0
+        for i, n in enumerate(self.bins):
+            seen += n
+            if seen >= rank:
+                return min(self._upper(i), self.max)
+        return self.max
+
+
 class TimingStats:
-    """Per-cycle wake latency, compute time and period, kept in preallocated-growth arrays."""
+    """Per-cycle wake latency, compute time and period in constant memory (histograms)."""
 
     def __init__(self, period_ns: int):
         self.period_ns = period_ns
-        self.latency_us = array("d")
-        self.compute_us = array("d")
-        self.period_us = array("d")
+        self.latency = Histogram()
+        self.compute = Histogram()
+        self.period = Histogram()
+        self.last_period_us = 0.0
         self.overruns = 0
         self.missed_releases = 0
         self.prev_wake = None
 
     def record(self, expirations: int, wake_ns: int, release_ns: int, end_ns: int) -> bool:
         """Returns True if this cycle overran (missed a release or finished after the next one)."""
-        self.latency_us.append((wake_ns - release_ns) / 1e3)
-        self.compute_us.append((end_ns - wake_ns) / 1e3)
+        self.latency.add((wake_ns - release_ns) / 1e3)
+        self.compute.add((end_ns - wake_ns) / 1e3)
         if self.prev_wake is not None:
-            self.period_us.append((wake_ns - self.prev_wake) / 1e3)
+            self.last_period_us = (wake_ns - self.prev_wake) / 1e3
+            self.period.add(self.last_period_us)
         self.prev_wake = wake_ns
         overrun = expirations > 1 or end_ns > release_ns + self.period_ns
         if expirations > 1:
@@ -135,22 +181,15 @@ class TimingStats:
             self.overruns += 1
         return overrun
 
-    @staticmethod
-    def _pct(values, q: float) -> float:
-        if not values:
-            return float("nan")
-        s = sorted(values)
-        return s[min(len(s) - 1, int(q * (len(s) - 1) + 0.5))]
-
     def summary(self) -> dict:
-        lat, comp, per = self.latency_us, self.compute_us, self.period_us
-        return {"cycles": len(lat),
-                "wake_latency_us": {"p50": self._pct(lat, 0.5), "p99": self._pct(lat, 0.99),
-                                    "p999": self._pct(lat, 0.999), "max": max(lat) if lat else float("nan")},
-                "compute_us": {"p50": self._pct(comp, 0.5), "p99": self._pct(comp, 0.99),
-                               "max": max(comp) if comp else float("nan")},
-                "period_us": {"p50": self._pct(per, 0.5), "min": min(per) if per else float("nan"),
-                              "max": max(per) if per else float("nan")},
+        lat, comp, per = self.latency, self.compute, self.period
+        nan = float("nan")
+        return {"cycles": lat.count,
+                "wake_latency_us": {"p50": lat.pct(0.5), "p99": lat.pct(0.99), "p999": lat.pct(0.999),
+                                    "max": lat.max if lat.count else nan},
+                "compute_us": {"p50": comp.pct(0.5), "p99": comp.pct(0.99), "max": comp.max if comp.count else nan},
+                "period_us": {"p50": per.pct(0.5), "min": per.min if per.count else nan,
+                              "max": per.max if per.count else nan},
                 "overruns": self.overruns, "missed_releases": self.missed_releases}
 
 

@@ -58,7 +58,9 @@ class ExcavatorController:
         self.geo = FrontGeometry.from_config(cfg["machine"])
         self.line = reference if reference is not None else StraightLine(self.geo, cfg["trajectory"])
         self.hold_after_s = cfg["trajectory"]["hold_after_s"]
-        self.table = self.line.piston_table(self.period_s, extra_s=self.hold_after_s)
+        # the hold after the task repeats the table's last entry (at rest, two periods past the
+        # end, where the derivatives are exactly zero), so a long hold costs no memory
+        self.table = self.line.piston_table(self.period_s, extra_s=min(self.hold_after_s, 2 * self.period_s))
         # TDE delay L: whole control periods, at least one (tde_delay_s = 0: one period)
         self.tde_cycles = max(1, int(round(c["tde_delay_s"] / self.period_s)))
         self.law = make_law(c["law"], tuple(AxisGains.from_config(c[a]) for a in AXES), self.period_s, self.tde_cycles)

@@ -161,7 +161,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
         overrun = stats.record(n, wake, release, end)
         k = app.k
         core.hw.overruns = stats.overruns
-        core.hw.max_period_us = max(core.hw.max_period_us, int(stats.period_us[-1]) if stats.period_us else 0)
+        core.hw.max_period_us = max(core.hw.max_period_us, int(stats.last_period_us))
         batch += cycle_records(k, inp, out, rx_frames, tx_frames, n, wake, release, end, overrun)
         while seen_transitions < len(app.transitions):
             kk, st, reason = app.transitions[seen_transitions]
