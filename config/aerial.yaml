@@ -44,6 +44,10 @@ logging:
 # gains of Table 2 per vehicle [S]; the TDE-PID baseline of Table 2 [S].
 controller:
   period_s: 0.020
+  # LOCAL_POSITION_NED older than this -> stop streaming, ask for Hold, FAULT.  The reference's
+  # 3 x nominal period (30 ms at 100 Hz) is below the scheduling stalls this VM shows (cyclictest
+  # max ~40 ms), which would end healthy flights; 10 loop periods it is.
+  telemetry_stale_s: 0.2
   dcc_phi: 1.0
   nominal_mass_kg: [3.75, 3.67]
   hover_thrust: 0.5               # PX4's MPC_THR_HOVER: thrust = hover * |f| / (m g)
@@ -56,3 +60,10 @@ controller:
   pid:
     - {mbar: [0.12, 0.12, 0.1], kp: [3.0, 3.0, 5.0], ki: [0.4, 0.4, 2.0], kd: [0.2, 0.2, 0.0]}
     - {mbar: [0.095, 0.095, 0.1], kp: [1.8, 1.8, 4.0], ki: [0.4, 0.4, 2.0], kd: [0.2, 0.2, 0.0]}
+
+# Link faults of the virtual vehicles (sim_hil/multicopter/faults.py), e.g.
+#   - {kind: telemetry_drop, vehicle: 0, at_s: 12.0, duration_s: 1.0, message: LOCAL_POSITION_NED}
+#   - {kind: inbound_drop, vehicle: 1, at_s: 12.0, duration_s: 3.0}
+#   - {kind: garbage, vehicle: 0, at_s: 12.0, duration_s: 2.0}
+#   - {kind: nan_position, vehicle: 0, at_s: 12.0, duration_s: 0.1}
+faults: []

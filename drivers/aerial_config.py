@@ -35,6 +35,44 @@ class GainList:
         return [validate(v, self.spec, f"{key}[{i}]") for i, v in enumerate(value)]
 
 
+LINK_FAULT_KINDS = ("telemetry_drop", "inbound_drop", "garbage", "nan_position")
+
+
+def check_link_fault(spec, where: str, n_vehicles: int) -> dict:
+    """One link fault of the virtual vehicles (sim_hil/multicopter/faults.py), checked."""
+    if not isinstance(spec, dict):
+        raise ConfigError(where, spec, "a mapping {kind, vehicle, at_s, duration_s[, message]}")
+    unknown = sorted(set(spec) - {"kind", "vehicle", "at_s", "duration_s", "message"})
+    if unknown:
+        raise ConfigError(f"{where}.{unknown[0]}", spec[unknown[0]], "one of kind, vehicle, at_s, duration_s, message")
+    kind = spec.get("kind")
+    if kind not in LINK_FAULT_KINDS:
+        raise ConfigError(f"{where}.kind", kind, "one of " + ", ".join(LINK_FAULT_KINDS))
+    v = spec.get("vehicle", 0)
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < n_vehicles:
+        raise ConfigError(f"{where}.vehicle", v, f"a vehicle index 0..{n_vehicles - 1}")
+    out = {"kind": kind, "vehicle": v, "message": spec.get("message", "")}
+    for k in ("at_s", "duration_s"):
+        x = spec.get(k, 0.0)
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or x < 0:
+            raise ConfigError(f"{where}.{k}", x, "a number of seconds >= 0")
+        out[k] = float(x)
+    from pymavlink.dialects.v20 import common as mav
+    if out["message"] and not hasattr(mav, f"MAVLINK_MSG_ID_{out['message']}"):
+        raise ConfigError(f"{where}.message", out["message"], "a MAVLink common message name, e.g. LOCAL_POSITION_NED")
+    return out
+
+
+class FaultList:
+    """Link faults of the virtual vehicles (sim_hil/multicopter/faults.py); checked there, per
+    entry, once the number of vehicles is known."""
+
+    def check(self, key, value):
+        if not isinstance(value, list):
+            raise ConfigError(key, value, "a list of faults {kind, vehicle, at_s, duration_s[, message]}")
+        return value
+
+
 class ParamTable:
     """PX4 parameter overrides: NAME -> number."""
 
@@ -60,12 +98,13 @@ SCHEMA = {
                     "wind_gust_n": Num(0.0, 100.0)},
     "simulation": {"physics_rate_hz": Num(100, 10000, integer=True), "control_rate_hz": Num(50, 2000, integer=True),
                    "px4_params": ParamTable()},
-    "controller": {"period_s": Num(0.001, 1.0), "dcc_phi": Num(0.0, 100.0), "nominal_mass_kg": GainList(1),
+    "controller": {"period_s": Num(0.001, 1.0), "telemetry_stale_s": Num(0.005, 5.0), "dcc_phi": Num(0.0, 100.0), "nominal_mass_kg": GainList(1),
                    "hover_thrust": Num(0.05, 0.95), "tilt_max_deg": Num(1.0, 80.0),
                    "ntsm": GainList({"mbar": Vec(3, 1e-4, 100.0), "alpha": Vec(3, 1e-3, 100.0), "beta": Vec(3, 1.0, 2.0),
                                      "gamma": Vec(3, 0.0, 1.0), "sigma1": Vec(3, 0.0, 1e3), "sigma2": Vec(3, 0.0, 1e3)}),
                    "pid": GainList({"mbar": Vec(3, 1e-4, 100.0), "kp": Vec(3, 0.0, 1e3), "ki": Vec(3, 0.0, 1e3),
                                     "kd": Vec(3, 0.0, 1e3)})},
+    "faults": FaultList(),
     "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True)},
 }
 
@@ -81,6 +120,8 @@ def load_dict(cfg: dict) -> dict:
     for k in ("nominal_mass_kg", "ntsm", "pid"):
         if len(cfg["controller"][k]) != n:
             raise ConfigError(f"controller.{k}", len(cfg["controller"][k]), f"one entry per vehicle ({n})")
+    for i, f in enumerate(cfg["faults"]):
+        check_link_fault(f, f"faults[{i}]", n)
     if s["physics_rate_hz"] % s["control_rate_hz"]:
         raise ConfigError("simulation.control_rate_hz", s["control_rate_hz"],
                           f"a divisor of physics_rate_hz ({s['physics_rate_hz']})")

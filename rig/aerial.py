@@ -79,7 +79,7 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
                      ("setpoints + client state", t1 - t0 - law_ns[0]), ("encode", t2 - t1)):
             parts[k].append(v)
         pending_decode[0] = 0
-    return {"rows": app.rows, "clients": [(c.state, c.reason) for c in app.clients],
+    return {"rows": app.rows, "clients": [(c.state, c.reason) for c in app.clients], "app": app,
             "wall_s": time.perf_counter() - wall0, "sim": sim, "cycle_ns": cycle_ns, "parts_ns": parts,
             "sim_wall_s": sim_ns / 1e9}
 

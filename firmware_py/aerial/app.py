@@ -41,7 +41,7 @@ class AerialApp:
         ctl = cfg["controller"]
         self.ctl = ctl
         self.n = len(cfg["vehicles"])
-        self.clients = [OffboardClient(i + 1) for i in range(self.n)]
+        self.clients = [OffboardClient(i + 1, stale_s=ctl["telemetry_stale_s"]) for i in range(self.n)]
         self.offsets = [tuple(v["start_ned_m"][:2]) + (0.0,) for v in cfg["vehicles"]]
         self.masses = ctl["nominal_mass_kg"]
         self.law = make_law(ctl, law_name, self.masses, dcc)

@@ -32,6 +32,7 @@ class OffboardClient:
         self.hb = None             # (t, custom_mode, armed)
         self.pending = None        # (command, sent_t, tries)
         self.rejections = 0
+        self.rejected_nonfinite = 0
         self.events: list = []
 
     def _go(self, t, state, reason=""):
@@ -45,7 +46,12 @@ class OffboardClient:
         if typ == "HEARTBEAT":
             self.hb = (t, msg.custom_mode, bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED))
         elif typ == "LOCAL_POSITION_NED":
-            self.pos = (t, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), msg.time_boot_ms / 1000.0)
+            vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+            if not all(math.isfinite(v) for v in vals):
+                # a valid CRC does not make a number: never let a NaN reach the law (row 19)
+                self.rejected_nonfinite += 1
+                return
+            self.pos = (t, vals[:3], vals[3:], msg.time_boot_ms / 1000.0)
         elif typ == "COMMAND_ACK" and self.pending and msg.command == self.pending[0]:
             if msg.result == mav.MAV_RESULT_ACCEPTED:
                 self.pending = None

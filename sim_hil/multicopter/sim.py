@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import random
 
+from sim_hil.multicopter.faults import LinkFaults
 from sim_hil.multicopter.px4_link import Px4Link
 from sim_hil.multicopter.quad import GRAVITY, QuadParams, QuadState, step
 
@@ -52,6 +53,7 @@ class MulticopterSim:
         self.substeps = s["physics_rate_hz"] // s["control_rate_hz"]
         self.period_s = self.substeps * self.dt
         self.k = 0
+        self.faults = LinkFaults(cfg["faults"], len(self.vehicles), env["seed"])
 
     @property
     def t(self) -> float:
@@ -61,6 +63,8 @@ class MulticopterSim:
         """Bytes from vehicle index's link -> replies to send back."""
         v = self.vehicles[index]
         out = []
+        if not self.faults.inbound(index, self.t):
+            return out
         for msg in v.link.parse(data):
             try:
                 out += v.link.handle(msg, self.t, v.state)
@@ -85,6 +89,6 @@ class MulticopterSim:
             for sub in range(self.substeps):
                 r, acc = v.arm_point(t + sub * self.dt)
                 step(v.state, v.motor_cmd, v.par, self.dt, r, acc, wind if v.state.p[2] < -0.05 else (0.0, 0.0, 0.0))
-            out.append((v.index, v.link.telemetry(t, v.state)))
+            out.append((v.index, self.faults.outgoing(v.index, t, v.link.telemetry(t, v.state))))
         self.k += 1
         return out

@@ -1,0 +1,88 @@
+"""Link faults of the virtual PX4 vehicles (reliability rows 16-19), from the scenario in the
+configuration (`faults: [{kind, vehicle, at_s, duration_s, message}]`):
+
+  telemetry_drop  the vehicle sends nothing (or only not `message`, e.g. LOCAL_POSITION_NED) —
+                  the offboard client must notice stale telemetry, stop streaming, ask for Hold
+  inbound_drop    what the client sends never arrives (a pause of the setpoint stream) — the
+                  vehicle's own offboard-loss failsafe (COM_OF_LOSS_T, then COM_OBL_RC_ACT)
+  garbage         a datagram of random bytes beside every telemetry burst — parsers must count
+                  and recover, never raise
+  nan_position    LOCAL_POSITION_NED with NaN position and velocity, valid CRC (pymavlink passes
+                  non-finite floats) — the client must reject it in the application
+
+Pure: the simulator asks per vehicle and per tick; the RNG is seeded.
+"""
+from __future__ import annotations
+
+import random
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mav
+
+from drivers.aerial_config import LINK_FAULT_KINDS as KINDS
+from drivers.aerial_config import check_link_fault
+
+
+@dataclass
+class LinkFault:
+    kind: str
+    vehicle: int
+    at_s: float
+    duration_s: float
+    message: str = ""
+
+    def active(self, i: int, t: float) -> bool:
+        return i == self.vehicle and self.at_s <= t < self.at_s + self.duration_s
+
+
+class RawDatagram:
+    """Bytes that pose as a message for the code that packs and sends (m.pack(mav))."""
+
+    def __init__(self, data: bytes):
+        self.data = data
+
+    def pack(self, _mav) -> bytes:
+        return self.data
+
+    def get_type(self) -> str:
+        return "GARBAGE"
+
+
+class LinkFaults:
+    def __init__(self, scenario: list, n_vehicles: int, seed: int = 0):
+        self.faults = [LinkFault(**check_link_fault(s, f"faults[{i}]", n_vehicles)) for i, s in enumerate(scenario or [])]
+        self.rng = random.Random(seed)
+        self.applied = {k: 0 for k in KINDS}
+
+    def _on(self, kind: str, i: int, t: float):
+        return next((f for f in self.faults if f.kind == kind and f.active(i, t)), None)
+
+    def inbound(self, i: int, t: float) -> bool:
+        """False if what arrives for vehicle i now is lost."""
+        if self._on("inbound_drop", i, t):
+            self.applied["inbound_drop"] += 1
+            return False
+        return True
+
+    def outgoing(self, i: int, t: float, msgs: list) -> list:
+        if not self.faults:
+            return msgs
+        f = self._on("telemetry_drop", i, t)
+        if f:
+            kept = [m for m in msgs if f.message and m.get_type() != f.message]
+            self.applied["telemetry_drop"] += len(msgs) - len(kept)
+            msgs = kept
+        if self._on("nan_position", i, t):
+            nan = float("nan")
+            out = []
+            for m in msgs:
+                if m.get_type() == "LOCAL_POSITION_NED":
+                    m = mav.MAVLink_local_position_ned_message(m.time_boot_ms, nan, nan, nan, nan, nan, nan)
+                    self.applied["nan_position"] += 1
+                out.append(m)
+            msgs = out
+        if self._on("garbage", i, t) and msgs:
+            n = self.rng.randint(1, 280)
+            msgs = msgs + [RawDatagram(bytes(self.rng.getrandbits(8) for _ in range(n)))]
+            self.applied["garbage"] += 1
+        return msgs

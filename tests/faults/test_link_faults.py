@@ -1,0 +1,96 @@
+"""MAVLink-side fault rows (reliability table rows 16-19) injected by the virtual vehicles
+(sim_hil/multicopter/faults.py) into a lockstep flight of the collaborative controller, each
+reaction and its deadline read from the clients' and the vehicles' own records."""
+import copy
+import math
+
+import pytest
+
+from drivers import aerial_config
+from drivers.errors import ConfigError
+from rig.aerial import run
+from tests.aerial.conftest import ROOT
+
+T_FAULT = 11.0                  # s of simulated time: the vehicles are flying the trajectory by then
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return aerial_config.load(f"{ROOT}/config/aerial.yaml")
+
+
+def _fly(cfg, faults, duration_s=6.0):
+    c = copy.deepcopy(cfg)
+    c["faults"] = faults
+    c = aerial_config.load_dict(c)
+    return run(c, c["controller"], "ntsm", True, duration_s=duration_s)
+
+
+def _events(client):
+    return [(t, s, why) for t, s, why in client.events]
+
+
+def test_stale_telemetry_stops_the_stream_and_asks_for_hold(cfg):
+    """Row 17: vehicle 1 stops sending; its client FAULTs within telemetry_stale_s + one period
+    and asks for Hold, which the vehicle (still listening) obeys; vehicle 2 flies on."""
+    r = _fly(cfg, [{"kind": "telemetry_drop", "vehicle": 0, "at_s": T_FAULT, "duration_s": 2.0}])
+    sim = r["sim"]
+    c1 = [e for e in r["clients"]]
+    assert c1[0][0] == "FAULT" and "stale" in c1[0][1] and c1[1] == ("FLYING", "")
+    stale_s, period = cfg["controller"]["telemetry_stale_s"], cfg["controller"]["period_s"]
+    v1 = sim.vehicles[0].link
+    # the vehicle's own record of the Hold request and when the client's last setpoint came
+    hold = [(t, text) for t, text in v1.events if "HOLD" in text.upper()]
+    assert hold, v1.events[-5:]
+    assert T_FAULT < hold[0][0] <= T_FAULT + stale_s + 2 * period + sim.period_s, (hold[0], stale_s)
+    assert v1.mode_name != "OFFBOARD"
+
+
+def test_a_paused_setpoint_stream_triggers_the_vehicles_failsafe(cfg):
+    """Row 16: nothing from the client reaches vehicle 2; PX4's COM_OF_LOSS_T later it leaves
+    OFFBOARD on its own (COM_OBL_RC_ACT), and the client notices the mode change."""
+    r = _fly(cfg, [{"kind": "inbound_drop", "vehicle": 1, "at_s": T_FAULT, "duration_s": 3.0}])
+    link = r["sim"].vehicles[1].link
+    loss_t = link.params["COM_OF_LOSS_T"]
+    fs = link.failsafe_log
+    assert len(fs) == 1 and fs[0]["last_setpoint_t_s"] < T_FAULT + 0.03
+    assert loss_t <= fs[0]["t_s"] - fs[0]["last_setpoint_t_s"] <= loss_t + 0.05, fs
+    assert r["clients"][1][0] == "FAULT" and "OFFBOARD" in r["clients"][1][1]
+    assert r["clients"][0] == ("FLYING", "")
+
+
+def test_garbage_on_the_link_is_survived(cfg):
+    """Row 18: random bursts of up to 280 bytes beside every telemetry datagram for 2 s: both
+    clients fly on, the tracking stays what it was."""
+    clean = _fly(cfg, [])
+    r = _fly(cfg, [{"kind": "garbage", "vehicle": 0, "at_s": T_FAULT, "duration_s": 2.0}])
+    assert r["sim"].faults.applied["garbage"] >= 300
+    assert r["clients"] == [("FLYING", ""), ("FLYING", "")]
+    worst = lambda res: max(abs(x["p_d"][0][k] - x["p"][0][k]) for x in res["rows"] for k in range(2))  # noqa: E731
+    assert worst(r) <= 1.5 * worst(clean) + 0.02, (worst(r), worst(clean))
+
+
+def test_nan_telemetry_is_rejected_before_the_law(cfg):
+    """Row 19: LOCAL_POSITION_NED with NaN position and a valid CRC.  The client counts and
+    drops it; no NaN reaches the law or a setpoint (the vehicle counts NaN commands)."""
+    r = _fly(cfg, [{"kind": "nan_position", "vehicle": 0, "at_s": T_FAULT, "duration_s": 0.1}])
+    sim = r["sim"]
+    sent = sim.faults.applied["nan_position"]
+    assert sent >= 5
+    assert r["app"].clients[0].rejected_nonfinite == sent
+    assert r["clients"] == [("FLYING", ""), ("FLYING", "")]
+    assert all(math.isfinite(x["p"][0][k]) for x in r["rows"] for k in range(3))
+    assert sim.vehicles[0].link.counters["nan"] == 0
+
+
+@pytest.mark.parametrize("bad, key", [({"kind": "jam", "vehicle": 0}, "faults[0].kind"),
+                                      ({"kind": "garbage", "vehicle": 5}, "faults[0].vehicle"),
+                                      ({"kind": "telemetry_drop", "message": "NOPE"}, "faults[0].message"),
+                                      ({"kind": "garbage", "at_s": -1}, "faults[0].at_s"),
+                                      ({"kind": "garbage", "when": 3}, "faults[0].when")])
+def test_a_bad_link_fault_is_refused_with_its_key(cfg, bad, key):
+    c = copy.deepcopy(cfg)
+    c["faults"] = [bad]
+    with pytest.raises(ConfigError) as e:
+        aerial_config.load_dict(c)
+    assert key in str(e.value)
