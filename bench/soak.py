@@ -52,7 +52,7 @@ def growth_mb(samples: list, t_warm_s: float) -> float:
     return (statistics.median(end) - statistics.median(base)) / 1024 if base and end else float("nan")
 
 
-def soak(duration_s: float, sample_s: float = 10.0, warm_s: float = 60.0) -> dict:
+def soak(duration_s: float, sample_s: float = 10.0, warm_s: float = 60.0, timeout_cycles: int = 0) -> dict:
     config = str(ROOT / "config" / "excavator.yaml")
     with tempfile.TemporaryDirectory(prefix="soak-") as logs:
         common = [f"logging.directory={logs}", f"bus.port={PORT}"]
@@ -62,7 +62,8 @@ def soak(duration_s: float, sample_s: float = 10.0, warm_s: float = 60.0) -> dic
         assert sim.stdout.readline().strip() == "READY"
         hold = max(0.0, duration_s - 8.0)
         fw = subprocess.Popen([_bin("firmware-py"), "run", "--config", config,
-                               *sets(RT_OPTIONS + [f"trajectory.hold_after_s={hold}"])],
+                               *sets(RT_OPTIONS + [f"trajectory.hold_after_s={hold}"]
+                                     + ([f"controller.sensor_timeout_cycles={timeout_cycles}"] if timeout_cycles else []))],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         procs = {"controller": fw.pid, "simulator": sim.pid}
         samples = {}
@@ -87,17 +88,21 @@ def soak(duration_s: float, sample_s: float = 10.0, warm_s: float = 60.0) -> dic
             "log_records_dropped": fw_sum["log_records"]["records_dropped"], "log_bytes": sizes,
             "memory_growth_mb": {k: growth_mb(v, warm_s) for k, v in samples.items()},
             "memory_end_mb": {k: v[-1][1] / 1024 for k, v in samples.items() if v},
-            "stderr_tail": err[-600:]}
+            "simulator_period_max_us": sim_sum["timing"]["period_us"]["max"], "stderr_tail": err[-600:]}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.soak")
     ap.add_argument("--duration-s", type=float, default=3600.0)
     ap.add_argument("--sample-s", type=float, default=10.0)
+    ap.add_argument("--sensor-timeout-cycles", type=int, default=0,
+                    help="raise the controller's resolver timeout (0: the configured 3) so that one stall of the "
+                         "simulator does not end the hour; misses are counted either way")
     a = ap.parse_args(argv)
     if os.geteuid() != 0:
         print("soak: the production real-time options need root (SCHED_FIFO, mlockall)", file=sys.stderr)
-    r = soak(a.duration_s, a.sample_s, warm_s=min(60.0, a.duration_s / 4))
+    r = soak(a.duration_s, a.sample_s, warm_s=min(60.0, a.duration_s / 4), timeout_cycles=a.sensor_timeout_cycles)
+    r["sensor_timeout_cycles"] = a.sensor_timeout_cycles or 3
     misses = r["overruns"] + r["missed_releases"]
     worst = max(r["memory_growth_mb"].values())
     r["verdict"] = {"zero_deadline_misses": misses == 0, "memory_growth_under_5_mb": worst < 5.0}
@@ -107,7 +112,8 @@ def main(argv=None) -> int:
     print(f"soak {a.duration_s:.0f} s: controller {r['controller_final_state']}, {r['cycles']} cycles, "
           f"overruns {r['overruns']}, missed releases {r['missed_releases']} (target 0: "
           f"{'met' if misses == 0 else 'MISSED'}); wake p50/p99/max {r['wake_latency_us']['p50']:.0f}/"
-          f"{r['wake_latency_us']['p99']:.0f}/{r['wake_latency_us']['max']:.0f} us")
+          f"{r['wake_latency_us']['p99']:.0f}/{r['wake_latency_us']['max']:.0f} us; simulator: overruns "
+          f"{r['simulator_timing']['overruns']}, longest gap between its ticks {r['simulator_period_max_us'] / 1e3:.1f} ms")
     for k, v in r["memory_growth_mb"].items():
         print(f"  memory growth {k}: {v:+.2f} MB (end {r['memory_end_mb'].get(k, 0):.1f} MB)")
     print(f"  worst growth {worst:+.2f} MB (target < 5 MB: {'met' if worst < 5.0 else 'MISSED'}); written {out}")

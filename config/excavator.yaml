@@ -199,6 +199,26 @@ controller:
   boom:   {mbar_s2_m: 0.0146255, omega_rad_s: 6.54, zeta: 1.0, kw: 0.00104385, phi: 0.0137469, deadzone: 0.285243, lag_comp: 0.0727462}
   arm:    {mbar_s2_m: 0.007649, omega_rad_s: 2.18564, zeta: 1.0, kw: 0.0222072, phi: 0.808418, deadzone: 0.212931, lag_comp: 0.0864097}
   bucket: {mbar_s2_m: 0.0154226, omega_rad_s: 8.0202, zeta: 1.0, kw: 0.00367524, phi: 0.254306, deadzone: 0.300419, lag_comp: 0}
+  # the conventional baseline of the compensation experiment (law: pid): spool fraction per m,
+  # per m s, per m/s of piston error
+  pid:
+    boom:   {kp: 6.0, ki: 4.0, kd: 0.0}
+    arm:    {kp: 6.0, ki: 4.0, kd: 0.0}
+    bucket: {kp: 6.0, ki: 4.0, kd: 0.0}
+  # load feed-forward (firmware_py/control/load_ff.py): off | velocity (pump map only) | model
+  # (identified gravity + inertia + centripetal forces pick and size the metering edge).  The
+  # valve and pump figures are the controller's copy of the datasheet.
+  load_ff:
+    mode: "off"
+    gravity_groups: {}
+    groups_file: ""
+    meter_out_head_max_m2: {boom: 0.3e-4, arm: 3.0e-4, bucket: 2.5e-4}
+    meter_out_rod_max_m2: {boom: 1.6e-4, arm: 1.5e-4, bucket: 2.5e-4}
+    pumps_extending: {boom: 2, arm: 1, bucket: 1}      # boom up takes both pumps (confluence)
+    pump_q_max_m3_s: 3.83e-3
+    orifice_k: 0.0313                                  # Cd sqrt(2 / rho)
+    tank_pressure_pa: 0.3e6
+    area_exponent: 1.5
   deadzone_band: 0.005                 # desired piston speed (m/s) over which the dead-zone step is blended in
   lag_comp_release_m_s: 0.005          # piston speed at which the link counts as moving
   lag_comp_decay_s: 0.15

@@ -34,6 +34,27 @@ class WaypointList:
         return rows
 
 
+class GravityGroups:
+    """The six identified gravity groups P1, Q1, P2, Q2, P3, Q3 (kg m), or {} for none."""
+    NAMES = ("P1", "Q1", "P2", "Q2", "P3", "Q3")
+
+    def check(self, key, value):
+        from drivers.errors import ConfigError
+        if value in ({}, None):
+            return {}
+        if not isinstance(value, dict) or set(value) != set(self.NAMES):
+            raise ConfigError(key, value, "{} or all six identified groups " + ", ".join(self.NAMES) + " (kg m)")
+        return {n: Num(-1e6, 1e6).check(f"{key}.{n}", value[n]) for n in self.NAMES}
+
+
+class PathOrEmpty:
+    def check(self, key, value):
+        from drivers.errors import ConfigError
+        if not isinstance(value, str):
+            raise ConfigError(key, value, "a file path, or '' for none")
+        return value
+
+
 class PoseList:
     """A list of at least two [boom, arm, bucket] joint-angle triples in degrees."""
 
@@ -123,8 +144,14 @@ SCHEMA = {
                    "distance_m": Num(0.01, 10.0), "duration_s": Num(0.1, 120.0), "ramp_s": Num(0.0, 60.0),
                    "bucket_attitude_deg": Num(-360.0, 360.0), "hold_after_s": Num(0.0, 86400.0)},
     "controller": {
-        "period_s": Num(0.0005, 0.1), "law": Choice(("tdc", "tdcsa_pdss", "tdcsa_iss")),
+        "period_s": Num(0.0005, 0.1), "law": Choice(("tdc", "tdcsa_pdss", "tdcsa_iss", "pid")),
         **_per_joint(_GAINS),
+        "pid": _per_joint({"kp": Num(0.0, 1e3), "ki": Num(0.0, 1e4), "kd": Num(0.0, 1e2)}),
+        "load_ff": {"mode": Choice(("off", "velocity", "model")), "gravity_groups": GravityGroups(),
+                    "groups_file": PathOrEmpty(), "meter_out_head_max_m2": _per_joint(NZ),
+                    "meter_out_rod_max_m2": _per_joint(NZ), "pumps_extending": _per_joint(Num(1, 2, integer=True)),
+                    "pump_q_max_m3_s": Num(1e-5, 0.1), "orifice_k": Num(1e-4, 1.0), "tank_pressure_pa": Num(0.0, 5e6),
+                    "area_exponent": Num(0.5, 4.0)},
         "deadzone_band": Num(1e-4, 0.5), "lag_comp_release_m_s": Num(1e-4, 1.0),
         "lag_comp_decay_s": Num(1e-3, 10.0),
         "lag_comp_release": Choice(("speed", "pressure")), "lag_comp_pressure_margin_pa": Num(0.0, 1e7), "accel_filter_hz": Num(0.5, 200.0),
@@ -143,6 +170,21 @@ SCHEMA = {
 }
 
 
+def _groups_from_file(path: str) -> dict:
+    """gravity_parameters from a file `firmware-py identify` wrote."""
+    from drivers.errors import ConfigError
+    import yaml
+    try:
+        with open(path) as fh:
+            doc = yaml.safe_load(fh) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError("controller.load_ff.groups_file", path, f"a readable YAML file from firmware-py identify ({exc})")
+    gp = doc.get("gravity_parameters") if isinstance(doc, dict) else None
+    if not isinstance(gp, dict):
+        raise ConfigError("controller.load_ff.groups_file", path, "a file with a gravity_parameters mapping (firmware-py identify)")
+    return GravityGroups().check("controller.load_ff.groups_file", {n: gp.get(n) for n in GravityGroups.NAMES})
+
+
 def load(path: str | Path) -> dict:
     cfg = load_yaml(path, SCHEMA)
     return check(cfg)
@@ -159,6 +201,12 @@ def check(cfg: dict) -> dict:
     if c["spool_map"]["full_stroke_current_ma"] > c["max_current_ma"]:
         raise ConfigError("controller.spool_map.full_stroke_current_ma", c["spool_map"]["full_stroke_current_ma"],
                           f"at most controller.max_current_ma ({c['max_current_ma']})")
+    ff = c["load_ff"]
+    if ff["groups_file"] and not ff["gravity_groups"]:
+        ff["gravity_groups"] = _groups_from_file(ff["groups_file"])
+    if ff["mode"] == "model" and not ff["gravity_groups"]:
+        raise ConfigError("controller.load_ff.gravity_groups", {}, "the six identified groups for mode model "
+                          "(firmware-py identify writes them; give them here or in groups_file)")
     t = cfg["trajectory"]
     if 2 * t["ramp_s"] >= t["duration_s"]:
         raise ConfigError("trajectory.ramp_s", t["ramp_s"], f"less than duration_s/2 ({t['duration_s'] / 2})")

@@ -23,7 +23,7 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--json", action="store_true", help="print the summary as JSON")
     e = sub.add_parser("experiment", help="the paper's experiment grids (lockstep), e.g. excavator-straight-line",
                        add_help=False)
-    e.add_argument("name", choices=("excavator-straight-line", "aerial-collaborative"))
+    e.add_argument("name", choices=("excavator-straight-line", "excavator-compensation", "aerial-collaborative"))
     rp = sub.add_parser("replay", help="re-run the controller on a recorded log's inputs and compare outputs")
     rp.add_argument("mcap", help="a controller log (logs/*_firmware_*.mcap)")
     rp.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a config key for the replay")
@@ -48,6 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["experiment"] and len(argv) > 1 and not argv[1].startswith("-"):
         # the experiment has its own options; the rig package composes controller and plant
         # in one process, so it is reached only from this front door (never from the loop)
+        if argv[1] == "excavator-compensation":
+            from rig.compensation import main as compensation_main
+            return compensation_main(argv[2:])
         if argv[1] == "aerial-collaborative":
             from rig.aerial_experiment import main as aerial_main
             return aerial_main(argv[2:])

@@ -13,8 +13,10 @@ from dataclasses import dataclass, field
 
 from drivers.geometry import FrontGeometry
 from firmware_py.control.compensators import LagCompensator, deadzone_comp
+from firmware_py.control.load_ff import LoadFeedForward
+from firmware_py.control.pid import PidGains
 from firmware_py.control.tdcsa import AxisGains, make_law
-from firmware_py.trajectory.straight_line import StraightLine
+from firmware_py.trajectory.straight_line import StraightLine, joint_table
 
 BOOT, WAIT_SENSORS, READY, RUN, DONE, STOPPING, FAULT = 0, 1, 2, 3, 4, 5, 15
 STATE_NAMES = {BOOT: "BOOT", WAIT_SENSORS: "WAIT_SENSORS", READY: "READY", RUN: "RUN", DONE: "DONE",
@@ -63,7 +65,21 @@ class ExcavatorController:
         self.table = self.line.piston_table(self.period_s, extra_s=min(self.hold_after_s, 2 * self.period_s))
         # TDE delay L: whole control periods, at least one (tde_delay_s = 0: one period)
         self.tde_cycles = max(1, int(round(c["tde_delay_s"] / self.period_s)))
-        self.law = make_law(c["law"], tuple(AxisGains.from_config(c[a]) for a in AXES), self.period_s, self.tde_cycles)
+        self.law = make_law(c["law"], self._law_gains(c), self.period_s, self.tde_cycles)
+        # load feed-forward: the piston forces of the planned motion, once, from the model
+        ff = c["load_ff"]
+        model = None
+        if ff["mode"] == "model":
+            from firmware_py.ident.dynamics import FrontModel
+            model = FrontModel(cfg["machine"], ff["gravity_groups"])
+        self.load_ff = LoadFeedForward(ff, cfg["machine"], model)
+        self.ff_force = None
+        if model is not None:
+            self.ff_force = []
+            for q, qd, qdd in joint_table(self.line.joints, self.line.duration_s, self.period_s,
+                                          extra_s=min(self.hold_after_s, 2 * self.period_s)):
+                jac = self.geo.piston_displacements(*q)[1]
+                self.ff_force.append(self.load_ff.forces(q, qd, qdd, jac))
         self.lag = tuple(LagCompensator(c[a]["lag_comp"], c["lag_comp_release_m_s"], c["lag_comp_decay_s"],
                                         self.period_s) for a in AXES)
         ramp_k = min(len(self.table) - 1, max(1, int(round(cfg["trajectory"]["ramp_s"] / self.period_s))))
@@ -87,13 +103,19 @@ class ExcavatorController:
         self.transitions: list = []   # (cycle, state, reason)
 
     # live-reloadable part of the configuration (gains and limits; SIGHUP, between two cycles)
-    LIVE_KEYS = ("boom", "arm", "bucket", "deadzone_band", "stuck_sensor_s", "lag_comp_release_m_s", "lag_comp_decay_s",
+    LIVE_KEYS = ("boom", "arm", "bucket", "pid", "deadzone_band", "stuck_sensor_s", "lag_comp_release_m_s", "lag_comp_decay_s",
                  "lag_comp_release", "lag_comp_pressure_margin_pa", "accel_filter_hz", "max_current_ma",
                  "spool_map", "start_tolerance_m", "sensor_timeout_cycles", "max_overruns_in_row", "ready_hold_s",
                  "exit_on_done")
 
+    @staticmethod
+    def _law_gains(c: dict) -> tuple:
+        if c["law"] == "pid":
+            return tuple(PidGains.from_config(c["pid"][a]) for a in AXES)
+        return tuple(AxisGains.from_config(c[a]) for a in AXES)
+
     def _gains_and_limits(self, c: dict) -> None:
-        self.law.gains = tuple(AxisGains.from_config(c[a]) for a in AXES)
+        self.law.gains = self._law_gains(c)
         self.deadzone = tuple(c[a]["deadzone"] for a in AXES)
         self.dz_band = c["deadzone_band"]
         for lag, a in zip(self.lag, AXES):
@@ -247,14 +269,17 @@ class ExcavatorController:
         u_t = self.law.update(e, e_dot, [ref[j][2] for j in range(3)], self.accel)
         comp1 = [deadzone_comp(ref[j][1], self.deadzone[j], self.dz_band) for j in range(3)]
         comp2 = [self.lag[j].update(ld[j], self._supply_ready(j, inp.pressure_pa)) for j in range(3)]
+        force = self.ff_force[kk] if self.ff_force is not None else (0.0, 0.0, 0.0)
+        ff = [self.load_ff.spool(j, ref[j][1], force[j], self.deadzone[j]) for j in range(3)]
         u = []
         for j in range(3):
-            v = u_t[j] + comp1[j] + comp2[j]
+            v = u_t[j] + comp1[j] + comp2[j] + ff[j]
             u.append(-1.0 if v < -1.0 else (1.0 if v > 1.0 else v))
         if not all(math.isfinite(v) for v in u):
             self.fault(F_NON_FINITE, "non-finite control output")
             return self._safe(False)
-        self.law.applied([u[j] - comp1[j] - comp2[j] for j in range(3)])
+        # what the time-delay estimate sees is the law's own share of what reached the valve
+        self.law.applied([u[j] - comp1[j] - comp2[j] - ff[j] for j in range(3)], total=u)
         if self.u_last is not None:
             for j in range(3):
                 self.du_sum[j] += abs(u[j] - self.u_last[j])
@@ -275,7 +300,8 @@ class ExcavatorController:
         rx, ry = self.line.tip(t_run)
         diag = {"t_run_s": t_run, "l_ref_m": [r[0] for r in ref], "l_dot_ref_m_s": [r[1] for r in ref],
                 "l_ddot_ref_m_s2": [r[2] for r in ref], "l_m": l, "l_dot_m_s": ld, "l_ddot_est_m_s2": list(self.accel),
-                "e_m": e, "s": list(self.law.s), "u_tdcsa": u_t, "u_comp1": comp1, "u_comp2": comp2, "u": u,
+                "e_m": e, "s": list(self.law.s), "u_tdcsa": u_t, "u_comp1": comp1, "u_comp2": comp2, "u_ff": ff,
+                "ff_force_n": list(force), "u": u,
                 "tip_ref_m": [rx, ry], "tip_meas_m": [tx, ty],
                 "tip_normal_error_m": self.line.tracking_error_m(t_run, tx, ty)}
         self.k_run += 1

@@ -88,7 +88,7 @@ class Tdc:
         self._advance(e)
         return out
 
-    def applied(self, u_applied: list) -> None:
+    def applied(self, u_applied: list, total=None) -> None:
         self.u_hist.append(list(u_applied))
 
 
@@ -127,7 +127,12 @@ class TdcsaIss(TdcsaPdss):
             self.integral[i] += e[i] * T
 
 
-LAWS = {cls.name: cls for cls in (Tdc, TdcsaPdss, TdcsaIss)}
+def _laws():
+    from firmware_py.control.pid import Pid
+    return {cls.name: cls for cls in (Tdc, TdcsaPdss, TdcsaIss, Pid)}
+
+
+LAWS = _laws()
 
 
 def make_law(name: str, gains: tuple, period_s: float, delay_cycles: int = 1):

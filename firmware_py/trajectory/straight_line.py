@@ -90,3 +90,16 @@ def piston_table(geo: FrontGeometry, joints, duration_s: float, period_s: float,
         table.append(tuple((l0[j], (lp[j] - lm[j]) / (2 * dt_s), (lp[j] - 2 * l0[j] + lm[j]) / dt_s ** 2)
                            for j in range(3)))
     return table
+
+
+def joint_table(joints, duration_s: float, period_s: float, extra_s: float = 0.0, dt_s: float = 1e-3) -> list:
+    """Per-cycle joint reference [(q, q_dot, q_ddot)] (3-tuples each) from joints(t), central
+    differences as in piston_table."""
+    n = int(round((duration_s + extra_s) / period_s)) + 1
+    out = []
+    for k in range(n):
+        t = k * period_s
+        qm, q0, qp = joints(t - dt_s), joints(t), joints(t + dt_s)
+        out.append((tuple(q0), tuple((qp[j] - qm[j]) / (2 * dt_s) for j in range(3)),
+                    tuple((qp[j] - 2 * q0[j] + qm[j]) / dt_s ** 2 for j in range(3))))
+    return out

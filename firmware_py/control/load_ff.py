@@ -1,0 +1,76 @@
+"""Load feed-forward for the valve-controlled cylinders (paper 003, Eqs. 3, 6, 9, carried into the
+valve command).
+
+Paper 003 compensates the cylinder driving force fR = f - fe (Eq. 9), the load force predicted
+from the identified gravity, inertia and centripetal terms.  A valve does not take a force; it
+takes a spool position, and what a load force changes is which flow path sets the speed.  On this
+machine the pumps are positive-flow (displacement follows the spool opening), so the speed the
+pump fills for is A_in v = q_max opening: the conventional velocity feed-forward (mode
+`velocity`).  An *overrunning* load (gravity driving the motion: boom down, arm in from the
+stretched pose) can drive the piston through the meter-out edge faster than the pump fills,
+A_out v = k a_out(opening) sqrt(|F| / A_out - p_tank); the link then moves at the faster of the
+two, so the opening that gives speed v is the smaller of the two openings (mode `model`, with F
+from the identified model; a load pressure under 1 MPa cannot drive the motion and leaves the
+pump branch).  The spool: u_ff = sign(v) (1 - overlap) opening^(1/n) for an area ~ travel^n.
+F = (M(q) q_dd + c(q, q_d) + G(q)) / E for the planned motion, E the force arm (dl/dq).  The
+valve and pump values are the controller's own copy of the datasheet.  Pure: no I/O.
+"""
+from __future__ import annotations
+
+import math
+
+JOINTS = ("boom", "arm", "bucket")
+
+
+class LoadFeedForward:
+    def __init__(self, ff: dict, machine: dict, model=None):
+        """ff: controller.load_ff; machine: the geometry section (cylinder areas); model: an
+        ident.dynamics.FrontModel (mode `model`)."""
+        self.mode = ff["mode"]
+        self.model = model
+        cyl = machine["cylinders"]
+        self.a_head = tuple(cyl[j]["count"] * math.pi / 4 * cyl[j]["bore_m"] ** 2 for j in JOINTS)
+        self.a_rod = tuple(cyl[j]["count"] * math.pi / 4 * (cyl[j]["bore_m"] ** 2 - cyl[j]["rod_m"] ** 2) for j in JOINTS)
+        self.out_head = tuple(ff["meter_out_head_max_m2"][j] for j in JOINTS)
+        self.out_rod = tuple(ff["meter_out_rod_max_m2"][j] for j in JOINTS)
+        self.pumps = tuple(ff["pumps_extending"][j] for j in JOINTS)
+        self.q_max = ff["pump_q_max_m3_s"]
+        self.k = ff["orifice_k"]
+        self.p_tank = ff["tank_pressure_pa"]
+        self.inv_n = 1.0 / ff["area_exponent"]
+        self.min_drive_pa = 1.0e6       # overrunning load pressure below which the pump still pushes
+
+    def forces(self, q, qd, qdd, jac) -> list:
+        """Piston forces (N, + pushes the piston out) the planned motion needs."""
+        if self.model is None:
+            return [0.0, 0.0, 0.0]
+        tau = self.model.joint_torques(q, qd, qdd)
+        return [tau[j] / jac[j] for j in range(3)]
+
+    def opening(self, j: int, v: float, force: float) -> float:
+        """Valve opening (0..1 of its area) for piston speed v under piston force `force`."""
+        if v == 0.0:
+            return 0.0
+        if v > 0.0:
+            pump = self.a_head[j] * v / (self.q_max * self.pumps[j])
+            over = force < 0.0 and self.mode == "model"
+            a_out, out_max, load = self.a_rod[j], self.out_rod[j], -force
+        else:
+            pump = self.a_rod[j] * -v / self.q_max
+            over = force > 0.0 and self.mode == "model"
+            a_out, out_max, load = self.a_head[j], self.out_head[j], force
+        meter_out = 0.0
+        if over:
+            # only a load that can drive the motion by itself sets it; a weaker one leaves the
+            # pump pushing, and the pump branch stands
+            dp = load / a_out - self.p_tank
+            if dp >= self.min_drive_pa:
+                meter_out = a_out * abs(v) / (self.k * out_max * math.sqrt(dp))
+        return min(1.0, min(pump, meter_out) if meter_out > 0.0 else pump)
+
+    def spool(self, j: int, v: float, force: float, overlap: float) -> float:
+        """The spool command past the overlap (the dead-zone step is added separately)."""
+        if self.mode == "off" or v == 0.0:
+            return 0.0
+        o = self.opening(j, v, force)
+        return math.copysign((1.0 - overlap) * o ** self.inv_n, v)

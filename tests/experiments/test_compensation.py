@@ -1,0 +1,47 @@
+"""Paper 003's experiment as a command (firmware-py experiment excavator-compensation --json):
+its figures are consistent with themselves, the identification meets the issue's 3 %, and the
+paper's reductions are held as strict expected failures, so the suite says so the day they pass."""
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+BIN = os.path.dirname(sys.executable)
+PAPER = {"boom_mean_error": 0.6972, "arm_max_error": 0.5844, "bucket_max_error": 0.5105, "tip_max_error": 0.5742}
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("comp")
+    r = subprocess.run([os.path.join(BIN, "firmware-py"), "experiment", "excavator-compensation", "--json",
+                        "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout), out
+
+
+def test_the_command_reports_what_the_issue_names(result):
+    r, out = result
+    for n, v in r["identified"].items():
+        assert {"value", "true_value", "rel_error"} <= set(v)
+        assert v["rel_error"] == pytest.approx(abs(v["value"] - v["true_value"]) / abs(v["true_value"]))
+    assert set(r["reduction"]) == set(PAPER)
+    for k in PAPER:          # each reduction is (before - after) / before of the reported figures
+        assert r["reduction"][k] == pytest.approx((r["before"][k] - r["after"][k]) / r["before"][k])
+    assert len(r["straight_line"]) == 3
+    assert (out / "report.md").exists() and (out / "fig7_joint_tracking.png").stat().st_size > 10_000
+    assert (out / "fig8_tip_error.png").stat().st_size > 10_000
+
+
+def test_the_large_gravity_groups_within_three_percent(result):
+    r, _ = result
+    for n in ("P1", "P2", "P3"):
+        assert r["identified"][n]["rel_error"] < 0.03, (n, r["identified"][n])
+
+
+@pytest.mark.xfail(strict=True, reason="the load feed-forward barely changes the digging errors on this plant "
+                                       "(positive-flow pumps set the speed of a resisting load): README, Compensation")
+def test_reductions_at_least_the_papers(result):
+    r, _ = result
+    assert all(r["reduction"][k] >= PAPER[k] for k in PAPER), r["reduction"]
