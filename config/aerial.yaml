@@ -5,6 +5,8 @@ link:
   host: 127.0.0.1                 # bind loopback only
   vehicle_base_port: 14580        # PX4 SITL: vehicle i listens on 14580+i ...
   client_base_port: 14540         # ... and talks to its offboard client on 14540+i
+  # MAVLink 2 signing: '' off, or a 32-byte key as 64 hex digits (both sides read it; the logs redact it)
+  signing_key_hex: ""
 
 vehicles:
   - {mass_kg: 3.75, start_ned_m: [0.0, 0.0, 0.0]}     # [S] Table 1, aerial manipulator 1

@@ -35,7 +35,7 @@ class GainList:
         return [validate(v, self.spec, f"{key}[{i}]") for i, v in enumerate(value)]
 
 
-LINK_FAULT_KINDS = ("telemetry_drop", "inbound_drop", "garbage", "nan_position")
+LINK_FAULT_KINDS = ("telemetry_drop", "inbound_drop", "garbage", "nan_position", "forged_setpoint")
 
 
 def check_link_fault(spec, where: str, n_vehicles: int) -> dict:
@@ -73,6 +73,22 @@ class FaultList:
         return value
 
 
+class SigningKey:
+    """'' (signing off) or a 32-byte MAVLink 2 signing key as 64 hex digits."""
+
+    def check(self, key, value):
+        from drivers.mavlink_signing import key_from_hex
+        if not isinstance(value, str):
+            raise ConfigError(key, value, "'' or 64 hex digits (a 32-byte MAVLink signing key)")
+        if value == "<redacted>":
+            return value          # as logged; replay asks for the key
+        try:
+            key_from_hex(value)
+        except ValueError as exc:
+            raise ConfigError(key, f"{len(value)} characters", f"'' or 64 hex digits ({exc})") from None
+        return value
+
+
 class ParamTable:
     """PX4 parameter overrides: NAME -> number."""
 
@@ -87,7 +103,7 @@ class ParamTable:
 
 SCHEMA = {
     "link": {"host": Text(), "vehicle_base_port": Num(1024, 65000, integer=True),
-             "client_base_port": Num(1024, 65000, integer=True)},
+             "client_base_port": Num(1024, 65000, integer=True), "signing_key_hex": SigningKey()},
     "vehicles": VehicleList(),
     "airframe": {"wheelbase_m": Num(0.05, 5.0), "inertia_kg_m2": Vec(3, 1e-4, 100.0), "thrust_coeff": Num(1e-9, 1e-2),
                  "torque_coeff": Num(1e-12, 1e-3), "motor_tau_s": Num(1e-3, 1.0), "thrust_to_weight": Num(1.1, 10.0),
@@ -143,7 +159,10 @@ def start(config_path: str, overrides: dict, role: str, software: dict, channels
     except ConfigError as exc:
         log_event("error", f"configuration refused: {exc}")
         return 2
+    logged = json.loads(json.dumps(cfg))
+    if logged["link"]["signing_key_hex"]:
+        logged["link"]["signing_key_hex"] = "<redacted>"       # a secret stays out of the log
     logger = McapLogger(run_log_path(cfg["logging"]["directory"], role), channels,
-                        {"config": {"resolved": json.dumps(cfg), "path": str(config_path)}, "software": software},
+                        {"config": {"resolved": json.dumps(logged), "path": str(config_path)}, "software": software},
                         cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
     return cfg, logger

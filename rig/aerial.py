@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import time
 
-from pymavlink.dialects.v20 import common as mav
-
+from drivers.mavlink_signing import link as signed_link
 from firmware_py.aerial.app import AerialApp
 from firmware_py.aerial.metrics import metrics  # noqa: F401 (re-exported for the rig)
 from sim_hil.multicopter.sim import MulticopterSim
@@ -19,12 +18,10 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
     simulator ticks after the telemetry-aligned one (a real controller's timer is not in step
     with the vehicles')."""
     cfg = dict(sim_cfg, controller=ctl)
-    sim = MulticopterSim(sim_cfg)
-    app = AerialApp(cfg, law_name, dcc, takeoff_s)
+    sim = MulticopterSim(sim_cfg, signing_timestamp=0)       # fixed signing clocks: runs repeat
+    app = AerialApp(cfg, law_name, dcc, takeoff_s, signing_timestamp=0)
     n = len(sim.vehicles)
-    parsers = [mav.MAVLink(None, srcSystem=245, srcComponent=190) for _ in range(n)]
-    for p in parsers:
-        p.robust_parsing = True
+    parsers = [signed_link(245, 190, app.signing_key) for _ in range(n)]
     every = int(round(ctl["period_s"] / sim.period_s))
     wall0 = time.perf_counter()
     clock = time.perf_counter_ns

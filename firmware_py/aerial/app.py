@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+from drivers.mavlink_signing import key_from_hex
 from firmware_py.aerial.laws import NtsmDcc, NtsmGains, PidGains, TdePid, force_to_attitude
 from firmware_py.aerial.offboard import FLYING, OffboardClient
 
@@ -37,11 +38,14 @@ def make_law(ctl: dict, name: str, masses: list, dcc: bool):
 
 
 class AerialApp:
-    def __init__(self, cfg: dict, law_name: str = "ntsm", dcc: bool = True, takeoff_s: float = 8.0):
+    def __init__(self, cfg: dict, law_name: str = "ntsm", dcc: bool = True, takeoff_s: float = 8.0,
+                 signing_timestamp: int = 0):
         ctl = cfg["controller"]
         self.ctl = ctl
         self.n = len(cfg["vehicles"])
-        self.clients = [OffboardClient(i + 1, stale_s=ctl["telemetry_stale_s"]) for i in range(self.n)]
+        self.signing_key = key_from_hex(cfg["link"]["signing_key_hex"])
+        self.clients = [OffboardClient(i + 1, stale_s=ctl["telemetry_stale_s"], signing_key=self.signing_key,
+                                       signing_timestamp=signing_timestamp) for i in range(self.n)]
         self.offsets = [tuple(v["start_ned_m"][:2]) + (0.0,) for v in cfg["vehicles"]]
         self.masses = ctl["nominal_mass_kg"]
         self.law = make_law(ctl, law_name, self.masses, dcc)

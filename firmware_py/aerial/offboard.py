@@ -12,6 +12,7 @@ import math
 
 from pymavlink.dialects.v20 import common as mav
 
+from drivers.mavlink_signing import link as signed_link
 from drivers.rotations import quat_from_euler
 
 CLIENT_SYSID = 245
@@ -20,10 +21,10 @@ WAIT, STREAM, ARMING, SWITCHING, FLYING, FAULT = "WAIT", "STREAM", "ARMING", "SW
 
 
 class OffboardClient:
-    def __init__(self, target_sysid: int, stale_s: float = 0.5, prestream_s: float = 1.0, position_rate_hz: float = 100.0):
+    def __init__(self, target_sysid: int, stale_s: float = 0.5, prestream_s: float = 1.0, position_rate_hz: float = 100.0,
+                 signing_key: bytes | None = None, signing_timestamp: int = 0):
         self.target = target_sysid
-        self.mav = mav.MAVLink(None, srcSystem=CLIENT_SYSID, srcComponent=190)
-        self.mav.robust_parsing = True
+        self.mav = signed_link(CLIENT_SYSID, 190, signing_key, signing_timestamp)
         self.state = WAIT
         self.reason = ""
         self.stale_s, self.prestream_s, self.rate_hz = stale_s, prestream_s, position_rate_hz

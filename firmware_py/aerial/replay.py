@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from drivers import aerial_config
 from drivers.config import set_path
+from drivers.mavlink_signing import link as signed_link
 from firmware_py.aerial.app import AerialApp
 
 
@@ -54,6 +55,9 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
     cfg = json.loads(meta["resolved"]) if isinstance(meta["resolved"], str) else meta["resolved"]
     for k, v in (overrides or {}).items():
         cfg = set_path(cfg, k, v)
+    if cfg["link"].get("signing_key_hex") == "<redacted>":
+        raise ValueError(f"{path} was recorded with MAVLink signing; the log keeps no key: give it with "
+                         f"--set link.signing_key_hex=<64 hex digits>")
     cfg = aerial_config.load_dict(cfg)
     sw = log.metadata.get("software", {})
     law = sw.get("law", "ntsm")
@@ -73,12 +77,8 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
             sent_after[cur] = []
         elif kind == "tx" and cur is not None:
             sent_after[cur].append((r["vehicle"], bytes.fromhex(r["data"])))
-    app = AerialApp(cfg, law, dcc)
-    rx_parsers = []
-    for _ in range(app.n):
-        p = mav.MAVLink(None, srcSystem=245, srcComponent=190)
-        p.robust_parsing = True
-        rx_parsers.append(p)
+    app = AerialApp(cfg, law, dcc, signing_timestamp=int(sw.get("signing_initial_timestamp", 0)))
+    rx_parsers = [signed_link(245, 190, app.signing_key) for _ in range(app.n)]
     mismatched, max_diff, first, compared = 0, 0.0, None, 0
     for kind, r in timeline:
         if kind == "rx":
@@ -118,5 +118,6 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
         mismatched += bad
     return {"log": path, "kind": "aerial", "law": law, "dcc": dcc, "cycles": compared,
             "mismatched_cycles": mismatched, "max_abs_output_diff": max_diff, "first_mismatch": first,
-            "overrides": overrides or {}, "recording_complete": log.complete and gaps == 0,
+            "overrides": {k: ("<redacted>" if k == "link.signing_key_hex" else v) for k, v in (overrides or {}).items()},
+            "recording_complete": log.complete and gaps == 0,
             "records": len(timeline), "missing_records": gaps}

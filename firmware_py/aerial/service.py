@@ -12,9 +12,9 @@ import json
 import socket
 import time
 
-from pymavlink.dialects.v20 import common as mav
-
 from drivers import aerial_config
+from drivers.mavlink_signing import link as signed_link
+from drivers.mavlink_signing import now_timestamp
 from drivers.mcap_log import json_schema
 from drivers.process import EventLog, StopFlag
 from drivers.timing import CycleWaiter, TimingStats
@@ -37,11 +37,14 @@ CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:
 
 
 def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool = True, duration_s: float = 40.0) -> int:
-    started = aerial_config.start(config_path, overrides, "aerial", {"name": "firmware-py aerial", "law": law, "dcc": dcc}, CHANNELS, log_event)
+    signing_ts = now_timestamp()     # recorded: replay signs with the same timestamps
+    started = aerial_config.start(config_path, overrides, "aerial", {"name": "firmware-py aerial", "law": law, "dcc": dcc,
+                                                                    "signing_initial_timestamp": signing_ts},
+                                  CHANNELS, log_event)
     if isinstance(started, int):
         return started
     cfg, logger = started
-    app = AerialApp(cfg, law, dcc)
+    app = AerialApp(cfg, law, dcc, signing_timestamp=signing_ts)
     host = cfg["link"]["host"]
     socks, peers, parsers = [], [], []
     try:
@@ -51,9 +54,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
             s.setblocking(False)
             socks.append(s)
             peers.append((host, cfg["link"]["vehicle_base_port"] + i))
-            p = mav.MAVLink(None, srcSystem=245, srcComponent=190)
-            p.robust_parsing = True
-            parsers.append(p)
+            parsers.append(signed_link(245, 190, app.signing_key))
     except OSError as exc:
         log_event("error", f"cannot bind the client ports on {host}: {exc}")
         logger.finish({"exit": "bind failed"})

@@ -9,6 +9,9 @@ configuration (`faults: [{kind, vehicle, at_s, duration_s, message}]`):
                   and recover, never raise
   nan_position    LOCAL_POSITION_NED with NaN position and velocity, valid CRC (pymavlink passes
                   non-finite floats) — the client must reject it in the application
+  forged_setpoint an attacker on the link sends the vehicle SET_ATTITUDE_TARGET with zero thrust as
+                  the controller (system 245), signed with the wrong key — signing must refuse it
+                  (row 20); without signing the vehicle obeys and drops
 
 Pure: the simulator asks per vehicle and per tick; the RNG is seeded.
 """
@@ -53,9 +56,21 @@ class LinkFaults:
         self.faults = [LinkFault(**check_link_fault(s, f"faults[{i}]", n_vehicles)) for i, s in enumerate(scenario or [])]
         self.rng = random.Random(seed)
         self.applied = {k: 0 for k in KINDS}
+        self._forger = None
 
     def _on(self, kind: str, i: int, t: float):
         return next((f for f in self.faults if f.kind == kind and f.active(i, t)), None)
+
+    def injected(self, i: int, t: float) -> list:
+        """Datagrams an attacker puts on vehicle i's inbound link now."""
+        if not self._on("forged_setpoint", i, t):
+            return []
+        from drivers.mavlink_signing import link
+        if self._forger is None:
+            self._forger = link(245, 190, bytes(32), 10**12)        # the wrong key, a far-future timestamp
+        self.applied["forged_setpoint"] += 1
+        m = self._forger.set_attitude_target_encode(0, i + 1, 1, 7, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.0)
+        return [m.pack(self._forger)]
 
     def inbound(self, i: int, t: float) -> bool:
         """False if what arrives for vehicle i now is lost."""

@@ -18,6 +18,9 @@ import math
 
 from pymavlink.dialects.v20 import common as mav
 
+from drivers.mavlink_signing import is_signature_reject
+from drivers.mavlink_signing import link as signed_link
+
 from drivers.rotations import euler_from_quat
 from sim_hil.multicopter import px4_control as ctl
 from sim_hil.multicopter.quad import mix
@@ -56,14 +59,14 @@ ORIGIN_LAT_E7, ORIGIN_LON_E7, ORIGIN_ALT_MM = 473977420, 85455940, 488000   # PX
 
 
 class Px4Link:
-    def __init__(self, sysid: int, params: dict | None = None):
+    def __init__(self, sysid: int, params: dict | None = None, signing_key: bytes | None = None,
+                 signing_timestamp: int = 0):
         self.sysid = sysid
         self.params = dict(DEFAULT_PARAMS)
         self.params["MAV_SYS_ID"] = sysid
         if params:
             self.params.update(params)
-        self.mav = mav.MAVLink(None, srcSystem=sysid, srcComponent=1)
-        self.mav.robust_parsing = True
+        self.mav = signed_link(sysid, 1, signing_key, signing_timestamp)
         self.armed = False
         self.mode = (POSCTL, 0)
         self.failsafe = False
@@ -73,7 +76,7 @@ class Px4Link:
         self.hold_point = None
         self.intervals = {k: 1.0 / v for k, v in DEFAULT_STREAMS.items()}
         self.next_due = {k: 0.0 for k in self.intervals}
-        self.counters = {"garbage": 0, "unknown": 0, "nan": 0, "foreign_target": 0, "commands": 0,
+        self.counters = {"garbage": 0, "bad_signature": 0, "unknown": 0, "nan": 0, "foreign_target": 0, "commands": 0,
                          "rejected_commands": 0, "setpoints": 0, "handler_errors": 0}
         self.events: list = []          # (t, text) mode/arming/failsafe changes, for logs and tests
         self.failsafe_log: list = []    # {t_s, last_setpoint_t_s, action} per offboard-loss failsafe
@@ -124,7 +127,12 @@ class Px4Link:
             self.mav.have_prefix_error = False
         good = []
         for m in msgs:
-            if m.get_type() == "BAD_DATA":
+            if is_signature_reject(m):
+                # unsigned, forged or replayed with signing on: refused, and said so (row 20)
+                self.counters["bad_signature"] += 1
+                if self.counters["bad_signature"] in (1, 10, 100, 1000):
+                    self._event(self.boot_t, f"ALARM: {self.counters['bad_signature']} frame(s) refused by signing")
+            elif m.get_type() == "BAD_DATA":
                 self.counters["garbage"] += 1
             elif m.get_type() == "UNKNOWN" or m.get_msgId() < 0:
                 self.counters["unknown"] += 1

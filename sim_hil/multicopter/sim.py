@@ -10,13 +10,14 @@ from __future__ import annotations
 import math
 import random
 
+from drivers.mavlink_signing import key_from_hex, now_timestamp
 from sim_hil.multicopter.faults import LinkFaults
 from sim_hil.multicopter.px4_link import Px4Link
 from sim_hil.multicopter.quad import GRAVITY, QuadParams, QuadState, step
 
 
 class Vehicle:
-    def __init__(self, index: int, cfg: dict, rng: random.Random):
+    def __init__(self, index: int, cfg: dict, rng: random.Random, signing_timestamp: int = 0):
         a, v = cfg["airframe"], cfg["vehicles"][index]
         self.index = index
         self.sysid = index + 1
@@ -27,7 +28,7 @@ class Vehicle:
                               a["torque_coeff"], a["motor_tau_s"], w_max, a["drag_n_s_m"], a["arm"]["mass_kg"])
         self.state = QuadState(v["start_ned_m"])
         params = {"MPC_THR_HOVER": 1.0 / a["thrust_to_weight"], **cfg["simulation"]["px4_params"]}
-        self.link = Px4Link(self.sysid, params)
+        self.link = Px4Link(self.sysid, params, key_from_hex(cfg["link"]["signing_key_hex"]), signing_timestamp)
         self.arm = a["arm"]
         self.rng = rng
         self.gust = [0.0, 0.0, 0.0]
@@ -45,10 +46,13 @@ class Vehicle:
 
 
 class MulticopterSim:
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg: dict, signing_timestamp: int | None = None):
+        """signing_timestamp: the vehicles' first signing timestamp (default: now, as a real
+        autopilot's clock; lockstep passes a fixed one so runs repeat)."""
         self.cfg = cfg
+        ts = now_timestamp() if signing_timestamp is None else signing_timestamp
         s, env = cfg["simulation"], cfg["environment"]
-        self.vehicles = [Vehicle(i, cfg, random.Random(env["seed"] + 1000 * i)) for i in range(len(cfg["vehicles"]))]
+        self.vehicles = [Vehicle(i, cfg, random.Random(env["seed"] + 1000 * i), ts) for i in range(len(cfg["vehicles"]))]
         self.dt = 1.0 / s["physics_rate_hz"]
         self.substeps = s["physics_rate_hz"] // s["control_rate_hz"]
         self.period_s = self.substeps * self.dt
@@ -79,6 +83,8 @@ class MulticopterSim:
         t = self.t
         out = []
         for v in self.vehicles:
+            for data in self.faults.injected(v.index, t):
+                self.receive(v.index, data)          # the vehicle answers an attacker into the void
             v.link.supervise(t, v.state)
             v.motor_cmd = v.link.control(t, v.state, v.par, self.period_s)
             # wind gusts: Ornstein-Uhlenbeck with a 1 s correlation time, seeded per vehicle

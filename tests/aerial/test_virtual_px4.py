@@ -297,3 +297,28 @@ def test_report_of_the_aerial_recording(aerial_hil, tmp_path):
     iae = sum(abs(rec["p_ref_ned_m"][0][0] - rec["p_ned_m"][0][0]) for rec in rows) * 100 * dt
     line = next(ln for ln in (out / "report.md").read_text().splitlines() if ln.startswith("| Xe1 |"))
     assert float(line.split("|")[2]) == pytest.approx(iae, abs=0.01)
+
+
+def test_a_signed_hil_flight_keeps_its_key_out_of_the_logs_and_replays_with_it(tmp_path):
+    """Both processes signing (link.signing_key_hex): the flight comes up, no genuine frame is
+    refused, both logs hold '<redacted>' for the key, and replay asks for it, then matches."""
+    import glob
+    from rig.aerial_experiment import hil_run
+    key = "a7" * 32
+    sets = (f"link.vehicle_base_port={VPORT + 40}", f"link.client_base_port={CPORT + 40}",
+            f"logging.directory={tmp_path}", f"link.signing_key_hex={key}")
+    hil = hil_run(os.path.join(ROOT, "config", "aerial.yaml"), "NTSM", "ntsm", True, False, 3.0, sets)
+    assert hil["rc"] == 0 and hil["clients"] == [["FLYING", ""], ["FLYING", ""]], hil
+    fw_log = glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0]
+    sim_log = glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0]
+    for p in (fw_log, sim_log):
+        assert read_mcap(p).metadata["config"]["resolved"]["link"]["signing_key_hex"] == "<redacted>"
+    vehicles = read_mcap(sim_log).metadata["run_summary"]["vehicles"]
+    assert all(v["counters"]["bad_signature"] == 0 and v["counters"]["setpoints"] > 100 for v in vehicles)
+    exe = os.path.join(BIN, "firmware-py")
+    no_key = subprocess.run([exe, "replay", fw_log, "--json"], capture_output=True, text=True, timeout=120)
+    assert no_key.returncode == 2 and "signing" in no_key.stderr
+    with_key = subprocess.run([exe, "replay", fw_log, "--json", "--set", f"link.signing_key_hex={key}"],
+                              capture_output=True, text=True, timeout=120)
+    r = json.loads(with_key.stdout)
+    assert r["mismatched_cycles"] == 0 and r["cycles"] > 500 and key not in with_key.stdout
