@@ -3,6 +3,7 @@ process on loopback UDP (PX4 SITL ports), driven by pymavlink from this test, wi
 reaction times read back from the simulator's MCAP log."""
 import json
 import os
+import re
 import signal
 import struct
 import subprocess
@@ -322,3 +323,43 @@ def test_a_signed_hil_flight_keeps_its_key_out_of_the_logs_and_replays_with_it(t
                               capture_output=True, text=True, timeout=120)
     r = json.loads(with_key.stdout)
     assert r["mismatched_cycles"] == 0 and r["cycles"] > 500 and key not in with_key.stdout
+
+
+def test_mavproxy_sees_the_vehicle_and_its_mode_changes(sim, tmp_path):
+    """MAVProxy (PyPI) as the ground station in the middle, as on a field: it takes vehicle 1's
+    link and forwards it to a pymavlink client, which arms and switches OFFBOARD, then Hold.
+    MAVProxy must recognise a PX4 vehicle, download its parameters and show each mode change."""
+    exe = os.path.join(BIN, "mavproxy.py")
+    if not os.path.exists(exe):
+        pytest.skip("MAVProxy is not installed (a test extra: pip install -e '.[test]')")
+    out = open(tmp_path / "mavproxy.out", "w")
+    gcs = subprocess.Popen([sys.executable, exe, f"--master=udpin:127.0.0.1:{CPORT}", f"--out=udpout:127.0.0.1:{CPORT + 60}",
+                            "--source-system=255", "--non-interactive", f"--state-basedir={tmp_path}"],
+                           cwd=tmp_path, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT)
+    try:
+        c = Client(60)                                     # behind MAVProxy's --out
+        stream = lambda: c.position_sp(0.0, 0.0, -2.0)     # noqa: E731
+        for _ in range(40):
+            stream()
+            c.pump(0.05)
+        assert c.command(400, 1, stream=stream) == mavutil.mavlink.MAV_RESULT_ACCEPTED
+        assert c.command(176, 1, 6, 0, stream=stream) == mavutil.mavlink.MAV_RESULT_ACCEPTED
+        for _ in range(40):
+            stream()
+            c.pump(0.05)
+        assert c.command(176, 1, 4, 3, stream=stream) == mavutil.mavlink.MAV_RESULT_ACCEPTED   # Hold (AUTO_LOITER)
+        deadline = time.monotonic() + 15.0                  # MAVProxy fetches the parameters on its own
+        while time.monotonic() < deadline and "parameters" not in (tmp_path / "mavproxy.out").read_text():
+            c.pump(0.5)
+    finally:
+        gcs.terminate()
+        try:
+            gcs.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            gcs.kill()
+        out.close()
+    text = (tmp_path / "mavproxy.out").read_text()
+    assert "Detected vehicle 1:1" in text, text[-2000:]
+    assert "ARMED" in text and "Mode OFFBOARD" in text and "Mode LOITER" in text, text[-2000:]
+    assert text.index("Mode OFFBOARD") < text.index("Mode LOITER")
+    assert re.search(r"Received (\d+) parameters", text), text[-2000:]
