@@ -94,3 +94,31 @@ def test_a_bad_link_fault_is_refused_with_its_key(cfg, bad, key):
     with pytest.raises(ConfigError) as e:
         aerial_config.load_dict(c)
     assert key in str(e.value)
+
+
+@pytest.mark.system
+def test_stale_telemetry_over_real_processes_read_back_from_the_mcap_files(tmp_path):
+    """Row 17 once more, as two real processes on loopback UDP, the reaction and its deadline read
+    from the MCAP files both leave: vehicle 1 stops sending at 12 s (simulator time); its client
+    must FAULT on stale telemetry and ask for Hold, and the vehicle logs HOLD within
+    telemetry_stale_s + 3 periods of the fault; the controller then stops (rc 3)."""
+    import glob
+    import json as _json
+    import os
+
+    from drivers.mcap_read import read_mcap
+    from rig.aerial_experiment import hil_run
+    faults = [{"kind": "telemetry_drop", "vehicle": 0, "at_s": 12.0, "duration_s": 3.0}]
+    sets = ("link.vehicle_base_port=24680", "link.client_base_port=24640", f"logging.directory={tmp_path}",
+            "faults=" + _json.dumps(faults))
+    hil = hil_run(os.path.join(ROOT, "config", "aerial.yaml"), "NTSM", "ntsm", True, False, 14.0, sets)
+    assert hil["rc"] == 3, hil                       # the controller stops on a FAULTed client
+    sim_log = read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0])
+    fw_log = read_mcap(glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0])
+    ev1 = [(r["t_s"], r["text"]) for _, r in sim_log.topic("/sim/events") if r["sysid"] == 1]
+    c = aerial_config.load(os.path.join(ROOT, "config", "aerial.yaml"))["controller"]
+    hold = [t for t, text in ev1 if "HOLD" in text.upper() and t >= 12.0]
+    assert hold and hold[0] - 12.0 <= c["telemetry_stale_s"] + 3 * c["period_s"], (ev1[-4:], c["telemetry_stale_s"])
+    clients = [r for _, r in fw_log.topic("/aerial/client")]
+    assert any(r["sysid"] == 1 and r["state"] == "FAULT" and "stale" in r["reason"] for r in clients), clients[-4:]
+    assert not any(r["sysid"] == 2 and r["state"] == "FAULT" for r in clients)
