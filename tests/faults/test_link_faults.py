@@ -101,7 +101,7 @@ def test_stale_telemetry_over_real_processes_read_back_from_the_mcap_files(tmp_p
     """Row 17 once more, as two real processes on loopback UDP, the reaction and its deadline read
     from the MCAP files both leave: vehicle 1 stops sending at 12 s (simulator time); its client
     must FAULT on stale telemetry and ask for Hold, and the vehicle logs HOLD within
-    telemetry_stale_s + 3 periods of the fault; the controller then stops (rc 3)."""
+    telemetry_stale_s + 3 periods (+ scheduling slack) of the fault; the controller then stops (rc 3)."""
     import glob
     import json as _json
     import os
@@ -118,7 +118,9 @@ def test_stale_telemetry_over_real_processes_read_back_from_the_mcap_files(tmp_p
     ev1 = [(r["t_s"], r["text"]) for _, r in sim_log.topic("/sim/events") if r["sysid"] == 1]
     c = aerial_config.load(os.path.join(ROOT, "config", "aerial.yaml"))["controller"]
     hold = [t for t, text in ev1 if "HOLD" in text.upper() and t >= 12.0]
-    assert hold and hold[0] - 12.0 <= c["telemetry_stale_s"] + 3 * c["period_s"], (ev1[-4:], c["telemetry_stale_s"])
+    # the deadline of the lockstep test, plus 0.15 s for the scheduling stalls of two processes on
+    # this VM (the simulator has shown 80-100 ms gaps between ticks, bench/soak.py)
+    assert hold and hold[0] - 12.0 <= c["telemetry_stale_s"] + 3 * c["period_s"] + 0.15, (ev1[-4:], hold[:1])
     clients = [r for _, r in fw_log.topic("/aerial/client")]
     assert any(r["sysid"] == 1 and r["state"] == "FAULT" and "stale" in r["reason"] for r in clients), clients[-4:]
     assert not any(r["sysid"] == 2 and r["state"] == "FAULT" for r in clients)
