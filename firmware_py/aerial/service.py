@@ -17,6 +17,7 @@ from drivers.mavlink_signing import link as signed_link
 from drivers.mavlink_signing import now_timestamp
 from drivers.mcap_log import json_schema
 from drivers.process import EventLog, StopFlag
+from drivers.run_marker import RunMarker
 from drivers.timing import CycleWaiter, TimingStats
 from firmware_py.aerial.app import AerialApp
 from firmware_py.aerial.metrics import metrics
@@ -84,6 +85,15 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     log_event("info", f"aerial controller: {app.n} vehicles, law {law}{' + DCC' if dcc and law == 'ntsm' else ''}, "
                       f"{period * 1e3:.0f} ms loop, log {logger.path}")
     exit_code = 0
+    marker = RunMarker.from_environment()
+    previous = marker.previous()
+    marker.arm("running")
+    if previous:
+        # after a crash or a watchdog kill, never arm the vehicles again by ourselves
+        for c in app.clients:
+            c.state, c.reason = "FAULT", f"restarted after an unclean stop ({previous}); not arming"
+        log_event("error", f"restarted after an unclean stop ({previous}): the vehicles are not armed; "
+                           f"stop and start the service to fly again")
     k = 0
     try:
         while not stop.signal_name:
@@ -131,4 +141,6 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
         for s in socks:
             s.close()
     print(json.dumps(summary), flush=True)
+    if exit_code == 0 or stop.signal_name:
+        marker.clear()
     return exit_code

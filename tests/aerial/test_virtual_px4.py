@@ -363,3 +363,22 @@ def test_mavproxy_sees_the_vehicle_and_its_mode_changes(sim, tmp_path):
     assert "ARMED" in text and "Mode OFFBOARD" in text and "Mode LOITER" in text, text[-2000:]
     assert text.index("Mode OFFBOARD") < text.index("Mode LOITER")
     assert re.search(r"Received (\d+) parameters", text), text[-2000:]
+
+
+def test_after_an_unclean_stop_the_aerial_controller_does_not_arm(tmp_path):
+    """A run marker left by a killed instance (drivers/run_marker.py): the next aerial controller
+    sends the vehicles nothing — no arming, no OFFBOARD — says why, and exits 3 keeping the marker."""
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    (run_dir / "running").write_text("pid 1 running since 2026-12-14T00:00:00Z\n")
+    with vehicles(tmp_path, VPORT + 70, CPORT + 70, 20) as sim_p:
+        fw = subprocess.run([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
+                             "--set", f"link.vehicle_base_port={VPORT + 70}", "--set", f"link.client_base_port={CPORT + 70}",
+                             "--set", f"logging.directory={tmp_path}", "--duration", "5"],
+                            capture_output=True, text=True, timeout=60, env=dict(os.environ, RUNTIME_DIRECTORY=str(run_dir)))
+        time.sleep(1.0)
+        summary = _finish(sim_p)
+    assert fw.returncode == 3 and "not armed" in fw.stderr, fw.stderr[-1000:]
+    assert (run_dir / "running").exists()
+    for v in summary["vehicles"]:
+        assert v["armed"] is False and v["counters"]["commands"] == 0 and v["counters"]["setpoints"] == 0, v
