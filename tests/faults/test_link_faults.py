@@ -124,3 +124,44 @@ def test_stale_telemetry_over_real_processes_read_back_from_the_mcap_files(tmp_p
     clients = [r for _, r in fw_log.topic("/aerial/client")]
     assert any(r["sysid"] == 1 and r["state"] == "FAULT" and "stale" in r["reason"] for r in clients), clients[-4:]
     assert not any(r["sysid"] == 2 and r["state"] == "FAULT" for r in clients)
+
+
+@pytest.mark.system
+def test_link_fault_rows_16_18_19_20_over_real_processes_read_back_from_the_mcap_files(tmp_path):
+    """One signed HIL flight, four faults in turn, every reaction read from the two MCAP files:
+    garbage on vehicle 1's telemetry (row 18) and NaN positions from it (row 19) leave both clients
+    flying with finite tracking; a forged zero-thrust setpoint to vehicle 2 (row 20) is refused,
+    counted and alarmed on; then nothing from its client reaches it (row 16): its own failsafe
+    engages COM_OF_LOSS_T (+ 0.1 s) after the last setpoint it heard."""
+    import glob
+    import json as _json
+    import math as _math
+    import os
+
+    from drivers.mcap_read import read_mcap
+    from rig.aerial_experiment import hil_run
+    faults = [{"kind": "garbage", "vehicle": 0, "at_s": 10.0, "duration_s": 1.0},
+              {"kind": "nan_position", "vehicle": 0, "at_s": 11.5, "duration_s": 0.1},
+              {"kind": "forged_setpoint", "vehicle": 1, "at_s": 12.0, "duration_s": 1.0},
+              {"kind": "inbound_drop", "vehicle": 1, "at_s": 14.0, "duration_s": 4.0}]
+    sets = ("link.vehicle_base_port=24690", "link.client_base_port=24650", f"logging.directory={tmp_path}",
+            "link.signing_key_hex=" + "3c" * 32, "faults=" + _json.dumps(faults))
+    hil = hil_run(os.path.join(ROOT, "config", "aerial.yaml"), "NTSM", "ntsm", True, False, 16.0, sets)
+    sim_log = read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0])
+    fw_log = read_mcap(glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0])
+    vehicles = sim_log.metadata["run_summary"]["vehicles"]
+    clients = [r for _, r in fw_log.topic("/aerial/client")]
+    # rows 18, 19: vehicle 1 flew on; everything the law saw was finite
+    assert not any(r["sysid"] == 1 and r["state"] == "FAULT" for r in clients), clients
+    rows = [r for _, r in fw_log.topic("/aerial/tracking")]
+    assert rows and all(_math.isfinite(v) for r in rows for p in r["p_ned_m"] for v in p)
+    assert vehicles[0]["counters"]["nan"] == 0
+    # row 20: refused and alarmed on (the vehicle's events are in its MCAP)
+    assert vehicles[1]["counters"]["bad_signature"] >= 40
+    assert any(r["sysid"] == 2 and "ALARM" in r["text"] for _, r in sim_log.topic("/sim/events"))
+    # row 16: the vehicle's own failsafe, COM_OF_LOSS_T after the last setpoint it heard
+    fs = vehicles[1]["failsafes"]
+    assert len(fs) == 1 and 13.9 < fs[0]["last_setpoint_t_s"] < 14.05, fs
+    assert 1.0 <= fs[0]["t_s"] - fs[0]["last_setpoint_t_s"] <= 1.1, fs
+    assert any(r["sysid"] == 2 and r["state"] == "FAULT" and "OFFBOARD" in r["reason"] for r in clients), clients
+    assert hil["rc"] == 3
