@@ -35,6 +35,18 @@ def _last_log_ns(log):
     return max(t for recs in log.messages.values() for t, _ in recs)
 
 
+def _kill_9(proc, directory, pattern):
+    """SIGKILL proc; its log once the writer has finished it, and the milliseconds missing at its end."""
+    t_kill = time.monotonic_ns()
+    proc.kill()
+    proc.wait(timeout=10)
+    _, log = _wait_complete(directory, pattern)
+    lost_ms = (t_kill - _last_log_ns(log)) / 1e6
+    print(f"log lost by kill -9: {lost_ms:.1f} ms")
+    assert lost_ms <= 100.0, lost_ms
+    return log
+
+
 def _start_fw(tmp_path, env):
     sets = ["--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}",
             "--set", "controller.exit_on_done=false"]
@@ -54,13 +66,7 @@ def test_kill_9_loses_at_most_a_flush_period_and_the_restart_holds_safe(tmp_path
         fw = _start_fw(tmp_path, env)
         time.sleep(3.0)                                   # well into RUN
         assert fw.poll() is None and (run_dir / "running").exists()
-        t_kill = time.monotonic_ns()
-        fw.kill()
-        fw.wait(timeout=10)
-        path1, log1 = _wait_complete(tmp_path, "*_firmware_*.mcap")
-        lost_ms = (t_kill - _last_log_ns(log1)) / 1e6
-        print(f"log lost by kill -9: {lost_ms:.1f} ms")
-        assert lost_ms <= 100.0, lost_ms
+        log1 = _kill_9(fw, tmp_path, "*_firmware_*.mcap")
         assert "died" in str(log1.metadata["run_summary"].get("exit", "")), log1.metadata["run_summary"]
         states = [r["name"] for _, r in log1.topic("/ctrl/state")]
         assert "RUN" in states and any(max(r["currents_ma"]) > 0 for _, r in log1.topic("/ctrl/command"))
@@ -90,13 +96,7 @@ def test_kill_9_loses_at_most_a_flush_period_and_the_restart_holds_safe(tmp_path
         assert r["mismatched_cycles"] == 0 and r["cycles"] == len(cmds)
 
         # and the simulator killed the same way
-        t_kill = time.monotonic_ns()
-        sim.kill()
-        sim.wait(timeout=10)
-        _, slog = _wait_complete(tmp_path, "*_sim_*.mcap")
-        lost_ms = (t_kill - _last_log_ns(slog)) / 1e6
-        print(f"log lost by kill -9: {lost_ms:.1f} ms")
-        assert lost_ms <= 100.0, lost_ms
+        _kill_9(sim, tmp_path, "*_sim_*.mcap")
     finally:
         for p in (sim,):
             if p.poll() is None:
