@@ -20,6 +20,8 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
+from firmware_py.control.pid import Pid
+
 
 @dataclass(frozen=True)
 class AxisGains:
@@ -127,12 +129,7 @@ class TdcsaIss(TdcsaPdss):
             self.integral[i] += e[i] * T
 
 
-def _laws():
-    from firmware_py.control.pid import Pid
-    return {cls.name: cls for cls in (Tdc, TdcsaPdss, TdcsaIss, Pid)}
-
-
-LAWS = _laws()
+LAWS = {cls.name: cls for cls in (Tdc, TdcsaPdss, TdcsaIss, Pid)}
 
 
 def make_law(name: str, gains: tuple, period_s: float, delay_cycles: int = 1):
