@@ -27,6 +27,7 @@ F_SENSOR_TIMEOUT, F_MASQUERADE, F_NON_FINITE, F_START_POSE, F_OVERRUN, F_STUCK =
 F_RESTART = 64     # started after an unclean stop of the previous instance (drivers/run_marker.py)
 
 AXES = ("boom", "arm", "bucket")
+_ZERO3 = (0.0, 0.0, 0.0)
 # coil order on the bus: boom up/down, arm in/out, bucket curl/dump.  + u extends the cylinder,
 # which is boom up, arm in and bucket curl on this machine, so axis j drives coils 2j (+) and 2j+1 (-)
 REQUIRED = ("ANG_BOOM", "ANG_ARM", "ANG_BUCKET", "ANG_SWING", "PRESS_1", "PRESS_2", "PRESS_3")
@@ -270,7 +271,8 @@ class ExcavatorController:
         comp1 = [deadzone_comp(ref[j][1], self.deadzone[j], self.dz_band) for j in range(3)]
         comp2 = [self.lag[j].update(ld[j], self._supply_ready(j, inp.pressure_pa)) for j in range(3)]
         force = self.ff_force[kk] if self.ff_force is not None else (0.0, 0.0, 0.0)
-        ff = [self.load_ff.spool(j, ref[j][1], force[j], self.deadzone[j]) for j in range(3)]
+        ff = _ZERO3 if self.load_ff.mode == "off" else \
+            [self.load_ff.spool(j, ref[j][1], force[j], self.deadzone[j]) for j in range(3)]
         u = []
         for j in range(3):
             v = u_t[j] + comp1[j] + comp2[j] + ff[j]

@@ -110,7 +110,7 @@ class Px4Link:
         return True
 
     # ---- incoming ----------------------------------------------------------------------------
-    def parse(self, data: bytes) -> list:
+    def parse(self, data: bytes, t: float = 0.0) -> list:
         """Bytes from the link -> decoded messages; bad bytes are counted, not raised."""
         try:
             msgs = self.mav.parse_buffer(data) or []
@@ -131,7 +131,7 @@ class Px4Link:
                 # unsigned, forged or replayed with signing on: refused, and said so (row 20)
                 self.counters["bad_signature"] += 1
                 if self.counters["bad_signature"] in (1, 10, 100, 1000):
-                    self._event(self.boot_t, f"ALARM: {self.counters['bad_signature']} frame(s) refused by signing")
+                    self._event(t, f"ALARM: {self.counters['bad_signature']} frame(s) refused by signing")
             elif m.get_type() == "BAD_DATA":
                 self.counters["garbage"] += 1
             elif m.get_type() == "UNKNOWN" or m.get_msgId() < 0:

@@ -69,7 +69,7 @@ class MulticopterSim:
         out = []
         if not self.faults.inbound(index, self.t):
             return out
-        for msg in v.link.parse(data):
+        for msg in v.link.parse(data, self.t):
             try:
                 out += v.link.handle(msg, self.t, v.state)
             except Exception as exc:   # a message we mishandle is counted and dropped, never fatal
