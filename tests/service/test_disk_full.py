@@ -40,7 +40,10 @@ def test_disk_full_degrades_logging_and_control_goes_on(tmp_path, small_disk):
     try:
         assert sim.stdout.readline().strip() == "READY"
         fw = subprocess.run([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG),
-                             "--set", f"logging.directory={small_disk}", "--set", f"bus.port={PORT}"],
+                             "--set", f"logging.directory={small_disk}", "--set", f"bus.port={PORT}",
+                             # a stall of the simulator on this VM (tens of ms, bench/soak.py) must not
+                             # end the run before the disk-full handling is seen: that is another test
+                             "--set", "controller.sensor_timeout_cycles=50"],
                             capture_output=True, text=True, timeout=120, env=dict(os.environ, NOTIFY_SOCKET=notify))
     finally:
         sim.terminate()
