@@ -44,6 +44,8 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
 
     from mcap.writer import CompressionType, Writer
 
+    from drivers.mcap_index_spill import attach as attach_index_spill
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when we stop
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     written = 0
@@ -51,6 +53,8 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
     f = open(path, "wb")
     writer = Writer(f, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
     writer.start(profile="", library="hil-excavator mcap_log")
+    # one chunk per flush: keep their indexes on disk, not in memory (drivers/mcap_index_spill.py)
+    spill = attach_index_spill(writer, os.path.dirname(os.path.abspath(path)))
     ids = {}
     for name, schema in channels.items():
         sid = writer.register_schema(name=schema.get("title", name), encoding="jsonschema",
@@ -121,6 +125,8 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
         f.close()
     except OSError as exc:
         error = error or str(exc)
+    if spill is not None:
+        spill.close()
     result_q.put({"records_written": written, "writer_error": error})
 
 

@@ -51,3 +51,79 @@ def test_kill_9_loses_at_most_the_last_flush_period(tmp_path):
     contents = read_mcap(str(path))
     assert not contents.complete and ("truncated" in contents.warning or "no summary" in contents.warning)
     assert len(contents.topic("/x")) == 300   # everything flushed before the kill is readable
+
+
+def _rss_mb(pid: int) -> float:
+    with open(f"/proc/{pid}/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def test_chunk_indexes_live_on_disk_and_the_file_stays_fully_indexed(tmp_path):
+    """One chunk per flush: 4,000 flushes (~7 minutes of production logging) must not grow the
+    writer's memory by their indexes (~0.9 kB each when kept as objects: ~3.6 MB), and the
+    summary must still index every chunk for a seeking reader."""
+    from mcap.writer import Writer
+
+    from drivers.mcap_index_spill import SpilledChunkIndexes, attach
+    n_chunks = 4000
+    path = tmp_path / "d.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        store = attach(w, str(tmp_path))
+        assert isinstance(store, SpilledChunkIndexes)   # the mcap release still has the list we swap
+        chans = [w.register_channel(f"/c{i}", "json", w.register_schema(f"s{i}", "jsonschema", b"{}"))
+                 for i in range(10)]
+        rss0 = _rss_mb(os.getpid())
+        for k in range(n_chunks):
+            for c in chans:
+                w.add_message(c, log_time=k * 1000 + c, publish_time=k * 1000 + c, data=b"{}")
+            w.flush()
+        growth = _rss_mb(os.getpid()) - rss0
+        w.finish()
+        store.close()
+    assert len(store) == n_chunks
+    assert growth < 1.5, f"writer memory grew {growth:.2f} MB over {n_chunks} chunks"
+    assert not [p for p in os.listdir(tmp_path) if p != "d.mcap"]    # the spill file was unlinked
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        idx = reader.get_summary().chunk_indexes
+        assert len(idx) == n_chunks
+        assert [i.message_start_time for i in idx] == [k * 1000 + chans[0] for k in range(n_chunks)]
+        assert all(len(i.message_index_offsets) == 10 for i in idx)
+        # a time-range query goes through the chunk indexes
+        got = [m.log_time for _, _, m in reader.iter_messages(start_time=2_000_000, end_time=2_001_000)]
+    assert got == [2_000_000 + c for c in chans]
+
+
+def test_a_failed_index_write_leaves_whole_records(tmp_path):
+    """Disk full while spilling: the half-written record is cut off and the error surfaces."""
+    from mcap.data_stream import RecordBuilder
+    from mcap.records import ChunkIndex
+
+    from drivers.mcap_index_spill import SpilledChunkIndexes
+    store = SpilledChunkIndexes(str(tmp_path))
+    rec = ChunkIndex(chunk_length=1, chunk_start_offset=2, compression="zstd", compressed_size=3, message_end_time=4,
+                     message_index_length=5, message_index_offsets={1: 6}, message_start_time=7, uncompressed_size=8)
+    store.append(rec)
+    store.append(rec)
+    real = store._file
+
+    class Short:                      # a file that takes 5 bytes and then reports the disk full
+        def write(self, data):
+            real.write(data[:5])
+            return 5
+
+        def __getattr__(self, name):
+            return getattr(real, name)
+    store._file = Short()
+    try:
+        store.append(rec)
+        raise AssertionError("a short write must raise")
+    except OSError as exc:
+        assert "no space" in str(exc)
+    store._file = real
+    rb = RecordBuilder()
+    rec.write(rb)
+    one = rb.end()
+    assert len(store) == 2 and b"".join(r.data for r in store) == one * 2
