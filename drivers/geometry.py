@@ -101,57 +101,19 @@ class FrontGeometry:
     # ---- cylinder lengths and their derivatives d(length)/d(angle) ------------------------
     def boom_cylinder(self, q1: float) -> tuple[float, float]:
         ax, ay = self.boom_base_xy_m
-        ang = q1 + self.boom_rod_angle_rad
-        bx = self.boom_rod_radius_m * math.cos(ang)
-        by = self.boom_rod_radius_m * math.sin(ang)
-        dx, dy = bx - ax, by - ay
-        length = math.sqrt(dx * dx + dy * dy)
-        # dB/dq1 = (-by, bx)
-        return length, (dx * -by + dy * bx) / length
+        return boom_cylinder(ax, ay, self.boom_rod_radius_m, self.boom_rod_angle_rad, q1)
 
     def arm_cylinder(self, q2: float) -> tuple[float, float]:
-        rc, rd = self.arm_c_radius_m, self.arm_d_radius_m
-        gamma = self.arm_c_angle_rad - self.arm_d_angle_rad - q2  # angle between FC and FD
-        l2 = rc * rc + rd * rd - 2.0 * rc * rd * math.cos(gamma)
-        length = math.sqrt(l2)
-        return length, -rc * rd * math.sin(gamma) / length
+        return arm_cylinder(self.arm_c_radius_m, self.arm_c_angle_rad, self.arm_d_radius_m, self.arm_d_angle_rad, q2)
 
     def bucket_cylinder(self, q3: float) -> tuple[float, float]:
-        qx = self.arm_length_m
-        ang = q3 + self.bucket_n_angle_rad
-        r = self.bucket_n_radius_m
-        nx, ny = qx + r * math.cos(ang), r * math.sin(ang)
-        dnx, dny = -r * math.sin(ang), r * math.cos(ang)
         kx, ky = self.guide_pivot_xy_m
-        a, b = self.guide_link_m, self.connect_link_m
-        dx, dy = nx - kx, ny - ky
-        d = math.sqrt(dx * dx + dy * dy)
-        along = (a * a - b * b + d * d) / (2.0 * d)
-        h2 = a * a - along * along
-        if h2 < 0.0:
-            raise ValueError(f"bucket linkage cannot close at q3 = {math.degrees(q3):.1f} deg")
-        h = math.sqrt(h2)
-        mx, my = kx + along * dx / d, ky + along * dy / d
-        sign = 1.0 if self.upper_branch else -1.0
-        # the branch with the larger y is 'upper'; pick it by the sign of the perpendicular
-        jx1, jy1 = mx - h * dy / d, my + h * dx / d
-        jx2, jy2 = mx + h * dy / d, my - h * dx / d
-        if (jy1 >= jy2) == (sign > 0):
-            jx, jy = jx1, jy1
-        else:
-            jx, jy = jx2, jy2
-        # implicit differentiation of |J-K| = a, |J-N| = b:
-        #   (J-K).dJ = 0,  (J-N).(dJ - dN) = 0
-        ux, uy = jx - kx, jy - ky
-        vx, vy = jx - nx, jy - ny
-        det = ux * vy - uy * vx
-        rhs = vx * dnx + vy * dny
-        djx = -uy * rhs / det
-        djy = ux * rhs / det
         ex, ey = self.bucket_base_xy_m
-        cx, cy = jx - ex, jy - ey
-        length = math.sqrt(cx * cx + cy * cy)
-        return length, (cx * djx + cy * djy) / length
+        length, dlen = bucket_cylinder(self.arm_length_m, self.bucket_n_radius_m, self.bucket_n_angle_rad, kx, ky,
+                                       self.guide_link_m, self.connect_link_m, ex, ey, self.upper_branch, q3)
+        if length != length:
+            raise ValueError(f"bucket linkage cannot close at q3 = {math.degrees(q3):.1f} deg")
+        return length, dlen
 
     def cylinders(self, q1: float, q2: float, q3: float):
         """((len_boom, len_arm, len_bucket), (dlen/dq per joint)) in m and m/rad."""
@@ -165,3 +127,63 @@ class FrontGeometry:
         (lb, la, lk), jac = self.cylinders(q1, q2, q3)
         m = self.cyl_min_length_m
         return (lb - m[0], la - m[1], lk - m[2]), jac
+
+
+# ---- the pin geometry as plain scalar functions --------------------------------------------
+# Written in the subset numba compiles: the simulator's plant kernel (sim_hil/plants/
+# excavator_kernel.py) compiles these same functions, the controller runs them as Python, so the
+# machine is described once.  Each returns (cylinder length m, d length / d joint angle m/rad).
+
+def boom_cylinder(ax: float, ay: float, rod_radius: float, rod_angle: float, q1: float):
+    """Base A = (ax, ay) on the frame, rod pin B polar from the boom line."""
+    ang = q1 + rod_angle
+    bx = rod_radius * math.cos(ang)
+    by = rod_radius * math.sin(ang)
+    dx, dy = bx - ax, by - ay
+    length = math.sqrt(dx * dx + dy * dy)
+    # dB/dq1 = (-by, bx)
+    return length, (dx * -by + dy * bx) / length
+
+
+def arm_cylinder(rc: float, ac: float, rd: float, ad: float, q2: float):
+    """C on the boom, D on the arm tail, both polar about the arm pin F."""
+    gamma = ac - ad - q2  # angle between FC and FD
+    l2 = rc * rc + rd * rd - 2.0 * rc * rd * math.cos(gamma)
+    length = math.sqrt(l2)
+    return length, -rc * rd * math.sin(gamma) / length
+
+
+def bucket_cylinder(arm_length: float, rn: float, an: float, kx: float, ky: float, guide: float, connect: float,
+                    ex: float, ey: float, upper: bool, q3: float):
+    """The bucket four-bar in the arm frame (origin F, x towards the bucket pin Q): N on the
+    bucket (polar about Q), guide link K-J, connecting link J-N, cylinder E-J.  (nan, nan) where
+    the linkage cannot close."""
+    ang = q3 + an
+    nx, ny = arm_length + rn * math.cos(ang), rn * math.sin(ang)
+    dnx, dny = -rn * math.sin(ang), rn * math.cos(ang)
+    dx, dy = nx - kx, ny - ky
+    d = math.sqrt(dx * dx + dy * dy)
+    along = (guide * guide - connect * connect + d * d) / (2.0 * d)
+    h2 = guide * guide - along * along
+    if h2 < 0.0:
+        return math.nan, math.nan
+    h = math.sqrt(h2)
+    mx, my = kx + along * dx / d, ky + along * dy / d
+    # the branch with the larger y is 'upper'; pick it by the sign of the perpendicular
+    jx1, jy1 = mx - h * dy / d, my + h * dx / d
+    jx2, jy2 = mx + h * dy / d, my - h * dx / d
+    if (jy1 >= jy2) == upper:
+        jx, jy = jx1, jy1
+    else:
+        jx, jy = jx2, jy2
+    # implicit differentiation of |J-K| = guide, |J-N| = connect:
+    #   (J-K).dJ = 0,  (J-N).(dJ - dN) = 0
+    ux, uy = jx - kx, jy - ky
+    vx, vy = jx - nx, jy - ny
+    det = ux * vy - uy * vx
+    rhs = vx * dnx + vy * dny
+    djx = -uy * rhs / det
+    djy = ux * rhs / det
+    cx, cy = jx - ex, jy - ey
+    length = math.sqrt(cx * cx + cy * cy)
+    return length, (cx * djx + cy * djy) / length

@@ -8,15 +8,12 @@ from __future__ import annotations
 import math
 
 from sim_hil.excavator_sim import initial_joints
-from sim_hil.integrators import rk4_step
 from sim_hil.plants import excavator as plant
 
 
 def settled_state(cfg: dict, p: plant.Params, h: float, settle_s: float = 1.0) -> list:
     x = plant.holding_state(initial_joints(cfg), p)
-    for _ in range(int(round(settle_s / h))):
-        x = rk4_step(plant.derivatives, x, [0.0] * 6, p, h)
-    return x
+    return plant.rk4(x, [0.0] * 6, p, h, int(round(settle_s / h)))
 
 
 def tip_error_vs_fine(cfg: dict, currents_a: list, hold_s: float, refine: int = 4) -> dict:
@@ -29,10 +26,8 @@ def tip_error_vs_fine(cfg: dict, currents_a: list, hold_s: float, refine: int = 
     hb = h / refine
     worst = 0.0
     for u in currents_a:
-        for _ in range(n):
-            xa = rk4_step(plant.derivatives, xa, u, p, h)
-        for _ in range(n * refine):
-            xb = rk4_step(plant.derivatives, xb, u, p, hb)
+        xa = plant.rk4(xa, u, p, h, n)
+        xb = plant.rk4(xb, u, p, hb, n * refine)
         ta, tb = p.geo.tip(*xa[:3]), p.geo.tip(*xb[:3])
         worst = max(worst, math.hypot(ta[0] - tb[0], ta[1] - tb[1]))
     return {"step_s": h, "reference_step_s": hb, "segments": len(currents_a), "max_tip_difference_m": worst}

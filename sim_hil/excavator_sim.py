@@ -14,7 +14,6 @@ from drivers.can.records import message_set
 from drivers.geometry import FrontGeometry
 from sim_hil.ecu.excavator_can import ExcavatorEcus, ValveDriver
 from sim_hil.faults import FaultInjector
-from sim_hil.integrators import rk4_step
 from sim_hil.plants import excavator as plant
 from sim_hil.sensors import PressureTransducer, Resolver
 
@@ -53,8 +52,7 @@ class ExcavatorSim:
         self.x = plant.holding_state(initial_joints(cfg), self.p)
         self.u = [0.0] * 6
         # let pressures and the pump settle with the valves neutral before the bus goes live
-        for _ in range(int(settle_s / self.h_s)):
-            self.x = rk4_step(plant.derivatives, self.x, self.u, self.p, self.h_s)
+        self.x = plant.rk4(self.x, self.u, self.p, self.h_s, int(settle_s / self.h_s))
         for r, rate in zip(resolvers, self.x[3:6] + [self.x[plant.DSWING]]):
             r.rate_state = rate
         self.k = 0
@@ -83,9 +81,8 @@ class ExcavatorSim:
         rx_log = [self.ecu.on_frame(f, t_ns) for f in frames]
         self.u = self.ecu.driver.coil_currents_a(t_ns)
         x, p, u, h = self.x, self.p, self.u, self.h_s
-        for _ in range(self.substeps):
-            x = rk4_step(plant.derivatives, x, u, p, h)
-        if not all(math.isfinite(v) for v in x):
+        x = plant.rk4(x, u, p, h, self.substeps)
+        if not math.isfinite(sum(x)):      # a NaN or inf anywhere propagates into the sum
             self.nonfinite = True
             raise FloatingPointError(f"plant state became non-finite at t = {t_ns / 1e9:.3f} s")
         self.x = x

@@ -150,3 +150,28 @@ def test_soil_friction_opposes_sliding_on_a_slope(base_cfg):
     assert fn == pytest.approx(p.ground_k * 0.01, rel=1e-3)
     assert abs(ft) == pytest.approx(0.5 * fn, rel=1e-3)   # fully sliding: Coulomb
     assert ft * vt < 0                                      # opposes the motion
+
+
+def test_compiled_stepping_matches_the_plain_python_rk4(params):
+    """The simulator integrates in one compiled call (sim_hil/plants/excavator_kernel.rk4); the
+    generic Python RK4 of sim_hil/integrators.py over the same right-hand side must give the
+    same states: same formula, same operation order, so equal to the last bit."""
+    q = params.geo.inverse(7.6, -1.95, math.radians(-100.0))
+    x_py = ex.holding_state(q, params)
+    x_c = list(x_py)
+    for u in ([0.55, 0.0, 0.0, 0.45, 0.0, 0.0], [0.0, 0.5, 0.42, 0.0, 0.0, 0.58]):
+        for _ in range(400):                          # 0.2 s per command, 4 substeps a call
+            for _ in range(4):
+                x_py = rk4_step(ex.derivatives, x_py, u, params, 5e-4)
+            x_c = ex.rk4(x_c, u, params, 5e-4, 4)
+    assert x_c == x_py
+    assert abs(x_c[3]) > 1e-3                          # it moved: not a comparison of two rests
+
+
+def test_plant_vector_refuses_a_missing_entry():
+    from sim_hil.plants import excavator_kernel as k
+    fields = {name: [0.0] * n if n > 1 else 0.0 for name, n in k.LAYOUT}
+    assert k.pack(fields).shape == (k.N_PARAMS,)
+    del fields["beta"]
+    with pytest.raises(KeyError, match="beta"):
+        k.pack(fields)
