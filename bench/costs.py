@@ -135,7 +135,9 @@ def aerial_config_for(n: int) -> dict:
 
 def aerial_costs(n: int, duration_s: float = 10.0) -> dict:
     from rig.aerial import run
+    from sim_hil.multicopter.sim import MulticopterSim
     cfg = aerial_config_for(n)
+    MulticopterSim(cfg, signing_timestamp=1).tick()     # load the compiled stepping before timing
     r = run(cfg, cfg["controller"], "ntsm", True, duration_s=duration_s)
     c = r["cycle_ns"]
     sim_s = r["sim"].t

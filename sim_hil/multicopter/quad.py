@@ -3,16 +3,21 @@
 Frames: local NED (x north, y east, z down) and body FRD; attitude quaternion q = (w, x, y, z)
 rotating body to NED, as MAVLink and PX4 use.  X configuration with the paper's mixer (Eq. 3):
 motor i at +-d/sqrt(2) on both axes, thrust c_T w_i^2 along body -z, drag torque c_M w_i^2.
-Motors are first-order lags on their speed command.  The cable-driven arm is a point mass at
+Motors are first-order lags on their speed command.  The stepping is compiled (numba, as the
+excavator plant) and runs all of a control period's substeps in one call.  The cable-driven arm is a point mass at
 r(t) in the body frame (Experiment 2 swings it); its reaction force and torque disturb the
 platform (the f_d, tau_d of Eq. 2).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from drivers.rotations import quat_conj, quat_from_euler, quat_mul, quat_rotate
+import numpy as np
+
+from drivers import rotations
+from drivers.rotations import quat_from_euler
+from sim_hil.plants.excavator_kernel import njit
 
 GRAVITY = 9.81
 # motor order and spin as in the paper's mixer (Eq. 3): rows tau_x, tau_y signs, tau_z sign
@@ -32,6 +37,12 @@ class QuadParams:
     motor_max_rad_s: float
     drag_coeff: float             # linear air drag, N / (m/s)
     arm_mass_kg: float            # the moving part of the manipulator
+    vector: np.ndarray = field(default=None, compare=False, repr=False)   # for the compiled stepping
+
+    def __post_init__(self):
+        object.__setattr__(self, "vector", np.array(
+            (self.mass_kg, *self.inertia_kg_m2, self.arm_length_m, self.thrust_coeff, self.torque_coeff,
+             self.motor_tau_s, self.motor_max_rad_s, self.drag_coeff, self.arm_mass_kg), dtype=float))
 
     @staticmethod
     def from_config(v: dict) -> "QuadParams":
@@ -55,55 +66,93 @@ class QuadState:
         self.motors = [0.0, 0.0, 0.0, 0.0]
 
 
-def step(s: QuadState, motor_cmd_rad_s: list, par: QuadParams, dt: float, arm_r_body=(0.0, 0.0, 0.0),
-         arm_acc_body=(0.0, 0.0, 0.0), wind_force_ned=(0.0, 0.0, 0.0), on_ground: bool = True) -> None:
-    """Advance the state by dt (semi-implicit Euler at a small dt; 1 kHz in the simulator)."""
-    a = dt / (par.motor_tau_s + dt)
-    for i in range(4):
-        c = min(max(motor_cmd_rad_s[i], 0.0), par.motor_max_rad_s)
-        s.motors[i] += a * (c - s.motors[i])
-    w2 = [m * m for m in s.motors]
-    ct, cm, k = par.thrust_coeff, par.torque_coeff, par.arm_length_m * math.sqrt(0.5)
-    thrust = ct * sum(w2)
-    tau = [k * ct * sum(MIX_X[i] * w2[i] for i in range(4)), k * ct * sum(MIX_Y[i] * w2[i] for i in range(4)),
-           cm * sum(MIX_Z[i] * w2[i] for i in range(4))]
-    # arm: reaction of a point mass at r (body) accelerating at a_rel, plus its weight's moment
-    ma = par.arm_mass_kg
-    g_body = quat_rotate(quat_conj(s.q), (0.0, 0.0, GRAVITY))
-    f_arm_body = [ma * (g_body[i] - arm_acc_body[i]) for i in range(3)]
-    r = arm_r_body
-    tau[0] += r[1] * f_arm_body[2] - r[2] * f_arm_body[1]
-    tau[1] += r[2] * f_arm_body[0] - r[0] * f_arm_body[2]
-    tau[2] += r[0] * f_arm_body[1] - r[1] * f_arm_body[0]
-    # translational: thrust along body -z, gravity (the arm's mass is part of mass_kg), drag, wind
-    f_body = (-ma * arm_acc_body[0], -ma * arm_acc_body[1], -thrust - ma * arm_acc_body[2])
-    f_ned = quat_rotate(s.q, f_body)
-    m = par.mass_kg
-    acc = [(f_ned[i] - par.drag_coeff * s.v[i] + wind_force_ned[i]) / m for i in range(3)]
-    acc[2] += GRAVITY
-    for i in range(3):
-        s.v[i] += acc[i] * dt
-        s.p[i] += s.v[i] * dt
-    if on_ground and s.p[2] >= 0.0:           # the ground (z = 0, NED down): no sinking, friction
-        s.p[2] = 0.0
-        if s.v[2] > 0.0:
-            s.v[2] = 0.0
-        s.v[0] *= 0.9
-        s.v[1] *= 0.9
-        if thrust < m * GRAVITY:
-            s.w = [0.0, 0.0, s.w[2] * 0.9]
-    J = par.inertia_kg_m2
-    wx, wy, wz = s.w
-    # J w_dot + w x J w = tau
-    dwx = (tau[0] - (wy * J[2] * wz - wz * J[1] * wy)) / J[0]
-    dwy = (tau[1] - (wz * J[0] * wx - wx * J[2] * wz)) / J[1]
-    dwz = (tau[2] - (wx * J[1] * wy - wy * J[0] * wx)) / J[2]
-    s.w = [wx + dwx * dt, wy + dwy * dt, wz + dwz * dt]
-    # q_dot = q * (0, w) / 2
-    dq = quat_mul(s.q, (0.0, s.w[0], s.w[1], s.w[2]))
-    q = [s.q[i] + 0.5 * dq[i] * dt for i in range(4)]
-    n = math.sqrt(sum(c * c for c in q))
-    s.q = tuple(c / n for c in q)
+# state vector of the compiled stepping: p[3], v[3], q[4], w[3], motors[4]
+_P, _V, _Q, _W, _M = 0, 3, 6, 10, 13
+_quat_rotate = njit(cache=True)(rotations.quat_rotate)
+_quat_conj = njit(cache=True)(rotations.quat_conj)
+_quat_mul = njit(cache=True)(rotations.quat_mul)
+
+
+@njit(cache=True)
+def _fly(x, cmd, par, dt, substeps, t0, arm, wind):
+    """`substeps` semi-implicit Euler steps of dt, in place on x.  par: mass, Jxx, Jyy, Jzz, d,
+    c_T, c_M, motor tau, motor max, drag, arm mass.  arm: rest r (3), swing amplitude (3),
+    swing angular frequency (0: no swing).  The arm's point and acceleration and whether the
+    wind acts (airborne: z < -0.05 m) are evaluated at each substep."""
+    mass, jx, jy, jz, d, ct, cm, tau_m, w_max, drag, ma = (par[0], par[1], par[2], par[3], par[4], par[5], par[6],
+                                                          par[7], par[8], par[9], par[10])
+    a = dt / (tau_m + dt)
+    k = d * math.sqrt(0.5)
+    for sub in range(substeps):
+        # arm: a point mass at r (body) accelerating at a_rel (Exp. 2 swings it sinusoidally)
+        om = arm[6]
+        if om > 0.0:
+            sw = math.sin(om * (t0 + sub * dt))
+            r0, r1, r2 = arm[0] + arm[3] * sw, arm[1] + arm[4] * sw, arm[2] + arm[5] * sw
+            ac0, ac1, ac2 = -arm[3] * om * om * sw, -arm[4] * om * om * sw, -arm[5] * om * om * sw
+        else:
+            r0, r1, r2 = arm[0], arm[1], arm[2]
+            ac0 = ac1 = ac2 = 0.0
+        airborne = x[_P + 2] < -0.05
+        wx_n, wy_n, wz_n = (wind[0], wind[1], wind[2]) if airborne else (0.0, 0.0, 0.0)
+        for i in range(4):
+            c = min(max(cmd[i], 0.0), w_max)
+            x[_M + i] += a * (c - x[_M + i])
+        w0, w1, w2, w3 = x[_M] * x[_M], x[_M + 1] * x[_M + 1], x[_M + 2] * x[_M + 2], x[_M + 3] * x[_M + 3]
+        thrust = ct * (((w0 + w1) + w2) + w3)
+        # the paper's mixer (Eq. 3): MIX_X, MIX_Y, MIX_Z
+        tx = k * ct * ((((MIX_X[0] * w0) + MIX_X[1] * w1) + MIX_X[2] * w2) + MIX_X[3] * w3)
+        ty = k * ct * ((((MIX_Y[0] * w0) + MIX_Y[1] * w1) + MIX_Y[2] * w2) + MIX_Y[3] * w3)
+        tz = cm * ((((MIX_Z[0] * w0) + MIX_Z[1] * w1) + MIX_Z[2] * w2) + MIX_Z[3] * w3)
+        q = (x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3])
+        g0, g1, g2 = _quat_rotate(_quat_conj(q), (0.0, 0.0, GRAVITY))
+        fa0, fa1, fa2 = ma * (g0 - ac0), ma * (g1 - ac1), ma * (g2 - ac2)
+        tx += r1 * fa2 - r2 * fa1
+        ty += r2 * fa0 - r0 * fa2
+        tz += r0 * fa1 - r1 * fa0
+        # translational: thrust along body -z, gravity (the arm's mass is part of mass_kg), drag, wind
+        f0, f1, f2 = _quat_rotate(q, (-ma * ac0, -ma * ac1, -thrust - ma * ac2))
+        acc0 = (f0 - drag * x[_V] + wx_n) / mass
+        acc1 = (f1 - drag * x[_V + 1] + wy_n) / mass
+        acc2 = (f2 - drag * x[_V + 2] + wz_n) / mass + GRAVITY
+        x[_V] += acc0 * dt
+        x[_V + 1] += acc1 * dt
+        x[_V + 2] += acc2 * dt
+        for i in range(3):
+            x[_P + i] += x[_V + i] * dt
+        if x[_P + 2] >= 0.0:           # the ground (z = 0, NED down): no sinking, friction
+            x[_P + 2] = 0.0
+            if x[_V + 2] > 0.0:
+                x[_V + 2] = 0.0
+            x[_V] *= 0.9
+            x[_V + 1] *= 0.9
+            if thrust < mass * GRAVITY:
+                x[_W] = 0.0
+                x[_W + 1] = 0.0
+                x[_W + 2] = x[_W + 2] * 0.9
+        wx, wy, wz = x[_W], x[_W + 1], x[_W + 2]
+        # J w_dot + w x J w = tau
+        dwx = (tx - (wy * jz * wz - wz * jy * wy)) / jx
+        dwy = (ty - (wz * jx * wx - wx * jz * wz)) / jy
+        dwz = (tz - (wx * jy * wy - wy * jx * wx)) / jz
+        x[_W], x[_W + 1], x[_W + 2] = wx + dwx * dt, wy + dwy * dt, wz + dwz * dt
+        # q_dot = q * (0, w) / 2, then renormalised
+        dq = _quat_mul(q, (0.0, x[_W], x[_W + 1], x[_W + 2]))
+        n0, n1, n2, n3 = q[0] + 0.5 * dq[0] * dt, q[1] + 0.5 * dq[1] * dt, q[2] + 0.5 * dq[2] * dt, q[3] + 0.5 * dq[3] * dt
+        n = math.sqrt((((0.0 + n0 * n0) + n1 * n1) + n2 * n2) + n3 * n3)
+        x[_Q], x[_Q + 1], x[_Q + 2], x[_Q + 3] = n0 / n, n1 / n, n2 / n, n3 / n
+
+
+def fly(s: QuadState, motor_cmd_rad_s: list, par: QuadParams, dt: float, substeps: int, t0_s: float,
+        arm: tuple, wind_force_ned=(0.0, 0.0, 0.0)) -> None:
+    """Advance the state by substeps x dt (semi-implicit Euler; 1 kHz in the simulator) in one
+    compiled call.  arm = (rest point in body (3), swing amplitude (3), swing angular frequency
+    rad/s, 0 = still); the wind force acts while the vehicle is airborne."""
+    x = np.array(s.p + s.v + list(s.q) + s.w + s.motors)
+    _fly(x, np.asarray(motor_cmd_rad_s, dtype=float), par.vector, dt, substeps, t0_s, np.asarray(arm, dtype=float),
+         np.asarray(wind_force_ned, dtype=float))
+    v = x.tolist()
+    s.p, s.v, s.q, s.w, s.motors = v[0:3], v[3:6], tuple(v[6:10]), v[10:13], v[13:17]
 
 
 def mix(thrust_n: float, torque_nm: tuple, par: QuadParams) -> list:

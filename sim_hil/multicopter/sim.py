@@ -13,7 +13,7 @@ import random
 from drivers.mavlink_signing import key_from_hex, now_timestamp
 from sim_hil.multicopter.faults import LinkFaults
 from sim_hil.multicopter.px4_link import Px4Link
-from sim_hil.multicopter.quad import GRAVITY, QuadParams, QuadState, step
+from sim_hil.multicopter.quad import GRAVITY, QuadParams, QuadState, fly
 
 
 class Vehicle:
@@ -30,19 +30,12 @@ class Vehicle:
         params = {"MPC_THR_HOVER": 1.0 / a["thrust_to_weight"], **cfg["simulation"]["px4_params"]}
         self.link = Px4Link(self.sysid, params, key_from_hex(cfg["link"]["signing_key_hex"]), signing_timestamp)
         self.arm = a["arm"]
+        # the arm's motion for the compiled stepping: rest point, swing amplitude, angular frequency
+        swing_w = 2 * math.pi / self.arm["swing_period_s"] if self.arm["swing"] else 0.0
+        self.arm_motion = (*self.arm["rest_body_m"], *self.arm["swing_amplitude_m"], swing_w)
         self.rng = rng
         self.gust = [0.0, 0.0, 0.0]
         self.motor_cmd = [0.0] * 4
-
-    def arm_point(self, t: float) -> tuple:
-        """Arm mass position (body) and acceleration: the cable-driven arm swinging (Exp. 2)."""
-        r0 = self.arm["rest_body_m"]
-        if not self.arm["swing"]:
-            return tuple(r0), (0.0, 0.0, 0.0)
-        w = 2 * math.pi / self.arm["swing_period_s"]
-        amp = self.arm["swing_amplitude_m"]
-        s = math.sin(w * t)
-        return (tuple(r0[i] + amp[i] * s for i in range(3)), tuple(-amp[i] * w * w * s for i in range(3)))
 
 
 class MulticopterSim:
@@ -92,9 +85,7 @@ class MulticopterSim:
             for i in range(3):
                 v.gust[i] += -a * v.gust[i] + env["wind_gust_n"] * math.sqrt(2 * a) * v.rng.gauss(0.0, 1.0)
             wind = tuple(env["wind_mean_n"][i] + v.gust[i] for i in range(3))
-            for sub in range(self.substeps):
-                r, acc = v.arm_point(t + sub * self.dt)
-                step(v.state, v.motor_cmd, v.par, self.dt, r, acc, wind if v.state.p[2] < -0.05 else (0.0, 0.0, 0.0))
+            fly(v.state, v.motor_cmd, v.par, self.dt, self.substeps, t, v.arm_motion, wind)
             out.append((v.index, self.faults.outgoing(v.index, t, v.link.telemetry(t, v.state))))
         self.k += 1
         return out
