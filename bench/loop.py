@@ -21,11 +21,11 @@ RATES = {  # name: (config, overrides)
     1000: ("rig-fd-1khz.yaml", []),
 }
 RT_OPTIONS = ["realtime.sched_fifo_priority=80", "realtime.cpu=0", "realtime.mlockall=true",
-              "realtime.gc_freeze=true", "realtime.cpu_dma_latency_zero=true"]
+              "realtime.gc_freeze=true", "realtime.gc_scheduled=true", "realtime.cpu_dma_latency_zero=true"]
 # the plant, when the rig runs real time: FIFO below the controller, unpinned
 SIM_RT = ["simulation.sched_fifo_priority=70"]
 NO_RT = ["realtime.sched_fifo_priority=0", "realtime.cpu=-1", "realtime.mlockall=false",
-         "realtime.gc_freeze=false", "realtime.cpu_dma_latency_zero=false"]
+         "realtime.gc_freeze=false", "realtime.gc_scheduled=false", "realtime.cpu_dma_latency_zero=false"]
 
 
 def loop_runs(rate_hz: int, duration_s: float, rt: bool, fw_only=(), sim_rt: bool = False) -> dict:

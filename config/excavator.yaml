@@ -239,6 +239,10 @@ realtime:
   sched_fifo_priority: 0               # 0 = normal scheduling; 1..99 = SCHED_FIFO
   cpu: -1                              # pin to this CPU (only together with SCHED_FIFO); -1 = off
   gc_freeze: true
+  # automatic garbage collection off; the loop collects after each cycle's outputs are sent and
+  # its records queued (young generation every cycle, all generations every 1000), so a
+  # collection never lands between the wake-up and the valve command (drivers/timing.py)
+  gc_scheduled: true
   mlockall: false
   cpu_dma_latency_zero: false
   # wall seconds per simulated second, read by both processes: 1 = real time (production);

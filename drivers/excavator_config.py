@@ -163,7 +163,7 @@ SCHEMA = {
         "ready_hold_s": Num(0.0, 60.0), "exit_on_done": Bool(), "max_overruns_in_row": Num(1, 10000, integer=True),
     },
     "realtime": {"sched_fifo_priority": Num(0, 99, integer=True), "cpu": Num(-1, 1023, integer=True),
-                 "gc_freeze": Bool(), "mlockall": Bool(), "cpu_dma_latency_zero": Bool(),
+                 "gc_freeze": Bool(), "gc_scheduled": Bool(), "mlockall": Bool(), "cpu_dma_latency_zero": Bool(),
                  "time_scale": Num(1.0, 100.0)},
     "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True),
                 "enabled": Bool()},

@@ -153,6 +153,30 @@ class Histogram:
         return self.max
 
 
+class ScheduledGc:
+    """Garbage collection at a time the loop chooses.  CPython collects the young generation
+    whenever 700 more containers were allocated than freed, which in this loop is every cycle or
+    two, wherever the count happens to cross: inside the compute window.  With `gc_scheduled`
+    automatic collection is off and `after_cycle()` (called once the outputs are sent and the
+    records queued) collects the young generation every cycle, the middle one every 100 cycles
+    and everything every 1000; what remains of the period absorbs it, and a collection that
+    ran long shows up as the next cycle's wake latency, not hidden."""
+
+    def __init__(self, enabled: bool):
+        import gc
+        self.enabled = enabled
+        self._gc = gc
+        self.k = 0
+        if enabled:
+            gc.disable()
+
+    def after_cycle(self) -> None:
+        if not self.enabled:
+            return
+        self.k += 1
+        self._gc.collect(2 if self.k % 1000 == 0 else (1 if self.k % 100 == 0 else 0))
+
+
 class TimingStats:
     """Per-cycle wake latency, compute time and period in constant memory (histograms)."""
 

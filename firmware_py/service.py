@@ -17,7 +17,7 @@ from drivers.mcap_log import json_schema
 from drivers.run_marker import RunMarker
 from drivers.process import CAN_CHANNELS, EventLog, StopFlag, load_config, start_node
 from drivers.sdnotify import Notifier
-from drivers.timing import CycleWaiter, TimingStats, apply_realtime
+from drivers.timing import CycleWaiter, ScheduledGc, TimingStats, apply_realtime
 from firmware_py import __version__
 from firmware_py.core import ControllerCore
 from firmware_py.hardware.excavator_can import bus_names as hw_names
@@ -127,6 +127,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     period_ns = int(round(wall_period_s * 1e9))
     waiter = CycleWaiter(wall_period_s, [bus.fileno()], core.hw.poll)
     stats = TimingStats(period_ns)
+    collector = ScheduledGc(cfg["realtime"]["gc_scheduled"])
     exit_on_done = cfg["controller"]["exit_on_done"]
     seen_transitions = 0
     overrun = False
@@ -179,6 +180,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
             ready_sent = True
         if not app.fault_bits & F_OVERRUN and not stopping_sent:   # an overrunning loop stops petting
             sd.pet(end)
+        collector.after_cycle()
         if k % status_every == 0 and not stopping_sent:
             if not log_degraded and logger.degraded:       # disk full: say so, keep controlling
                 log_degraded = True
