@@ -13,10 +13,17 @@ same results.  The pin geometry is drivers/geometry.py's own scalar functions, c
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
 from drivers import geometry as _geo
+
+# compile for a generic x86-64 (or whatever the platform's baseline is), not for this host's CPU:
+# the on-disk cache (cache=True) then serves every machine that shares the checkout, such as the
+# qemu guest of the SocketCAN tests, whose emulated CPU would otherwise force a recompile that
+# takes minutes under TCG.  The code is scalar, so the host-specific extensions buy nothing here.
+os.environ.setdefault("NUMBA_CPU_NAME", "generic")
 
 try:
     from numba import njit
