@@ -44,6 +44,7 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
 
     from mcap.writer import CompressionType, Writer
 
+    from drivers.mcap_fast_add import fast_adder
     from drivers.mcap_index_spill import attach as attach_index_spill
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when we stop
@@ -62,6 +63,8 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
         ids[name] = writer.register_channel(topic=name, message_encoding="json", schema_id=sid)
     for name, data in metadata.items():
         writer.add_metadata(name, {k: (v if isinstance(v, str) else json.dumps(v)) for k, v in data.items()})
+    add = fast_adder(writer) or (lambda cid, t, data, sq: writer.add_message(cid, log_time=t, publish_time=t,
+                                                                              sequence=sq, data=data))
     seq = 0
     encode = json.JSONEncoder(separators=(",", ":"), check_circular=False).encode   # ~17 % faster than dumps
     next_flush = time.monotonic() + flush_period_s
@@ -79,8 +82,7 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
             if error:
                 return          # degraded: keep draining so the caller never blocks
             try:
-                writer.add_message(ids[channel], log_time=log_ns, publish_time=log_ns, sequence=seq,
-                                   data=encode(payload).encode())
+                add(ids[channel], log_ns, encode(payload).encode(), seq)
                 seq += 1
                 written += 1
             except OSError as exc:  # disk full

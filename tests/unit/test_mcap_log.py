@@ -127,3 +127,40 @@ def test_a_failed_index_write_leaves_whole_records(tmp_path):
     rec.write(rb)
     one = rb.end()
     assert len(store) == 2 and b"".join(r.data for r in store) == one * 2
+
+
+def test_fast_add_writes_the_same_bytes_as_the_stock_add_message(tmp_path):
+    """drivers/mcap_fast_add.py replaces Writer.add_message on the writer's hot path; the file it
+    makes must be byte for byte the stock method's, across chunk boundaries (size and flush)."""
+    import random
+
+    from mcap.writer import CompressionType, Writer
+
+    from drivers.mcap_fast_add import fast_adder
+    rng = random.Random(7)
+    msgs = [(rng.randrange(3), 1_000_000 + k * 1000 + rng.randrange(-5000, 5000), rng.randbytes(rng.randrange(1, 900)))
+            for k in range(3000)]
+
+    def write(path, fast):
+        with open(path, "wb") as f:
+            w = Writer(f, chunk_size=64 * 1024, compression=CompressionType.ZSTD)
+            w.start(profile="", library="t")
+            ids = [w.register_channel(f"/c{i}", "json", w.register_schema(f"s{i}", "jsonschema", b"{}")) for i in range(3)]
+            add = fast_adder(w) if fast else None
+            if fast:
+                assert add is not None            # the mcap release still has what it needs
+            for k, (c, t, data) in enumerate(msgs):
+                if fast:
+                    add(ids[c], t, data, k)
+                else:
+                    w.add_message(ids[c], log_time=t, publish_time=t, sequence=k, data=data)
+                if k % 250 == 0:
+                    w.flush()
+            w.finish()
+        return path.read_bytes()
+
+    stock, fast = write(tmp_path / "stock.mcap", False), write(tmp_path / "fast.mcap", True)
+    assert fast == stock
+    with open(tmp_path / "fast.mcap", "rb") as f:
+        got = [(m.channel_id, m.log_time, m.data) for _, _, m in make_reader(f).iter_messages(log_time_order=False)]
+    assert len(got) == len(msgs)
