@@ -4,22 +4,27 @@ pacing, so nothing but the work is timed); and how fast the plants run.
 Excavator controller: decode (the codec on every frame of the cycle), checks (the receiver's
 id/counter/masquerade checks and the cache, i.e. feed minus decode), inputs (building the
 controller's inputs), control law (the state machine and TDCSA-ISS step), encode + send, log
-enqueue (building the cycle's records and one put on the real MCAP writer's queue).
+enqueue (building the cycle's records and one put on the real MCAP writer's queue).  Garbage
+collection as configured (`realtime.gc_scheduled`: after each cycle, outside the timed parts, as
+the live loop does), but the plant shares the process here, so its garbage is collected too.
 """
 from __future__ import annotations
 
 import copy
+import gc
 import tempfile
 import time
 
 from drivers import aerial_config, excavator_config
 from drivers.mcap_log import McapLogger
+from drivers.timing import ScheduledGc
 from firmware_py.core import ControllerCore
 from firmware_py.excavator import RUN
 from firmware_py.service import CHANNELS, cycle_records
 from rig.cells import DBC, ROOT
 
 clock = time.perf_counter_ns
+SLACK_S = 0.001          # idle time after each timed controller cycle (see _TimedCore.cycle)
 
 
 def _pct(values, q):
@@ -34,6 +39,7 @@ class _TimedCore(ControllerCore):
         super().__init__(cfg, bus, codec)
         self.codec = codec
         self.logger = logger
+        self.collector = ScheduledGc(cfg["realtime"]["gc_scheduled"])
         self.parts = {k: [] for k in ("decode", "checks", "inputs", "control law", "encode + send", "log enqueue",
                                       "whole cycle")}
         self._seen = []
@@ -74,6 +80,11 @@ class _TimedCore(ControllerCore):
             p["log enqueue"].append(t5 - t4)
             p["whole cycle"].append(t5 - t0)
         self.last = (inp, out, rx_frames, tx)
+        self.collector.after_cycle()              # as the live loop with gc_scheduled (not timed)
+        # the live loop then waits for its next period; without that idle time the queue's feeder
+        # thread (pickling this cycle's records, GIL-bound) runs inside the next cycle's timed
+        # parts, which a lockstep run 50x faster than real time would otherwise make the rule
+        time.sleep(SLACK_S)
         return self.last
 
 
@@ -85,6 +96,7 @@ def excavator_cycle_costs(config="excavator.yaml", max_s=12.0) -> dict:
         try:
             res = run_lockstep(cfg, str(DBC), lambda bus, codec: _TimedCore(cfg, bus, codec, logger), max_s=max_s)
         finally:
+            gc.enable()                               # ScheduledGc turned it off
             logger.finish()
     parts = res["node"].parts
     return {k: {"p50_us": _pct(v, 0.5) / 1e3, "p99_us": _pct(v, 0.99) / 1e3, "max_us": max(v) / 1e3, "n": len(v)}

@@ -82,6 +82,9 @@ def test_fault_row_over_the_bus_reaches_safe_within_its_deadline(tmp_path, row, 
     # it was really running before (valves open), and nothing commanded afterwards energises a coil
     before = [r for t, r in cmds if t < t_inj]
     assert len(before) > 250 and any(any(x > 0 for x in r["currents_ma"]) for r in before)
+    # nothing logged before the fault is lost: one command record per cycle, no gap
+    cycles = [r["cycle"] for r in before]
+    assert cycles == list(range(cycles[0], cycles[0] + len(cycles)))
     assert all(all(x == 0.0 for x in r["currents_ma"]) for t, r in cmds if t >= t_safe)
     # the fault is in the controller's own log with the bit that names it
     states = [r for _, r in fw_log.topic("/ctrl/state") if r["state"] == FAULT]
