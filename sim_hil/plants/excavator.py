@@ -29,10 +29,13 @@ import numpy as np
 
 from drivers.geometry import FrontGeometry
 from sim_hil.plants import excavator_kernel as kernel
-from sim_hil.plants.excavator_kernel import (DQ0, DSWING, N_STATES, P0, PILOT0, PUMP_P0, PUMP_Q0, Q0,  # noqa: F401
+from sim_hil.plants.excavator_kernel import (DQ0, DSWING, N_STATES, P0, PILOT0, PUMP_P0, PUMP_Q0, Q0,
                                              S0, DS0, SWING)
 
 JOINTS = ("boom", "arm", "bucket")
+# the state layout lives with the kernel; the simulator and the tests read it from here
+__all__ = ["DQ0", "DSWING", "N_STATES", "P0", "PILOT0", "PUMP_P0", "PUMP_Q0", "Q0", "S0", "DS0", "SWING", "JOINTS",
+           "Params", "contact_force", "rigid_body", "derivatives", "rk4", "ground_truth", "holding_state"]
 
 
 @dataclass(frozen=True)

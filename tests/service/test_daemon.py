@@ -16,7 +16,7 @@ import pytest
 
 from drivers.mcap_read import read_mcap
 from drivers.sdnotify import Notifier
-from tests.conftest import CONFIG, ROOT
+from tests.conftest import CONFIG
 
 BIN = os.path.dirname(sys.executable)
 PORT = 43131          # the tests' own multicast port
