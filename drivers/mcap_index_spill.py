@@ -9,7 +9,7 @@ so the file is indexed exactly as before while the writer's memory stays flat.
 
 It replaces the Writer's private list (`_Writer__chunk_indices`, mcap 1.x: the writer only
 appends to it and iterates it in `finish()`).  If a future mcap release renames that list,
-`attach()` returns False and the writer keeps its own in-memory list: correct files, the old
+`attach()` returns None and the writer keeps its own in-memory list: correct files, the old
 memory growth.
 """
 from __future__ import annotations

@@ -8,30 +8,16 @@ evaluation costs ~28 us and RK4 at 2 kHz needs 8,000 a simulated second, which h
 at ~4x real time (issue 9 asks for 20x).  Compiled, the whole tick's integration is one call.
 
 Without numba (or with NUMBA_DISABLE_JIT=1) the same functions run as Python, slowly, with the
-same results.  The pin geometry is drivers/geometry.py's own scalar functions, compiled here.
+same results (sim_hil/jit.py).  The pin geometry is drivers/geometry.py's own scalar functions, compiled here.
 """
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
 from drivers import geometry as _geo
-
-# compile for a generic x86-64 (or whatever the platform's baseline is), not for this host's CPU:
-# the on-disk cache (cache=True) then serves every machine that shares the checkout, such as the
-# qemu guest of the SocketCAN tests, whose emulated CPU would otherwise force a recompile that
-# takes minutes under TCG.  The code is scalar, so the host-specific extensions buy nothing here.
-os.environ.setdefault("NUMBA_CPU_NAME", "generic")
-
-try:
-    from numba import njit
-except ImportError:        # pragma: no cover - numba is a dependency; this keeps the maths runnable
-    def njit(*args, **kwargs):
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
+from sim_hil.jit import njit
 
 N_STATES = 30
 Q0, DQ0, SWING, DSWING, P0, S0, DS0, PILOT0, PUMP_P0, PUMP_Q0 = 0, 3, 6, 7, 8, 14, 17, 20, 26, 28
