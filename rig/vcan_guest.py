@@ -7,7 +7,9 @@ runs the same checkout and virtual environment.  The steps, each idempotent:
      can-utils) — installed if missing (root), else a clear error naming them;
   2. virtme-ng (`vng`, from PyPI: a test extra of the project);
   3. the newest installed kernel that has the vcan module;
-  4. boot it, bring up vcan0, run pytest on tests/vcan (tests/vcan/guest_init.sh), with the
+  4. compile the excavator plant into numba's cache on the host (the guest copies it: the
+     checkout is read-only there, and compiling under TCG takes minutes);
+  5. boot it, bring up vcan0, run pytest on tests/vcan (tests/vcan/guest_init.sh), with the
      results, candump logs and MCAP files in logs/vcan/<time>/ on the host.
 On a host whose own kernel has CAN, no guest: vcan0 is brought up and the tests run directly.
 Prints plainly what ran where, or why nothing did.
@@ -101,10 +103,14 @@ def run_guest(out: Path, memory: str, cpus: int) -> tuple[int, str]:
     ensure_packages()
     vng = ensure_vng()
     kernel, release = find_kernel()
+    # the guest sees the checkout read-only: compile the plant here, hand the guest a copy of the cache
+    if subprocess.run([sys.executable, "-m", "sim_hil.warm"], cwd=ROOT).returncode != 0:
+        raise ProvisionError("could not compile the excavator plant (python -m sim_hil.warm) before the guest")
+    from sim_hil.jit import CACHE_DIR
     say(f"booting {kernel} in a qemu guest (TCG, {cpus} CPUs, {memory}); results in {out}")
     env = dict(os.environ, PATH=f"{Path(vng).parent}:{os.environ.get('PATH', '')}")
     cmd = [vng, "--disable-kvm", "-r", kernel, "--user", "root", "--memory", memory, "--cpus", str(cpus),
-           "--rwdir", str(out), "--cwd", str(ROOT), "--exec", f"sh tests/vcan/guest_init.sh {out}"]
+           "--rwdir", str(out), "--cwd", str(ROOT), "--exec", f"sh tests/vcan/guest_init.sh {out} {CACHE_DIR}"]
     # the guest console goes through a pipe and is copied here: qemu reopens its stdout, which
     # would truncate a log file that `make test > log` points it at
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,

@@ -1,8 +1,13 @@
 #!/bin/sh
 # Runs as root inside the virtme-ng guest (Debian's kernel, the host's filesystem read-only):
-# bring up vcan0 and run tests/vcan.  $1 = the host directory shared read-write for results.
+# bring up vcan0 and run tests/vcan.  $1 = the host directory shared read-write for results,
+# $2 = the host's numba cache (sim_hil.jit.CACHE_DIR), copied to a writable place: numba refuses a
+# cache directory it cannot write, and the checkout is read-only here.
 set -e
 out="$1"
+cache="$(mktemp -d /tmp/hil-numba-cache.XXXXXX)"
+[ -d "$2" ] && cp -a "$2/." "$cache/"
+export NUMBA_CACHE_DIR="$cache"
 modprobe vcan
 modprobe can-raw
 ip link add dev vcan0 type vcan 2>/dev/null || true

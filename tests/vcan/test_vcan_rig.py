@@ -51,8 +51,9 @@ class Rig:
                                      stderr=subprocess.DEVNULL)
         time.sleep(0.5)
         self.sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(config), *sets],
-                                    stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-        assert self.sim.stdout.readline().strip() == "READY"
+                                    stdout=subprocess.PIPE, stderr=open(self.dir / "sim.stderr", "w"), text=True)
+        ready = self.sim.stdout.readline().strip()
+        assert ready == "READY", f"sim-hil did not start; its stderr:\n{(self.dir / 'sim.stderr').read_text()[-3000:]}"
         self.fw = subprocess.Popen([os.path.join(BIN, "firmware-py"), "run", "--config", str(config), *sets],
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.events = []
