@@ -219,6 +219,7 @@ controller:
     orifice_k: 0.0313                                  # Cd sqrt(2 / rho)
     tank_pressure_pa: 0.3e6
     area_exponent: 1.5
+    gain: {boom: 1.0, arm: 1.0, bucket: 1.0}           # share of the mapped opening fed forward
   deadzone_band: 0.005                 # desired piston speed (m/s) over which the dead-zone step is blended in
   lag_comp_release_m_s: 0.005          # piston speed at which the link counts as moving
   lag_comp_decay_s: 0.15

@@ -21,17 +21,22 @@ from rig.cells import ROOT, run_cell, with_overrides
 
 AXES = ("boom", "arm", "bucket")
 LOG_KEYS = ("mbar_s2_m", "omega_rad_s", "kw", "phi")
-LIN_KEYS = {"deadzone": (0.0, 0.45), "lag_comp": (0.0, 0.3)}
+LIN_KEYS = {"deadzone": (0.0, 0.45), "lag_comp": (0.0, 0.3), "ff_gain": (0.0, 2.5)}
+FF_KEY = "ff_gain"       # controller.load_ff.gain.<axis>, searched with --ff
+
+
+def _path(axis: str, key: str) -> str:
+    return f"controller.load_ff.gain.{axis}" if key == FF_KEY else f"controller.{axis}.{key}"
 
 
 def decode(vec: list, names: list) -> dict:
     out = {}
     for v, (axis, key) in zip(vec, names):
         if key in LOG_KEYS:
-            out[f"controller.{axis}.{key}"] = round(math.exp(v), 6)
+            out[_path(axis, key)] = round(math.exp(v), 6)
         else:
             lo, hi = LIN_KEYS[key]
-            out[f"controller.{axis}.{key}"] = round(min(max(v, lo), hi), 6)
+            out[_path(axis, key)] = round(min(max(v, lo), hi), 6)
     return out
 
 
@@ -63,6 +68,8 @@ def main(argv=None) -> int:
     ap.add_argument("--evals", type=int, default=100)
     ap.add_argument("--sigma", type=float, default=0.15)
     ap.add_argument("--sigma-min", type=float, default=0.03, help="floor of the step size (keeps exploring)")
+    ap.add_argument("--ff", action="store_true", help="also search the flow feed-forward share per axis "
+                    "(controller.load_ff.gain; needs controller.load_ff.mode=velocity)")
     ap.add_argument("--chatter-limit", type=float, default=0.02)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--start", help="a previous --out file to start from")
@@ -84,9 +91,11 @@ def main(argv=None) -> int:
                 if var:
                     ov.update(base["plant_variants"][var])
                 cells.append({"name": f"{inc:+.0f}/{ph}/{var or 'nominal'}", "phase_s": ph, "overrides": ov})
-    names = [(ax, k) for ax in AXES for k in LOG_KEYS + tuple(LIN_KEYS) if not (ax == "bucket" and k == "lag_comp")]
+    names = [(ax, k) for ax in AXES for k in LOG_KEYS + tuple(LIN_KEYS)
+             if not (ax == "bucket" and k == "lag_comp") and (a.ff or k != FF_KEY)]
     c = base["controller"]
-    x = [math.log(c[ax][k]) if k in LOG_KEYS else c[ax][k] for ax, k in names]
+    x = [math.log(c[ax][k]) if k in LOG_KEYS else (c["load_ff"]["gain"][ax] if k == FF_KEY else c[ax][k])
+         for ax, k in names]
     rng = random.Random(a.seed)
     sigma = a.sigma
     t0 = time.monotonic()

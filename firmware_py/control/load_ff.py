@@ -38,6 +38,10 @@ class LoadFeedForward:
         self.k = ff["orifice_k"]
         self.p_tank = ff["tank_pressure_pa"]
         self.inv_n = 1.0 / ff["area_exponent"]
+        # per-axis share of the mapped opening that is fed forward: the map knows each section's
+        # pumps, not how a parallel circuit shares them with the other links (a low-pressure arm
+        # takes pump 2 from a lifting boom), so the straight line's gains are found with the rest
+        self.gain = tuple(ff["gain"][j] for j in JOINTS)
         self.min_drive_pa = 1.0e6       # overrunning load pressure below which the pump still pushes
 
     def forces(self, q, qd, qdd, jac) -> list:
@@ -73,4 +77,4 @@ class LoadFeedForward:
         if self.mode == "off" or v == 0.0:
             return 0.0
         o = self.opening(j, v, force)
-        return math.copysign((1.0 - overlap) * o ** self.inv_n, v)
+        return math.copysign(self.gain[j] * (1.0 - overlap) * o ** self.inv_n, v)

@@ -13,7 +13,7 @@ MACHINE = {"cylinders": {"boom": {"count": 2, "bore_m": 0.12, "rod_m": 0.085},
 FF = {"mode": "model", "meter_out_head_max_m2": {"boom": 0.3e-4, "arm": 3.0e-4, "bucket": 2.5e-4},
       "meter_out_rod_max_m2": {"boom": 1.6e-4, "arm": 1.5e-4, "bucket": 2.5e-4},
       "pumps_extending": {"boom": 2, "arm": 1, "bucket": 1}, "pump_q_max_m3_s": 3.83e-3, "orifice_k": 0.0313,
-      "tank_pressure_pa": 0.3e6, "area_exponent": 1.5}
+      "tank_pressure_pa": 0.3e6, "area_exponent": 1.5, "gain": {"boom": 1.0, "arm": 1.0, "bucket": 1.0}}
 
 
 def test_pid_step_by_hand():
@@ -69,3 +69,13 @@ def test_without_a_model_only_the_pump_branch_is_known():
     assert ff.opening(0, -0.03, 120e3) == pytest.approx(a_rod * 0.03 / 3.83e-3)
     assert LoadFeedForward(dict(FF, mode="off"), MACHINE).spool(0, -0.03, 120e3, 0.3) == 0.0
     assert ff.spool(0, 0.0, 120e3, 0.3) == 0.0
+
+
+def test_per_axis_gain_scales_the_spool_past_the_overlap():
+    ff = LoadFeedForward(dict(FF, mode="velocity", gain={"boom": 2.0, "arm": 0.5, "bucket": 0.0}), MACHINE)
+    a_head_boom = 2 * math.pi / 4 * 0.12 ** 2
+    o = a_head_boom * 0.05 / (2 * 3.83e-3)            # boom up on both pumps, by hand
+    assert ff.spool(0, 0.05, 0.0, 0.3) == pytest.approx(2.0 * 0.7 * o ** (1 / 1.5))
+    a_head_arm = math.pi / 4 * 0.14 ** 2
+    assert ff.spool(1, 0.1, 0.0, 0.25) == pytest.approx(0.5 * 0.75 * (a_head_arm * 0.1 / 3.83e-3) ** (1 / 1.5))
+    assert ff.spool(2, -0.05, 0.0, 0.3) == 0.0
