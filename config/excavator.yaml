@@ -196,9 +196,9 @@ controller:
   # minimising the worst-case tip error over timer phases and noise seeds plus a chatter penalty
   # (README, Results).  mbar in s^2/m (u is the spool command, -1..1); kw and deadzone in spool
   # fraction; phi in m/s (the units of the sliding variable).
-  boom:   {mbar_s2_m: 0.0146255, omega_rad_s: 6.54, zeta: 1.0, kw: 0.00104385, phi: 0.0137469, deadzone: 0.285243, lag_comp: 0.0727462}
-  arm:    {mbar_s2_m: 0.007649, omega_rad_s: 2.18564, zeta: 1.0, kw: 0.0222072, phi: 0.808418, deadzone: 0.212931, lag_comp: 0.0864097}
-  bucket: {mbar_s2_m: 0.0154226, omega_rad_s: 8.0202, zeta: 1.0, kw: 0.00367524, phi: 0.254306, deadzone: 0.300419, lag_comp: 0}
+  boom:   {mbar_s2_m: 0.0146255, omega_rad_s: 6.54, zeta: 1.0, kw: 0.00104385, phi: 0.0137469, deadzone: 0.285243, lag_comp: 0.0727462, pressure_damping: 0.0}
+  arm:    {mbar_s2_m: 0.007649, omega_rad_s: 2.18564, zeta: 1.0, kw: 0.0222072, phi: 0.808418, deadzone: 0.212931, lag_comp: 0.0864097, pressure_damping: 0.0}
+  bucket: {mbar_s2_m: 0.0154226, omega_rad_s: 8.0202, zeta: 1.0, kw: 0.00367524, phi: 0.254306, deadzone: 0.300419, lag_comp: 0, pressure_damping: 0.0}
   # the conventional baseline of the compensation experiment (law: pid): spool fraction per m,
   # per m s, per m/s of piston error
   pid:
@@ -220,6 +220,7 @@ controller:
     tank_pressure_pa: 0.3e6
     area_exponent: 1.5
     gain: {boom: 1.0, arm: 1.0, bucket: 1.0}           # share of the mapped opening fed forward
+  pressure_damping_hz: 1.0            # high-pass corner of the load-pressure feedback (compensators.PressureDamping)
   deadzone_band: 0.005                 # desired piston speed (m/s) over which the dead-zone step is blended in
   lag_comp_release_m_s: 0.005          # piston speed at which the link counts as moving
   lag_comp_decay_s: 0.15

@@ -77,7 +77,7 @@ _CYL = {"count": Num(1, 4, integer=True), "bore_m": Num(0.01, 1.0), "rod_m": Num
         "stroke_m": Num(0.05, 5.0), "min_length_m": Num(0.1, 10.0)}
 _GAINS = {"mbar_s2_m": Num(1e-5, 10.0), "omega_rad_s": Num(0.1, 100.0), "zeta": Num(0.1, 5.0),
           "kw": Num(0.0, 1.0), "phi": Num(1e-4, 10.0), "deadzone": Num(0.0, 0.9),
-          "lag_comp": Num(0.0, 0.9)}
+          "lag_comp": Num(0.0, 0.9), "pressure_damping": Num(-1.0, 1.0)}
 
 SCHEMA = {
     "bus": {"interface": Choice(("socketcan", "udp_multicast", "virtual")), "channel": Text(),
@@ -152,7 +152,7 @@ SCHEMA = {
                     "meter_out_rod_max_m2": _per_joint(NZ), "pumps_extending": _per_joint(Num(1, 2, integer=True)),
                     "pump_q_max_m3_s": Num(1e-5, 0.1), "orifice_k": Num(1e-4, 1.0), "tank_pressure_pa": Num(0.0, 5e6),
                     "area_exponent": Num(0.5, 4.0), "gain": _per_joint(Num(0.0, 5.0))},
-        "deadzone_band": Num(1e-4, 0.5), "lag_comp_release_m_s": Num(1e-4, 1.0),
+        "deadzone_band": Num(1e-4, 0.5), "pressure_damping_hz": Num(0.01, 50.0), "lag_comp_release_m_s": Num(1e-4, 1.0),
         "lag_comp_decay_s": Num(1e-3, 10.0),
         "lag_comp_release": Choice(("speed", "pressure")), "lag_comp_pressure_margin_pa": Num(0.0, 1e7), "accel_filter_hz": Num(0.5, 200.0),
         "tde_delay_s": Num(0.0, 0.1),

@@ -12,7 +12,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from drivers.geometry import FrontGeometry
-from firmware_py.control.compensators import LagCompensator, deadzone_comp
+from firmware_py.control.compensators import LagCompensator, PressureDamping, deadzone_comp
 from firmware_py.control.load_ff import LoadFeedForward
 from firmware_py.control.pid import PidGains
 from firmware_py.control.tdcsa import AxisGains, make_law
@@ -81,6 +81,8 @@ class ExcavatorController:
                                           extra_s=min(self.hold_after_s, 2 * self.period_s)):
                 jac = self.geo.piston_displacements(*q)[1]
                 self.ff_force.append(self.load_ff.forces(q, qd, qdd, jac))
+        cyl = cfg["machine"]["cylinders"]
+        self.dpf = PressureDamping(tuple(1.0 - (cyl[a]["rod_m"] / cyl[a]["bore_m"]) ** 2 for a in AXES), self.period_s)
         self.lag = tuple(LagCompensator(c[a]["lag_comp"], c["lag_comp_release_m_s"], c["lag_comp_decay_s"],
                                         self.period_s) for a in AXES)
         ramp_k = min(len(self.table) - 1, max(1, int(round(cfg["trajectory"]["ramp_s"] / self.period_s))))
@@ -123,6 +125,7 @@ class ExcavatorController:
             lag.magnitude = c[a]["lag_comp"]
             lag.release_speed = c["lag_comp_release_m_s"]
             lag.decay_per_cycle = math.exp(-self.period_s / c["lag_comp_decay_s"])
+        self.dpf.configure(tuple(c[a]["pressure_damping"] for a in AXES), c["pressure_damping_hz"])
         self.lag_release_margin_pa = c["lag_comp_pressure_margin_pa"] if c["lag_comp_release"] == "pressure" else None
         fc = c["accel_filter_hz"]
         self.accel_alpha = self.period_s / (self.period_s + 1.0 / (2.0 * math.pi * fc))
@@ -243,6 +246,7 @@ class ExcavatorController:
         l, jac = self.geo.piston_displacements(*inp.angle_rad[:3])
         ld = [jac[j] * inp.rate_rad_s[j] for j in range(3)]
         self.ld_hist = deque([ld] * self.tde_cycles, maxlen=self.tde_cycles)   # piston speeds, oldest first
+        self.dpf.reset(inp.pressure_pa)
         self.accel = [0.0, 0.0, 0.0]
 
     def _run(self, inp: Inputs) -> Outputs:
@@ -273,15 +277,16 @@ class ExcavatorController:
         force = self.ff_force[kk] if self.ff_force is not None else (0.0, 0.0, 0.0)
         ff = _ZERO3 if self.load_ff.mode == "off" else \
             [self.load_ff.spool(j, ref[j][1], force[j], self.deadzone[j]) for j in range(3)]
+        dpf = self.dpf.update(inp.pressure_pa)
         u = []
         for j in range(3):
-            v = u_t[j] + comp1[j] + comp2[j] + ff[j]
+            v = u_t[j] + comp1[j] + comp2[j] + ff[j] + dpf[j]
             u.append(-1.0 if v < -1.0 else (1.0 if v > 1.0 else v))
         if not all(math.isfinite(v) for v in u):
             self.fault(F_NON_FINITE, "non-finite control output")
             return self._safe(False)
         # what the time-delay estimate sees is the law's own share of what reached the valve
-        self.law.applied([u[j] - comp1[j] - comp2[j] - ff[j] for j in range(3)], total=u)
+        self.law.applied([u[j] - comp1[j] - comp2[j] - ff[j] - dpf[j] for j in range(3)], total=u)
         if self.u_last is not None:
             for j in range(3):
                 self.du_sum[j] += abs(u[j] - self.u_last[j])
@@ -302,7 +307,7 @@ class ExcavatorController:
         rx, ry = self.line.tip(t_run)
         diag = {"t_run_s": t_run, "l_ref_m": [r[0] for r in ref], "l_dot_ref_m_s": [r[1] for r in ref],
                 "l_ddot_ref_m_s2": [r[2] for r in ref], "l_m": l, "l_dot_m_s": ld, "l_ddot_est_m_s2": list(self.accel),
-                "e_m": e, "s": list(self.law.s), "u_tdcsa": u_t, "u_comp1": comp1, "u_comp2": comp2, "u_ff": ff,
+                "e_m": e, "s": list(self.law.s), "u_tdcsa": u_t, "u_comp1": comp1, "u_comp2": comp2, "u_ff": ff, "u_dpf": list(dpf),
                 "ff_force_n": list(force), "u": u,
                 "tip_ref_m": [rx, ry], "tip_meas_m": [tx, ty],
                 "tip_normal_error_m": self.line.tracking_error_m(t_run, tx, ty)}

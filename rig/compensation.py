@@ -80,7 +80,10 @@ def metrics(r: dict) -> dict:
 def run_experiment(cfg: dict, inclines=(-30.0, 0.0, 30.0)) -> dict:
     ident = identify_groups(cfg)
     groups = {n: ident["identified"][n]["value"] for n in NAMES}
-    base = {"controller.law": "pid", "controller.load_ff.mode": "velocity"}
+    # the digging baseline is the plain pump map (share 1 on every axis), whatever share the
+    # straight line's gains use
+    base = {"controller.law": "pid", "controller.load_ff.mode": "velocity",
+            "controller.load_ff.gain": {"boom": 1.0, "arm": 1.0, "bucket": 1.0}}
     before = dig_run(with_overrides(cfg, base))
     after = dig_run(with_overrides(cfg, {**base, "controller.load_ff.mode": "model",
                                          "controller.load_ff.gravity_groups": groups}))

@@ -21,7 +21,7 @@ from rig.cells import ROOT, run_cell, with_overrides
 
 AXES = ("boom", "arm", "bucket")
 LOG_KEYS = ("mbar_s2_m", "omega_rad_s", "kw", "phi")
-LIN_KEYS = {"deadzone": (0.0, 0.45), "lag_comp": (0.0, 0.3), "ff_gain": (0.0, 2.5)}
+LIN_KEYS = {"deadzone": (0.0, 0.45), "lag_comp": (0.0, 0.3), "pressure_damping": (0.0, 0.2), "ff_gain": (0.0, 2.5)}
 FF_KEY = "ff_gain"       # controller.load_ff.gain.<axis>, searched with --ff
 
 
@@ -63,6 +63,7 @@ def main(argv=None) -> int:
     ap.add_argument("--config", default=str(ROOT / "config" / "excavator.yaml"))
     ap.add_argument("--inclines", default="-30,0,30")
     ap.add_argument("--phases", default="0.002,0.007")
+    ap.add_argument("--contact", default="free", help="free, contact or free,contact (the leveling task)")
     ap.add_argument("--variants", default="", help="comma-separated plant variant names to include")
     ap.add_argument("--set", action="append", default=[], help="fixed override key=value (YAML value)")
     ap.add_argument("--evals", type=int, default=100)
@@ -85,12 +86,14 @@ def main(argv=None) -> int:
     cells = []
     variants = [""] + [v for v in a.variants.split(",") if v]
     for inc in (float(x) for x in a.inclines.split(",")):
-        for ph in (float(x) for x in a.phases.split(",")):
-            for var in variants:
-                ov = {"trajectory.incline_deg": inc}
-                if var:
-                    ov.update(base["plant_variants"][var])
-                cells.append({"name": f"{inc:+.0f}/{ph}/{var or 'nominal'}", "phase_s": ph, "overrides": ov})
+        for contact in (c == "contact" for c in a.contact.split(",")):
+            for ph in (float(x) for x in a.phases.split(",")):
+                for var in variants:
+                    ov = {"trajectory.incline_deg": inc, "ground.contact": contact}
+                    if var:
+                        ov.update(base["plant_variants"][var])
+                    cells.append({"name": f"{inc:+.0f}{'c' if contact else ''}/{ph}/{var or 'nominal'}",
+                                  "phase_s": ph, "overrides": ov})
     names = [(ax, k) for ax in AXES for k in LOG_KEYS + tuple(LIN_KEYS)
              if not (ax == "bucket" and k == "lag_comp") and (a.ff or k != FF_KEY)]
     c = base["controller"]

@@ -41,3 +41,47 @@ class LagCompensator:
         if self.released:
             self.level *= self.decay_per_cycle
         return self.direction * self.level
+
+
+class PressureDamping:
+    """Dynamic pressure feedback (beyond the paper): u_dpf = -k HPF(p_load), per axis.
+
+    A link on two oil columns is a lightly damped mass-spring (the boom bounces at 3-4 Hz here,
+    chamber pressures swinging in antiphase) and a near-closed valve adds almost no damping.  The
+    load pressure p_load = p_head - (A_rod / A_head) p_rod, high-passed so that a static load
+    (gravity, the soil) is not fed back, steers the spool like a larger flow-pressure coefficient
+    of the valve: it opens towards the side whose pressure is rising.  k in spool fraction per
+    MPa, first-order high-pass of corner f_c.  Pure: no I/O.
+    """
+
+    def __init__(self, rod_to_head_area: tuple, period_s: float):
+        self.ratio = tuple(rod_to_head_area)
+        self.period_s = period_s
+        self.gain_per_mpa = (0.0,) * len(self.ratio)
+        self.a = 0.0
+        self.last = None
+        self.out = [0.0] * len(self.ratio)
+
+    def configure(self, gain_per_mpa: tuple, corner_hz: float) -> None:
+        self.gain_per_mpa = tuple(gain_per_mpa)
+        tau = 1.0 / (2.0 * math.pi * corner_hz)
+        self.a = tau / (tau + self.period_s)
+
+    def _load_mpa(self, pressure_pa) -> list:
+        return [(pressure_pa[2 * j] - self.ratio[j] * pressure_pa[2 * j + 1]) * 1e-6 for j in range(len(self.ratio))]
+
+    def reset(self, pressure_pa) -> None:
+        self.last = self._load_mpa(pressure_pa)
+        self.hp = [0.0] * len(self.ratio)
+
+    def update(self, pressure_pa) -> list:
+        """pressure_pa: (head, rod) per axis, in axis order (further entries ignored)."""
+        x = self._load_mpa(pressure_pa)
+        if self.last is None:
+            self.reset(pressure_pa)
+        a = self.a
+        for j in range(len(x)):
+            self.hp[j] = a * (self.hp[j] + x[j] - self.last[j])
+            self.out[j] = -self.gain_per_mpa[j] * self.hp[j]
+        self.last = x
+        return self.out

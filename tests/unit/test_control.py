@@ -3,7 +3,7 @@ import math
 
 import pytest
 
-from firmware_py.control.compensators import LagCompensator, deadzone_comp
+from firmware_py.control.compensators import LagCompensator, PressureDamping, deadzone_comp
 from firmware_py.control.tdcsa import AxisGains, Tdc, TdcsaIss, TdcsaPdss, make_law, sat
 
 
@@ -111,3 +111,25 @@ def test_pdss_keeps_a_constant_error_the_iss_integrates_away():
 def test_make_law_names():
     g = (AxisGains(0.01, 1.0, 1.0, 0.0, 1.0),)
     assert [type(make_law(n, g, 0.01)) for n in ("tdc", "tdcsa_pdss", "tdcsa_iss")] == [Tdc, TdcsaPdss, TdcsaIss]
+
+
+def test_pressure_damping_high_passes_the_load_pressure_by_hand():
+    T, fc = 0.01, 1.0
+    tau = 1.0 / (2 * math.pi * fc)
+    a = tau / (tau + T)                                   # first-order high-pass, backward Euler
+    dpf = PressureDamping((0.5, 0.5, 0.5), T)
+    dpf.configure((0.04, 0.0, 0.02), fc)
+    p = [10e6, 4e6, 2e6, 2e6, 6e6, 1e6, 20e6, 5e6]
+    dpf.reset(p)
+    assert dpf.update(p) == [0.0, 0.0, 0.0]              # a standing load is not fed back
+    # boom head +1 MPa, bucket rod +2 MPa (its load pressure falls by 0.5 x 2 = 1 MPa)
+    q = list(p)
+    q[0] += 1e6
+    q[5] += 2e6
+    out = dpf.update(q)
+    assert out[0] == pytest.approx(-0.04 * a * 1.0)      # rising head pressure: open towards retract
+    assert out[1] == 0.0
+    assert out[2] == pytest.approx(+0.02 * a * 1.0)
+    out = dpf.update(q)                                  # held: decays by a per period
+    assert out[0] == pytest.approx(-0.04 * a * a)
+    assert out[2] == pytest.approx(0.02 * a * a)
