@@ -193,23 +193,27 @@ controller:
   period_s: 0.010
   law: tdcsa_iss
   # gains (Eq. 30: Kv = 2 zeta omega, Kp = omega^2) and compensators per axis, chosen by a search
-  # minimising the worst-case tip error over timer phases and noise seeds plus a chatter penalty
-  # (README, Results).  mbar in s^2/m (u is the spool command, -1..1); kw and deadzone in spool
-  # fraction; phi in m/s (the units of the sliding variable).
-  boom:   {mbar_s2_m: 0.0146255, omega_rad_s: 6.54, zeta: 1.0, kw: 0.00104385, phi: 0.0137469, deadzone: 0.285243, lag_comp: 0.0727462, pressure_damping: 0.0}
-  arm:    {mbar_s2_m: 0.007649, omega_rad_s: 2.18564, zeta: 1.0, kw: 0.0222072, phi: 0.808418, deadzone: 0.212931, lag_comp: 0.0864097, pressure_damping: 0.0}
-  bucket: {mbar_s2_m: 0.0154226, omega_rad_s: 8.0202, zeta: 1.0, kw: 0.00367524, phi: 0.254306, deadzone: 0.300419, lag_comp: 0, pressure_damping: 0.0}
+  # (python -m rig.tune --ff --contact free,contact --phases 0.002,0.005,0.008) minimising the
+  # worst-case tip error over the inclines, free and on the ground, and timer phases, plus a
+  # chatter penalty (README, Results).  mbar in s^2/m (u is the spool command, -1..1); kw and
+  # deadzone in spool fraction; phi in m/s (the units of the sliding variable); pressure_damping
+  # in spool fraction per MPa of high-passed load pressure (beyond the paper: damps the boom's
+  # bounce on its oil columns).
+  boom:   {mbar_s2_m: 0.020296, omega_rad_s: 4.90973, zeta: 1.0, kw: 0.000549, phi: 0.0159, deadzone: 0.289463, lag_comp: 0.071987, pressure_damping: 0.034353}
+  arm:    {mbar_s2_m: 0.008884, omega_rad_s: 2.29557, zeta: 1.0, kw: 0.035743, phi: 1.09052, deadzone: 0.184042, lag_comp: 0.051323, pressure_damping: 0.018205}
+  bucket: {mbar_s2_m: 0.012025, omega_rad_s: 5.42638, zeta: 1.0, kw: 0.004914, phi: 0.189152, deadzone: 0.298943, lag_comp: 0, pressure_damping: 0.013313}
   # the conventional baseline of the compensation experiment (law: pid): spool fraction per m,
   # per m s, per m/s of piston error
   pid:
     boom:   {kp: 6.0, ki: 4.0, kd: 0.0}
     arm:    {kp: 6.0, ki: 4.0, kd: 0.0}
     bucket: {kp: 6.0, ki: 4.0, kd: 0.0}
-  # load feed-forward (firmware_py/control/load_ff.py): off | velocity (pump map only) | model
+  # flow feed-forward (firmware_py/control/load_ff.py; beyond paper 000, the same for all three
+  # laws): off | velocity (pump map only) | model
   # (identified gravity + inertia + centripetal forces pick and size the metering edge).  The
   # valve and pump figures are the controller's copy of the datasheet.
   load_ff:
-    mode: "off"
+    mode: velocity
     gravity_groups: {}
     groups_file: ""
     meter_out_head_max_m2: {boom: 0.3e-4, arm: 3.0e-4, bucket: 2.5e-4}
@@ -219,7 +223,10 @@ controller:
     orifice_k: 0.0313                                  # Cd sqrt(2 / rho)
     tank_pressure_pa: 0.3e6
     area_exponent: 1.5
-    gain: {boom: 1.0, arm: 1.0, bucket: 1.0}           # share of the mapped opening fed forward
+    # share of the mapped opening fed forward (found with the gains): the boom's ~2 is the one-pump
+    # map, since the arm takes pump 2 away from boom-2 during arm-in; the arm's ~0.6 because arm-in
+    # from the stretched start is partly gravity-fed
+    gain: {boom: 1.93247, arm: 0.566033, bucket: 0}
   pressure_damping_hz: 1.0            # high-pass corner of the load-pressure feedback (compensators.PressureDamping)
   deadzone_band: 0.005                 # desired piston speed (m/s) over which the dead-zone step is blended in
   lag_comp_release_m_s: 0.005          # piston speed at which the link counts as moving
