@@ -10,7 +10,8 @@ from firmware_py.excavator import DONE
 from rig.experiment import INCLINES, run_grid
 from rig.cells import with_overrides
 
-GAP = "TDCSA-ISS with the nominal gains misses 4 cm on every variant (7-39 cm; payload worst): README, Results"
+GAP = ("TDCSA-ISS with the nominal gains stays near 4 cm on friction_x2 and links_plus_30pct (3.6-5.2 cm) but "
+       "reaches 5-7 cm with pump_minus_20pct and 7.5-10 cm with the 1.5 t payload: README, Results")
 
 
 @pytest.fixture(scope="module")

@@ -3,18 +3,13 @@
 The bound is the paper's: TDCSA-ISS keeps the bucket tip within +-4 cm of the line on the level
 task surface (section 4.3.1, Fig. 14).  Error measured on the simulator's ground truth.
 """
-import pytest
 
 from firmware_py.excavator import DONE
 from tests.conftest import lockstep_line
 
 PAPER_BOUND_M = 0.04
-# Known gap (issue 2): this build reaches a mean error of ~1 cm but a maximum of ~7 cm, set by the
-# start-up transient (boom behind the arm while the pump pressure builds) — see README, Results.
-GAP = "max tip error ~7 cm > the paper's 4 cm: start-up transient, see README Results"
 
 
-@pytest.mark.xfail(strict=True, reason=GAP)
 def test_level_line_within_the_papers_four_centimetres(cfg):
     err = lockstep_line(cfg)
     assert err["final_state"] == DONE and err["fault_bits"] == 0
@@ -23,8 +18,8 @@ def test_level_line_within_the_papers_four_centimetres(cfg):
 
 
 def test_mean_error_is_centimetre_level_and_the_run_completes(cfg):
-    """What holds today: the loop tracks, ends in DONE without a fault, and the tip stays on
-    average within the expert operator's +-5 cm band the paper quotes (section 4.3.2)."""
+    """The loop tracks, ends in DONE without a fault, and the tip stays on average well within
+    the expert operator's +-5 cm band the paper quotes (section 4.3.2)."""
     err = lockstep_line(cfg)
     assert err["final_state"] == DONE and err["fault_bits"] == 0
     assert err["mean_abs_m"] <= 0.05, err
