@@ -36,14 +36,15 @@ def markdown(summary: dict, wall_s: float) -> str:
              "Trajectory x = 2cos(0.4t) - 2, y = 2sin(0.4t), 2 m altitude, yaw 0; 20 ms loop, L = 20 ms, phi = I, "
              "Table 2 gains; errors in cm, integrals over the run (IAE cm s, ITAE cm s^2, ISE cm^2 s).", ""]
     for name, e in summary.items():
-        lines += [f"## {name}: " + " vs ".join(c["label"] for c in e["configurations"]), "", f"Paper: {PAPER[name]}", "",
-                  "| configuration | axis | IAE | ITAE | ISE |", "|---|---|---:|---:|---:|"]
-        keys = SYNC if name == "exp3" else AXES
+        lines += [f"## {name}: " + " vs ".join(c["label"] for c in e["configurations"]), "", f"Paper: {PAPER[name]}", ""]
+        # every diverged run is named above the table (inside it the note would break the rows)
         for c in e["configurations"]:
             if c["diverged"]:
-                lines.insert(len(lines) - 2 - 0, f"**{c['label']} diverged** (max error {c['max_abs_error_cm']:.0f} cm): "
-                             "the comparison below is against an unstable baseline, not a result.")
-                lines.insert(len(lines) - 2, "")
+                lines += [f"**{c['label']} diverged** (max error {c['max_abs_error_cm']:.0f} cm): the comparison "
+                          "below involves an unstable run, not a result.", ""]
+        lines += ["| configuration | axis | IAE | ITAE | ISE |", "|---|---|---:|---:|---:|"]
+        keys = SYNC if name == "exp3" else AXES
+        for c in e["configurations"]:
             for k in keys:
                 lines.append(f"| {c['label']} | {k} | {c[k]['IAE']:.1f} | {c[k]['ITAE']:.1f} | {c[k]['ISE']:.1f} |")
         lines += ["", "| axis | IAE change | ITAE change | ISE change |", "|---|---:|---:|---:|"]
