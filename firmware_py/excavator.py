@@ -74,6 +74,9 @@ class ExcavatorController:
             from firmware_py.ident.dynamics import FrontModel
             model = FrontModel(cfg["machine"], ff["gravity_groups"])
         self.load_ff = LoadFeedForward(ff, cfg["machine"], model)
+        # preview: the pump's swash plate follows its command with a lag, so the flow feed-forward
+        # reads the planned speed that far ahead (the plan is known; a measured error is not)
+        self.ff_lead_cycles = int(round(ff["lead_s"] / self.period_s))
         self.ff_force = None
         if model is not None:
             self.ff_force = []
@@ -274,9 +277,10 @@ class ExcavatorController:
         u_t = self.law.update(e, e_dot, [ref[j][2] for j in range(3)], self.accel)
         comp1 = [deadzone_comp(ref[j][1], self.deadzone[j], self.dz_band) for j in range(3)]
         comp2 = [self.lag[j].update(ld[j], self._supply_ready(j, inp.pressure_pa)) for j in range(3)]
-        force = self.ff_force[kk] if self.ff_force is not None else (0.0, 0.0, 0.0)
+        kf = min(kk + self.ff_lead_cycles, len(self.table) - 1)
+        force = self.ff_force[kf] if self.ff_force is not None else (0.0, 0.0, 0.0)
         ff = _ZERO3 if self.load_ff.mode == "off" else \
-            [self.load_ff.spool(j, ref[j][1], force[j], self.deadzone[j]) for j in range(3)]
+            [self.load_ff.spool(j, self.table[kf][j][1], force[j], self.deadzone[j]) for j in range(3)]
         dpf = self.dpf.update(inp.pressure_pa)
         u = []
         for j in range(3):

@@ -21,11 +21,15 @@ from rig.cells import ROOT, run_cell, with_overrides
 
 AXES = ("boom", "arm", "bucket")
 LOG_KEYS = ("mbar_s2_m", "omega_rad_s", "kw", "phi")
-LIN_KEYS = {"deadzone": (0.0, 0.45), "lag_comp": (0.0, 0.3), "pressure_damping": (0.0, 0.2), "ff_gain": (0.0, 2.5)}
+LIN_KEYS = {"deadzone": (0.0, 0.45), "lag_comp": (0.0, 0.3), "pressure_damping": (0.0, 0.2), "ff_gain": (0.0, 2.5),
+            "lead_s": (0.0, 0.3)}
 FF_KEY = "ff_gain"       # controller.load_ff.gain.<axis>, searched with --ff
+LEAD_KEY = "lead_s"      # controller.load_ff.lead_s (one for all axes), searched with --ff
 
 
 def _path(axis: str, key: str) -> str:
+    if key == LEAD_KEY:
+        return "controller.load_ff.lead_s"
     return f"controller.load_ff.gain.{axis}" if key == FF_KEY else f"controller.{axis}.{key}"
 
 
@@ -70,7 +74,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sigma", type=float, default=0.15)
     ap.add_argument("--sigma-min", type=float, default=0.03, help="floor of the step size (keeps exploring)")
     ap.add_argument("--ff", action="store_true", help="also search the flow feed-forward share per axis "
-                    "(controller.load_ff.gain; needs controller.load_ff.mode=velocity)")
+                    "(controller.load_ff.gain) and its preview (controller.load_ff.lead_s); needs "
+                    "controller.load_ff.mode=velocity")
     ap.add_argument("--chatter-limit", type=float, default=0.02)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--start", help="a previous --out file to start from")
@@ -95,10 +100,18 @@ def main(argv=None) -> int:
                     cells.append({"name": f"{inc:+.0f}{'c' if contact else ''}/{ph}/{var or 'nominal'}",
                                   "phase_s": ph, "overrides": ov})
     names = [(ax, k) for ax in AXES for k in LOG_KEYS + tuple(LIN_KEYS)
-             if not (ax == "bucket" and k == "lag_comp") and (a.ff or k != FF_KEY)]
+             if not (ax == "bucket" and k == "lag_comp") and (a.ff or k != FF_KEY) and k != LEAD_KEY]
+    if a.ff:
+        names.append(("", LEAD_KEY))
     c = base["controller"]
-    x = [math.log(c[ax][k]) if k in LOG_KEYS else (c["load_ff"]["gain"][ax] if k == FF_KEY else c[ax][k])
-         for ax, k in names]
+
+    def start_value(ax: str, k: str) -> float:
+        if k in LOG_KEYS:
+            return math.log(c[ax][k])
+        if k == LEAD_KEY:
+            return c["load_ff"]["lead_s"]
+        return c["load_ff"]["gain"][ax] if k == FF_KEY else c[ax][k]
+    x = [start_value(ax, k) for ax, k in names]
     rng = random.Random(a.seed)
     sigma = a.sigma
     t0 = time.monotonic()
