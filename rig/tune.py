@@ -23,11 +23,14 @@ AXES = ("boom", "arm", "bucket")
 LOG_KEYS = ("mbar_s2_m", "omega_rad_s", "kw", "phi")
 LIN_KEYS = {"deadzone": (0.0, 0.45), "lag_comp": (0.0, 0.3), "pressure_damping": (0.0, 0.2), "ff_gain": (0.0, 2.5),
             "lead_s": (0.0, 0.3)}
+EXTRA: dict = {}          # --search path=lo:hi, searched linearly within the bounds
 FF_KEY = "ff_gain"       # controller.load_ff.gain.<axis>, searched with --ff
 LEAD_KEY = "lead_s"      # controller.load_ff.lead_s (one for all axes), searched with --ff
 
 
 def _path(axis: str, key: str) -> str:
+    if axis == "*":                       # a --search key: the full path
+        return key
     if key == LEAD_KEY:
         return "controller.load_ff.lead_s"
     return f"controller.load_ff.gain.{axis}" if key == FF_KEY else f"controller.{axis}.{key}"
@@ -38,10 +41,23 @@ def decode(vec: list, names: list) -> dict:
     for v, (axis, key) in zip(vec, names):
         if key in LOG_KEYS:
             out[_path(axis, key)] = round(math.exp(v), 6)
+        elif axis == "*":
+            lo, hi = EXTRA[key]
+            out[key] = round(min(max(v, lo), hi), 6)
         else:
             lo, hi = LIN_KEYS[key]
             out[_path(axis, key)] = round(min(max(v, lo), hi), 6)
     return out
+
+
+def _step(axis: str, key: str) -> float:
+    """Mutation scale per unit sigma: log keys in log space, the linear ones by their range."""
+    if key in LOG_KEYS:
+        return 1.0
+    if axis == "*":
+        lo, hi = EXTRA[key]
+        return 0.3 * (hi - lo)
+    return 0.1
 
 
 def objective(args) -> tuple:
@@ -76,6 +92,8 @@ def main(argv=None) -> int:
     ap.add_argument("--ff", action="store_true", help="also search the flow feed-forward share per axis "
                     "(controller.load_ff.gain) and its preview (controller.load_ff.lead_s); needs "
                     "controller.load_ff.mode=velocity")
+    ap.add_argument("--search", action="append", default=[], metavar="PATH=LO:HI",
+                    help="also search this configuration key linearly within [LO, HI]")
     ap.add_argument("--chatter-limit", type=float, default=0.02)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--start", help="a previous --out file to start from")
@@ -103,9 +121,19 @@ def main(argv=None) -> int:
              if not (ax == "bucket" and k == "lag_comp") and (a.ff or k != FF_KEY) and k != LEAD_KEY]
     if a.ff:
         names.append(("", LEAD_KEY))
+    for spec in a.search:
+        path, rng_ = spec.split("=", 1)
+        lo, hi = (float(v) for v in rng_.split(":"))
+        EXTRA[path] = (lo, hi)
+        names.append(("*", path))
     c = base["controller"]
 
     def start_value(ax: str, k: str) -> float:
+        if ax == "*":
+            node = base
+            for part in k.split("."):
+                node = node[part]
+            return float(node)
         if k in LOG_KEYS:
             return math.log(c[ax][k])
         if k == LEAD_KEY:
@@ -122,7 +150,7 @@ def main(argv=None) -> int:
         while n < a.evals:
             cands = []
             for _ in range(2):
-                y = [xi + sigma * rng.gauss(0.0, 1.0) * (1.0 if k in LOG_KEYS else 0.1) for xi, (_, k) in zip(x, names)]
+                y = [xi + sigma * rng.gauss(0.0, 1.0) * _step(ax, k) for xi, (ax, k) in zip(x, names)]
                 cands.append(y)
             results = list(pool.map(objective, [(base, decode(y, names), cells, a.chatter_limit) for y in cands]))
             n += len(cands)
