@@ -224,6 +224,7 @@ controller:
     tank_pressure_pa: 0.3e6
     area_exponent: 1.5
     lead_s: 0.0                                        # preview of the planned speed [s]
+    share_pump2: 0.0                                   # boom-2's opening credited to the arm (0 = off)
     # share of the mapped opening fed forward (found with the gains): the boom's ~2 is the one-pump
     # map, since the arm takes pump 2 away from boom-2 during arm-in; the arm's ~0.6 because arm-in
     # from the stretched start is partly gravity-fed

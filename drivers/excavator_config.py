@@ -151,7 +151,7 @@ SCHEMA = {
                     "groups_file": PathOrEmpty(), "meter_out_head_max_m2": _per_joint(NZ),
                     "meter_out_rod_max_m2": _per_joint(NZ), "pumps_extending": _per_joint(Num(1, 2, integer=True)),
                     "pump_q_max_m3_s": Num(1e-5, 0.1), "orifice_k": Num(1e-4, 1.0), "tank_pressure_pa": Num(0.0, 5e6),
-                    "area_exponent": Num(0.5, 4.0), "gain": _per_joint(Num(0.0, 5.0)), "lead_s": Num(0.0, 1.0)},
+                    "area_exponent": Num(0.5, 4.0), "gain": _per_joint(Num(0.0, 5.0)), "lead_s": Num(0.0, 1.0), "share_pump2": Num(0.0, 1.0)},
         "deadzone_band": Num(1e-4, 0.5), "pressure_damping_hz": Num(0.01, 50.0), "lag_comp_release_m_s": Num(1e-4, 1.0),
         "lag_comp_decay_s": Num(1e-3, 10.0),
         "lag_comp_release": Choice(("speed", "pressure")), "lag_comp_pressure_margin_pa": Num(0.0, 1e7), "accel_filter_hz": Num(0.5, 200.0),

@@ -280,7 +280,7 @@ class ExcavatorController:
         kf = min(kk + self.ff_lead_cycles, len(self.table) - 1)
         force = self.ff_force[kf] if self.ff_force is not None else (0.0, 0.0, 0.0)
         ff = _ZERO3 if self.load_ff.mode == "off" else \
-            [self.load_ff.spool(j, self.table[kf][j][1], force[j], self.deadzone[j]) for j in range(3)]
+            self.load_ff.spools([r[1] for r in self.table[kf]], force, self.deadzone)
         dpf = self.dpf.update(inp.pressure_pa)
         u = []
         for j in range(3):

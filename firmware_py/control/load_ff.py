@@ -43,6 +43,9 @@ class LoadFeedForward:
         # takes pump 2 from a lifting boom), so the straight line's gains are found with the rest
         self.gain = tuple(ff["gain"][j] for j in JOINTS)
         self.min_drive_pa = 1.0e6       # overrunning load pressure below which the pump still pushes
+        # pump 2 strokes for the arm's opening plus boom-2's (boom up); a lightly loaded arm takes
+        # that flow first, so this share of boom-2's opening is credited to the arm
+        self.share_pump2 = ff["share_pump2"]
 
     def forces(self, q, qd, qdd, jac) -> list:
         """Piston forces (N, + pushes the piston out) the planned motion needs."""
@@ -71,6 +74,17 @@ class LoadFeedForward:
             if dp >= self.min_drive_pa:
                 meter_out = a_out * abs(v) / (self.k * out_max * math.sqrt(dp))
         return min(1.0, min(pump, meter_out) if meter_out > 0.0 else pump)
+
+    def spools(self, v, force, overlap) -> list:
+        """The three spool commands past the overlap, with pump 2's sharing between boom-2 and
+        the arm (share_pump2)."""
+        out = [self.spool(j, v[j], force[j], overlap[j]) for j in range(3)]
+        if self.share_pump2 > 0.0 and out[0] > 0.0 and v[1] != 0.0 and self.mode != "off":
+            n = 1.0 / self.inv_n
+            boom_opening = (out[0] / (1.0 - overlap[0])) ** n          # what pump 2 strokes for
+            o = max(0.0, self.opening(1, v[1], force[1]) - self.share_pump2 * boom_opening)
+            out[1] = math.copysign(self.gain[1] * (1.0 - overlap[1]) * o ** self.inv_n, v[1])
+        return out
 
     def spool(self, j: int, v: float, force: float, overlap: float) -> float:
         """The spool command past the overlap (the dead-zone step is added separately)."""

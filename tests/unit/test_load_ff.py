@@ -13,7 +13,8 @@ MACHINE = {"cylinders": {"boom": {"count": 2, "bore_m": 0.12, "rod_m": 0.085},
 FF = {"mode": "model", "meter_out_head_max_m2": {"boom": 0.3e-4, "arm": 3.0e-4, "bucket": 2.5e-4},
       "meter_out_rod_max_m2": {"boom": 1.6e-4, "arm": 1.5e-4, "bucket": 2.5e-4},
       "pumps_extending": {"boom": 2, "arm": 1, "bucket": 1}, "pump_q_max_m3_s": 3.83e-3, "orifice_k": 0.0313,
-      "tank_pressure_pa": 0.3e6, "area_exponent": 1.5, "gain": {"boom": 1.0, "arm": 1.0, "bucket": 1.0}}
+      "tank_pressure_pa": 0.3e6, "area_exponent": 1.5, "gain": {"boom": 1.0, "arm": 1.0, "bucket": 1.0},
+      "share_pump2": 0.0}
 
 
 def test_pid_step_by_hand():
@@ -79,3 +80,27 @@ def test_per_axis_gain_scales_the_spool_past_the_overlap():
     a_head_arm = math.pi / 4 * 0.14 ** 2
     assert ff.spool(1, 0.1, 0.0, 0.25) == pytest.approx(0.5 * 0.75 * (a_head_arm * 0.1 / 3.83e-3) ** (1 / 1.5))
     assert ff.spool(2, -0.05, 0.0, 0.3) == 0.0
+
+
+def test_pump2_sharing_credits_boom2_opening_to_the_arm():
+    ff = LoadFeedForward(dict(FF, mode="velocity", share_pump2=1.0), MACHINE)
+    a_head_boom, a_head_arm = 2 * math.pi / 4 * 0.12 ** 2, math.pi / 4 * 0.14 ** 2
+    ov = (0.3, 0.3, 0.3)
+    # boom up at 0.05 m/s on both pumps: opening A v / (2 q_max); pump 2 strokes for it as well,
+    # and the lightly loaded arm takes that flow, so the arm's own opening shrinks by as much
+    o_boom = a_head_boom * 0.05 / (2 * 3.83e-3)
+    o_arm = a_head_arm * 0.1 / 3.83e-3 - o_boom
+    want_arm = 0.7 * o_arm ** (1 / 1.5)
+    got = ff.spools([0.05, 0.1, 0.0], [0.0, 0.0, 0.0], ov)
+    assert got[0] == pytest.approx(0.7 * o_boom ** (1 / 1.5))
+    assert got[1] == pytest.approx(want_arm)
+    assert got[2] == 0.0
+    # boom down: no confluence, nothing is credited
+    got = ff.spools([-0.05, 0.1, 0.0], [0.0, 0.0, 0.0], ov)
+    assert got[1] == pytest.approx(0.7 * (a_head_arm * 0.1 / 3.83e-3) ** (1 / 1.5))
+    # the arm's demand smaller than the boom's confluence opening: the arm's feed-forward is zero
+    got = ff.spools([0.2, 0.01, 0.0], [0.0, 0.0, 0.0], ov)
+    assert got[1] == 0.0
+    # off (share 0): each axis alone
+    plain = LoadFeedForward(dict(FF, mode="velocity"), MACHINE)
+    assert plain.spools([0.05, 0.1, 0.0], [0.0] * 3, ov) == [plain.spool(j, v, 0.0, 0.3) for j, v in enumerate((0.05, 0.1, 0.0))]
