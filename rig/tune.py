@@ -2,7 +2,8 @@
 
 A (1+lambda) evolution strategy with the 1/5 success rule, in log space for the positive gains,
 minimising the worst case over a set of cells (inclines x timer phases x plant variants):
-    J = max |vertical error| (cm) + 0.5 * mean RMS (cm) + chatter penalty.
+    J = max |vertical error| (cm) + 0.5 * mean RMS (cm) + chatter penalty
+        [+ 20 * (nominal plant's worst - --nominal-bound), when above it].
 Each candidate's cells run in a worker process (one per core).  The search is how the gains in
 config/excavator.yaml were chosen; it is a tool, not part of the controller.
 """
@@ -61,8 +62,9 @@ def _step(axis: str, key: str) -> float:
 
 
 def objective(args) -> tuple:
-    base, gains, cells, chatter_limit = args
+    base, gains, cells, chatter_limit, nominal_bound = args
     worst, rms, penalty, detail = 0.0, [], 0.0, []
+    nominal_worst = 0.0
     for cell in cells:
         try:
             cfg = with_overrides(base, {**gains, **cell["overrides"]})
@@ -72,9 +74,13 @@ def objective(args) -> tuple:
         if not r["ran"] or r["final_state"] != DONE:
             return 1e3, [f"{cell['name']}: {r['reason']}"]
         worst = max(worst, r["max_abs_m"] * 100)
+        if cell["name"].endswith("/nominal"):
+            nominal_worst = max(nominal_worst, r["max_abs_m"] * 100)
         rms.append(r["rms_m"] * 100)
         penalty += sum(max(0.0, c - chatter_limit) for c in r["chatter"]) * 100
         detail.append(f"{cell['name']} {r['max_abs_m'] * 100:.2f}")
+    if nominal_bound:        # the nominal plant held under a bound while the variants are minimised
+        penalty += 20.0 * max(0.0, nominal_worst - nominal_bound)
     return worst + 0.5 * sum(rms) / len(rms) + penalty, detail
 
 
@@ -95,6 +101,8 @@ def main(argv=None) -> int:
     ap.add_argument("--search", action="append", default=[], metavar="PATH=LO:HI",
                     help="also search this configuration key linearly within [LO, HI]")
     ap.add_argument("--chatter-limit", type=float, default=0.02)
+    ap.add_argument("--nominal-bound", type=float, default=0.0,
+                    help="cm: penalise the nominal plant's worst cell above this (20 per cm), 0 = off")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--start", help="a previous --out file to start from")
     ap.add_argument("--out", default="logs/tune.json")
@@ -144,7 +152,7 @@ def main(argv=None) -> int:
     sigma = a.sigma
     t0 = time.monotonic()
     with ProcessPoolExecutor(max_workers=2) as pool:
-        best, detail = pool.submit(objective, (base, decode(x, names), cells, a.chatter_limit)).result()
+        best, detail = pool.submit(objective, (base, decode(x, names), cells, a.chatter_limit, a.nominal_bound)).result()
         print(f"start J={best:.3f} {detail}", flush=True)
         n = 1
         while n < a.evals:
@@ -152,7 +160,7 @@ def main(argv=None) -> int:
             for _ in range(2):
                 y = [xi + sigma * rng.gauss(0.0, 1.0) * _step(ax, k) for xi, (ax, k) in zip(x, names)]
                 cands.append(y)
-            results = list(pool.map(objective, [(base, decode(y, names), cells, a.chatter_limit) for y in cands]))
+            results = list(pool.map(objective, [(base, decode(y, names), cells, a.chatter_limit, a.nominal_bound) for y in cands]))
             n += len(cands)
             j_best = min(range(len(cands)), key=lambda i: results[i][0])
             if results[j_best][0] < best:
