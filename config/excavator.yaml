@@ -199,9 +199,9 @@ controller:
   # deadzone in spool fraction; phi in m/s (the units of the sliding variable); pressure_damping
   # in spool fraction per MPa of high-passed load pressure (beyond the paper: damps the boom's
   # bounce on its oil columns).
-  boom:   {mbar_s2_m: 0.020296, omega_rad_s: 4.90973, zeta: 1.0, kw: 0.000549, phi: 0.0159, deadzone: 0.289463, lag_comp: 0.071987, pressure_damping: 0.034353}
-  arm:    {mbar_s2_m: 0.008884, omega_rad_s: 2.29557, zeta: 1.0, kw: 0.035743, phi: 1.09052, deadzone: 0.184042, lag_comp: 0.051323, pressure_damping: 0.018205}
-  bucket: {mbar_s2_m: 0.012025, omega_rad_s: 5.42638, zeta: 1.0, kw: 0.004914, phi: 0.189152, deadzone: 0.298943, lag_comp: 0, pressure_damping: 0.013313}
+  boom:   {mbar_s2_m: 0.021582, omega_rad_s: 4.875748, zeta: 1.0, kw: 0.000433, phi: 0.018698, deadzone: 0.277343, lag_comp: 0.034549, pressure_damping: 0.049359}
+  arm:    {mbar_s2_m: 0.012717, omega_rad_s: 3.905159, zeta: 1.0, kw: 0.026818, phi: 1.424927, deadzone: 0.160968, lag_comp: 0.062277, pressure_damping: 0.046791}
+  bucket: {mbar_s2_m: 0.010886, omega_rad_s: 4.855514, zeta: 1.0, kw: 0.00649, phi: 0.270959, deadzone: 0.322045, lag_comp: 0, pressure_damping: 0.00368}
   # the conventional baseline of the compensation experiment (law: pid): spool fraction per m,
   # per m s, per m/s of piston error
   pid:
@@ -223,19 +223,19 @@ controller:
     orifice_k: 0.0313                                  # Cd sqrt(2 / rho)
     tank_pressure_pa: 0.3e6
     area_exponent: 1.5
-    lead_s: 0.0                                        # preview of the planned speed [s]
+    lead_s: 0.105727                                   # preview of the planned speed [s]
     share_pump2: 0.0                                   # boom-2's opening credited to the arm (0 = off)
     # share of the mapped opening fed forward (found with the gains): the boom's ~2 is the one-pump
     # map, since the arm takes pump 2 away from boom-2 during arm-in; the arm's ~0.6 because arm-in
     # from the stretched start is partly gravity-fed
-    gain: {boom: 1.93247, arm: 0.566033, bucket: 0}
-  pressure_damping_hz: 1.0            # high-pass corner of the load-pressure feedback (compensators.PressureDamping)
-  deadzone_band: 0.005                 # desired piston speed (m/s) over which the dead-zone step is blended in
-  lag_comp_release_m_s: 0.005          # piston speed at which the link counts as moving
-  lag_comp_decay_s: 0.15
+    gain: {boom: 1.938084, arm: 0.557044, bucket: 0.051313}
+  pressure_damping_hz: 1.193863       # high-pass corner of the load-pressure feedback (compensators.PressureDamping)
+  deadzone_band: 0.003813              # desired piston speed (m/s) over which the dead-zone step is blended in
+  lag_comp_release_m_s: 0.005532       # piston speed at which the link counts as moving
+  lag_comp_decay_s: 0.148204
   lag_comp_release: speed              # speed | pressure (pump above the loaded chamber + margin)
   lag_comp_pressure_margin_pa: 1.0e6
-  accel_filter_hz: 40.0                # low-pass on the differentiated piston velocity (TDE)
+  accel_filter_hz: 34.540932           # low-pass on the differentiated piston velocity (TDE)
   tde_delay_s: 0.0                     # the time delay L of the estimate; 0 = one control period
   max_current_ma: 700.0
   spool_map: {crack_current_ma: 257.1, full_stroke_current_ma: 542.9}

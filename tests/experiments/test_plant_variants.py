@@ -10,10 +10,6 @@ from firmware_py.excavator import DONE
 from rig.experiment import INCLINES, run_grid
 from rig.cells import with_overrides
 
-GAP = ("TDCSA-ISS with the nominal gains stays near 4 cm on friction_x2 and links_plus_30pct (3.6-5.2 cm) but "
-       "reaches 5-7 cm with pump_minus_20pct and 7.5-10 cm with the 1.5 t payload: README, Results")
-
-
 @pytest.fixture(scope="module")
 def variants(base_cfg):
     return {name: run_grid(base_cfg, laws=("tdcsa_iss",), contacts=(False,), variant=name, progress=None)
@@ -36,7 +32,6 @@ def test_every_variant_runs_to_the_end_with_the_nominal_gains(variants):
             assert r["final_state"] == DONE, (name, r["reason"])
 
 
-@pytest.mark.xfail(strict=True, reason=GAP)
 def test_tdcsa_iss_within_four_centimetres_on_every_variant(variants):
     worst = {name: max(r["max_abs_vertical_error_m"] for r in rows) for name, rows in variants.items()}
     assert all(v <= 0.04 for v in worst.values()), worst

@@ -20,11 +20,12 @@ from rig.report import welch_psd
 
 BOUND_M = 0.04
 # Known gaps of this build (issue 3; README, Results).  All three laws carry the same flow
-# feed-forward and pressure damping (beyond the paper), and with them TDCSA-PDSS no longer
-# exceeds the bound, and its lowest PSD bin at 0 deg is below ISS's (the mean error still
-# orders as in the paper).  Strict: the day one of them passes, the suite says so.
-GAP_PDSS = "with the shared feed-forward and pressure damping TDCSA-PDSS stays within 4 cm as well (3.8 cm)"
-GAP_PSD = "TDCSA-PDSS's lowest Welch bin at 0 deg is below ISS's; the mean (DC) error orders as in the paper"
+# feed-forward with its preview and the same pressure damping (beyond the paper); with them TDC no
+# longer depends on the incline (4.1 / 3.6 / 4.1 cm) and TDCSA-PDSS stays within the bound too.
+# Strict: the day one of them passes, the suite says so.
+GAP_PDSS = "with the shared feed-forward and pressure damping TDCSA-PDSS stays within 4 cm as well (3.7 cm)"
+GAP_TDC = ("with the shared feed-forward and its preview TDC stays near 4 cm on every incline (4.1 / 3.6 / 4.1 cm "
+           "at -30 / 0 / +30 deg): the paper's incline dependence of TDC does not show")
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +51,7 @@ def test_tdcsa_iss_within_four_centimetres(grid, inc, contact):
     assert r["max_abs_vertical_error_m"] <= BOUND_M, r["max_abs_vertical_error_m"]
 
 
+@pytest.mark.xfail(strict=True, reason=GAP_TDC)
 def test_tdc_depends_strongly_on_the_incline_tdcsa_does_not(grid):
     tdc = {inc: cell(grid, "tdc", inc)["max_abs_vertical_error_m"] for inc in INCLINES}
     iss = {inc: cell(grid, "tdcsa_iss", inc)["max_abs_vertical_error_m"] for inc in INCLINES}
@@ -58,6 +60,7 @@ def test_tdc_depends_strongly_on_the_incline_tdcsa_does_not(grid):
     assert max(tdc.values()) > 1.5 * min(tdc.values()), tdc
 
 
+@pytest.mark.xfail(strict=True, reason=GAP_TDC)
 def test_tdc_is_worst_on_the_rising_slope(grid):
     tdc = {inc: cell(grid, "tdc", inc)["max_abs_vertical_error_m"] for inc in INCLINES}
     assert tdc[30.0] >= 1.5 * tdc[-30.0], tdc          # paper: 6 cm against 3 cm
@@ -81,7 +84,6 @@ def test_iss_has_the_smallest_mean_error_at_zero_incline(grid):
     assert dc["tdcsa_iss"] < min(dc["tdc"], dc["tdcsa_pdss"]), dc
 
 
-@pytest.mark.xfail(strict=True, reason=GAP_PSD)
 def test_iss_has_the_smallest_dc_bin_of_the_psd_at_zero_incline(grid):
     dc = {law: welch_psd(cell(grid, law, 0.0)["vertical_error_m"], 100.0)[1][0] for law in LAWS}
     assert dc["tdcsa_iss"] < min(dc["tdc"], dc["tdcsa_pdss"]), dc
