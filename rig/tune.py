@@ -22,18 +22,15 @@ from rig.cells import ROOT, run_cell, with_overrides
 
 AXES = ("boom", "arm", "bucket")
 LOG_KEYS = ("mbar_s2_m", "omega_rad_s", "kw", "phi")
-LIN_KEYS = {"deadzone": (0.0, 0.45), "lag_comp": (0.0, 0.3), "pressure_damping": (0.0, 0.2), "ff_gain": (0.0, 2.5),
-            "lead_s": (0.0, 0.3)}
-EXTRA: dict = {}          # --search path=lo:hi, searched linearly within the bounds
+LIN_KEYS = {"deadzone": (0.0, 0.45), "lag_comp": (0.0, 0.3), "pressure_damping": (0.0, 0.2), "ff_gain": (0.0, 2.5)}
+EXTRA: dict = {}          # whole-path keys (--search path=lo:hi, the preview with --ff), linear within bounds
 FF_KEY = "ff_gain"       # controller.load_ff.gain.<axis>, searched with --ff
-LEAD_KEY = "lead_s"      # controller.load_ff.lead_s (one for all axes), searched with --ff
+LEAD = ("controller.load_ff.lead_s", (0.0, 0.3))   # the feed-forward's preview, searched with --ff
 
 
 def _path(axis: str, key: str) -> str:
-    if axis == "*":                       # a --search key: the full path
+    if axis == "*":                       # an EXTRA key: the full path
         return key
-    if key == LEAD_KEY:
-        return "controller.load_ff.lead_s"
     return f"controller.load_ff.gain.{axis}" if key == FF_KEY else f"controller.{axis}.{key}"
 
 
@@ -126,14 +123,13 @@ def main(argv=None) -> int:
                     cells.append({"name": f"{inc:+.0f}{'c' if contact else ''}/{ph}/{var or 'nominal'}",
                                   "phase_s": ph, "overrides": ov})
     names = [(ax, k) for ax in AXES for k in LOG_KEYS + tuple(LIN_KEYS)
-             if not (ax == "bucket" and k == "lag_comp") and (a.ff or k != FF_KEY) and k != LEAD_KEY]
+             if not (ax == "bucket" and k == "lag_comp") and (a.ff or k != FF_KEY)]
     if a.ff:
-        names.append(("", LEAD_KEY))
+        EXTRA[LEAD[0]] = LEAD[1]
     for spec in a.search:
         path, rng_ = spec.split("=", 1)
-        lo, hi = (float(v) for v in rng_.split(":"))
-        EXTRA[path] = (lo, hi)
-        names.append(("*", path))
+        EXTRA[path] = tuple(float(v) for v in rng_.split(":"))
+    names += [("*", path) for path in EXTRA]
     c = base["controller"]
 
     def start_value(ax: str, k: str) -> float:
@@ -144,8 +140,6 @@ def main(argv=None) -> int:
             return float(node)
         if k in LOG_KEYS:
             return math.log(c[ax][k])
-        if k == LEAD_KEY:
-            return c["load_ff"]["lead_s"]
         return c["load_ff"]["gain"][ax] if k == FF_KEY else c[ax][k]
     x = [start_value(ax, k) for ax, k in names]
     rng = random.Random(a.seed)

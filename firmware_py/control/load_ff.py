@@ -79,7 +79,7 @@ class LoadFeedForward:
         """The three spool commands past the overlap, with pump 2's sharing between boom-2 and
         the arm (share_pump2)."""
         out = [self.spool(j, v[j], force[j], overlap[j]) for j in range(3)]
-        if self.share_pump2 > 0.0 and out[0] > 0.0 and v[1] != 0.0 and self.mode != "off":
+        if self.share_pump2 > 0.0 and out[0] > 0.0 and v[1] != 0.0:   # out[0] is 0 with mode off
             n = 1.0 / self.inv_n
             boom_opening = (out[0] / (1.0 - overlap[0])) ** n          # what pump 2 strokes for
             o = max(0.0, self.opening(1, v[1], force[1]) - self.share_pump2 * boom_opening)
