@@ -20,7 +20,7 @@ from drivers.sdnotify import Notifier
 from drivers.timing import CycleWaiter, ScheduledGc, TimingStats, apply_realtime
 from firmware_py import __version__
 from firmware_py.core import ControllerCore
-from firmware_py.hardware.excavator_can import bus_names as hw_names
+from firmware_py.hardware.excavator_can import bus_names as hw_names, rx_record, tx_record
 from firmware_py.excavator import (DONE, F_OVERRUN, F_RESTART, FAULT, READY, RUN, STATE_NAMES, STOPPING,
                                    ExcavatorController)
 
@@ -82,8 +82,8 @@ def _jsonable(v):
 def cycle_records(k: int, inp, out, rx_frames: list, tx_frames: list, expirations: int, wake: int, release: int,
                   end: int, overrun: bool) -> list:
     """One cycle's log records: the frames, what the controller saw, sent and computed, its timing."""
-    batch = [("/can/rx", f["rx_ns"], f) for f in rx_frames]
-    batch += [("/can/tx", end, f) for f in tx_frames]
+    batch = [("/can/rx", f[2], rx_record(f)) for f in rx_frames]
+    batch += [("/can/tx", end, tx_record(f)) for f in tx_frames]
     batch.append(("/ctrl/inputs", wake, {"cycle": k, "angle_rad": [_jsonable(v) for v in inp.angle_rad],
                                          "rate_rad_s": [_jsonable(v) for v in inp.rate_rad_s],
                                          "pressure_pa": [_jsonable(v) for v in inp.pressure_pa],

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import cantools
 
-from drivers.can.e2e import frame_crc, frame_crc16
+from drivers.can.e2e import TABLE8, crc8_tail_table, frame_crc, frame_crc16
 from drivers.can.records import RECORD_OF_MESSAGE, si_name
 
 COUNTER_BITS = 4
@@ -79,6 +79,8 @@ class _Message:
     crc: object              # crc(frame_id, bytes before the CRC) -> int
     is_fd: bool
     unpack: object = None    # unpack(frame_id, raw int) -> Decoded | Rejection (generated, below)
+    decode: object = None    # decode(frame_id, data) -> Decoded | Rejection: length, CRC, unpack (generated)
+    encode: object = None    # encode(record, counter) -> (frame id, data, clamped) (generated)
 
 
 class Codec:
@@ -113,7 +115,8 @@ class Codec:
                 raise ValueError(f"{m.name}: DBC signals {[s.si_name for s in sigs]} != {cls.__name__} {fields}")
             msg = _Message(m.name, m.frame_id, tuple(sigs), cls, m.length, counter.start, crc.length // 8,
                            _CRC_OF_WIDTH[crc.length], m.is_fd)
-            msg = dataclasses.replace(msg, unpack=_make_unpack(msg))
+            unpack = _make_unpack(msg)
+            msg = dataclasses.replace(msg, unpack=unpack, decode=_make_decode(msg, unpack), encode=_make_encode(msg))
             self.by_id[m.frame_id] = msg
             self.by_name[m.name] = msg
 
@@ -124,35 +127,11 @@ class Codec:
         msg = self.by_id.get(frame_id)
         if msg is None:
             return Rejection(UNKNOWN_ID, frame_id, "id not in the DBC")
-        n = msg.length
-        if len(data) != n:
-            return Rejection(DLC, frame_id, f"{msg.name}: {len(data)} bytes, expected {n}")
-        body = n - msg.crc_bytes
-        if msg.crc(frame_id, data[:body]) != int.from_bytes(data[body:], "little"):
-            return Rejection(CRC, frame_id, f"{msg.name}: CRC mismatch")
-        return msg.unpack(frame_id, int.from_bytes(data, "little"))
+        return msg.decode(frame_id, data)
 
     def encode(self, name: str, record, counter: int) -> tuple[int, bytes, int]:
         """(frame id, data bytes, number of signals clamped to their DBC range)."""
-        msg = self.by_name[name]
-        raw = 0
-        clamped = 0
-        for s in msg.signals:
-            value = getattr(record, s.si_name)
-            if s.integer:
-                v = int(value)
-            else:
-                phys = value / s.si_factor
-                v = round((phys - s.offset) / s.scale) if phys == phys else s.raw_min  # NaN -> minimum
-            if v < s.raw_min:
-                v, clamped = s.raw_min, clamped + 1
-            elif v > s.raw_max:
-                v, clamped = s.raw_max, clamped + 1
-            raw |= (v & s.mask) << s.start
-        raw |= (counter & 0xF) << msg.counter_start
-        body = msg.length - msg.crc_bytes
-        payload = raw.to_bytes(msg.length, "little")[:body]
-        return msg.frame_id, payload + msg.crc(msg.frame_id, payload).to_bytes(msg.crc_bytes, "little"), clamped
+        return self.by_name[name].encode(record, counter)
 
     def length(self, name: str) -> int:
         return self.by_name[name].length
@@ -184,3 +163,70 @@ def _make_unpack(msg: _Message):
     namespace = {"_Decoded": Decoded, "_Record": msg.record_cls, "_range": _range}
     exec(compile("\n".join(lines), f"<codec {msg.name}>", "exec"), namespace)   # noqa: S102 - our own DBC
     return namespace["unpack"]
+
+
+def _crc8_expr(data: str, n: int) -> str:
+    """The CRC-8 register after bytes 0..n-1 of `data`, the table lookups written out."""
+    expr = f"0xFF ^ {data}[0]"
+    for i in range(1, n):
+        expr = f"_T[{expr}] ^ {data}[{i}]"
+    return f"_T[{expr}]"
+
+
+def _make_decode(msg: _Message, unpack):
+    """Length check, CRC check and unpack of one message as one generated function.  Classic
+    frames: the seven data-byte lookups written out and the id's four bytes folded into one
+    per-id table (e2e.crc8_tail_table), the same CRC-8 as e2e.frame_crc.  FD frames keep the
+    CRC-16 loop.  The rejections are the ones the generic path gave, word for word."""
+    n, body, name = msg.length, msg.length - msg.crc_bytes, msg.name
+
+    def _dlc(frame_id, got):
+        return Rejection(DLC, frame_id, f"{name}: {got} bytes, expected {n}")
+
+    def _crc(frame_id):
+        return Rejection(CRC, frame_id, f"{name}: CRC mismatch")
+    lines = ["def decode(frame_id, data):",
+             f"    if len(data) != {n}:",
+             "        return _dlc(frame_id, len(data))"]
+    if msg.crc_bytes == 1:
+        lines.append(f"    if _TAIL[{_crc8_expr('data', body)}] != data[{body}]:")
+    else:
+        lines.append(f"    if _crc16(frame_id, data[:{body}]) != int.from_bytes(data[{body}:], 'little'):")
+    lines += ["        return _crc(frame_id)",
+              "    return _unpack(frame_id, int.from_bytes(data, 'little'))"]
+    namespace = {"_T": TABLE8, "_TAIL": crc8_tail_table(msg.frame_id), "_crc16": msg.crc, "_dlc": _dlc,
+                 "_crc": _crc, "_unpack": unpack}
+    exec(compile("\n".join(lines), f"<codec decode {name}>", "exec"), namespace)   # noqa: S102 - our own DBC
+    return namespace["decode"]
+
+
+def _make_encode(msg: _Message):
+    """One message's encoder as straight-line code, the arithmetic the per-signal loop did, term
+    for term: an integer signal as int(v); a physical one as round((v / si_factor - offset) /
+    scale) with NaN -> the raw minimum; each clamped to its DBC range and counted."""
+    lines = ["def encode(rec, counter):", "    clamped = 0", "    raw = (counter & 15) << %d" % msg.counter_start]
+    for i, s in enumerate(msg.signals):
+        v = f"v{i}"
+        if s.integer:
+            lines.append(f"    {v} = int(rec.{s.si_name})")
+        else:
+            phys = f"rec.{s.si_name}" if s.si_factor == 1.0 else f"rec.{s.si_name} / {s.si_factor!r}"
+            lines += [f"    p = {phys}",
+                      f"    {v} = round((p - {s.offset!r}) / {s.scale!r}) if p == p else {s.raw_min}"]
+        lines += [f"    if {v} < {s.raw_min}:",
+                  f"        {v} = {s.raw_min}",
+                  "        clamped += 1",
+                  f"    elif {v} > {s.raw_max}:",
+                  f"        {v} = {s.raw_max}",
+                  "        clamped += 1",
+                  f"    raw |= ({v} & {s.mask}) << {s.start}"]
+    body = msg.length - msg.crc_bytes
+    if msg.crc_bytes == 1:
+        lines += [f"    b = raw.to_bytes({msg.length}, 'little')",
+                  f"    return {msg.frame_id}, (raw | _TAIL[{_crc8_expr('b', body)}] << {8 * body}).to_bytes({msg.length}, 'little'), clamped"]
+    else:
+        lines += [f"    payload = raw.to_bytes({msg.length}, 'little')[:{body}]",
+                  f"    return {msg.frame_id}, payload + _crc16({msg.frame_id}, payload).to_bytes({msg.crc_bytes}, 'little'), clamped"]
+    namespace = {"_T": TABLE8, "_TAIL": crc8_tail_table(msg.frame_id), "_crc16": msg.crc}
+    exec(compile("\n".join(lines), f"<codec encode {msg.name}>", "exec"), namespace)   # noqa: S102 - our own DBC
+    return namespace["encode"]

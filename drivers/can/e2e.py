@@ -32,6 +32,21 @@ def crc8_j1850(data: bytes, crc: int = 0xFF) -> int:
     return crc ^ 0xFF
 
 
+TABLE8 = _TABLE      # for generated code that unrolls the byte loop (drivers.can.codec)
+
+
+def crc8_tail_table(arbitration_id: int) -> tuple:
+    """For one id: the register after bytes 0..6 -> the frame's CRC.  The id's four bytes come
+    last in every frame of that id, so their lookups and the xorout fold into one table lookup."""
+    tail = arbitration_id.to_bytes(4, "little")
+    out = []
+    for crc in range(256):
+        for b in tail:
+            crc = _TABLE[crc ^ b]
+        out.append(crc ^ 0xFF)
+    return tuple(out)
+
+
 def frame_crc(arbitration_id: int, payload7: bytes) -> int:
     """CRC of bytes 0..6 followed by the id bytes, as carried in byte 7."""
     return crc8_j1850(bytes(payload7) + arbitration_id.to_bytes(4, "little"))

@@ -35,6 +35,8 @@ class Receiver:
         self.codec = codec
         self.rx_ids = {codec.frame_id(n): n for n in rx_names}
         self.tx_ids = {codec.frame_id(n): n for n in tx_names}
+        # a received id -> its message's generated decoder: the whitelist and the codec's lookup in one
+        self._decoders = {fid: codec.by_id[fid].decode for fid in self.rx_ids}
         self.max_delta = max_counter_delta
         self.last_counter: dict[int, int] = {}
         self.cache: dict[str, CacheEntry] = {}
@@ -54,6 +56,35 @@ class Receiver:
 
     def feed(self, frame_id: int, data: bytes, rx_ns: int, *, is_extended: bool = True,
              is_error: bool = False, is_remote: bool = False):
+        decode = self._decoders.get(frame_id)
+        if decode is None or is_error or is_remote or not is_extended:
+            return self._refuse(frame_id, is_extended, is_error, is_remote)
+        out = decode(frame_id, data)
+        if out.__class__ is c.Rejection:
+            self.rejects[out.kind] += 1
+            self.recent_rejections.append(out)
+            return out
+        counter = out.counter
+        last = self.last_counter.get(frame_id)
+        self.last_counter[frame_id] = counter
+        if counter >= COUNTER_MODULO:
+            return self._reject(c.COUNTER_JUMP, frame_id, f"{out.name}: counter {counter} is never sent")
+        if last is not None:
+            delta = (counter - last) % COUNTER_MODULO
+            if delta == 0:
+                return self._reject(c.COUNTER_REPEATED, frame_id, f"{out.name}: counter {counter} repeated")
+            if delta > self.max_delta:
+                return self._reject(c.COUNTER_JUMP, frame_id, f"{out.name}: counter {last} -> {counter}")
+        entry = self.cache.get(out.name)
+        if entry is None:
+            self.cache[out.name] = CacheEntry(out.record, rx_ns, 1)
+        else:
+            entry.record, entry.rx_ns, entry.seq = out.record, rx_ns, entry.seq + 1
+        self.accepted += 1
+        return out
+
+    def _refuse(self, frame_id: int, is_extended: bool, is_error: bool, is_remote: bool) -> c.Rejection:
+        """Why a frame that is not a data frame of a received message is refused, in this order."""
         if is_error:
             return self._reject(c.ERROR_FRAME, frame_id, f"error frame: {error_classes(frame_id)}")
         if is_remote:
@@ -62,30 +93,7 @@ class Receiver:
             return self._reject(c.STANDARD_ID, frame_id, "11-bit id")
         if frame_id in self.tx_ids:
             return self._reject(c.MASQUERADE, frame_id, f"{self.tx_ids[frame_id]} sent by another node")
-        if frame_id not in self.rx_ids:
-            return self._reject(c.UNKNOWN_ID, frame_id, "not a message this node receives")
-        out = self.codec.decode(frame_id, data)
-        if isinstance(out, c.Rejection):
-            self.rejects[out.kind] += 1
-            self.recent_rejections.append(out)
-            return out
-        last = self.last_counter.get(frame_id)
-        self.last_counter[frame_id] = out.counter
-        if out.counter >= COUNTER_MODULO:
-            return self._reject(c.COUNTER_JUMP, frame_id, f"{out.name}: counter {out.counter} is never sent")
-        if last is not None:
-            delta = (out.counter - last) % COUNTER_MODULO
-            if delta == 0:
-                return self._reject(c.COUNTER_REPEATED, frame_id, f"{out.name}: counter {out.counter} repeated")
-            if delta > self.max_delta:
-                return self._reject(c.COUNTER_JUMP, frame_id, f"{out.name}: counter {last} -> {out.counter}")
-        entry = self.cache.get(out.name)
-        if entry is None:
-            self.cache[out.name] = CacheEntry(out.record, rx_ns, 1)
-        else:
-            entry.record, entry.rx_ns, entry.seq = out.record, rx_ns, entry.seq + 1
-        self.accepted += 1
-        return out
+        return self._reject(c.UNKNOWN_ID, frame_id, "not a message this node receives")
 
     def age_ns(self, name: str, now_ns: int) -> int | None:
         e = self.cache.get(name)

@@ -59,21 +59,26 @@ class ExcavatorCanHardware:
         self.overruns = 0
 
     def poll(self) -> None:
-        """Drain the bus into the receiver (called whenever the bus fd is readable)."""
-        bus, rx, log = self.bus, self.rx, self.pending_log
+        """Drain the bus into the receiver (called whenever the bus fd is readable).  Each frame
+        is kept for the log as (id, data, rx_ns, result); rx_record() makes the log record later,
+        outside the cycle's deadline."""
+        bus, feed, log = self.bus, self.rx.feed, self.pending_log
+        decoded = cc.Decoded
         while True:
             f = bus.recv()
             if f is None:
                 return
-            out = rx.feed(f.frame_id, f.data, f.rx_ns, is_extended=f.is_extended, is_error=f.is_error,
-                          is_remote=f.is_remote)
-            ok = isinstance(out, cc.Decoded)
-            if not ok and out.kind == cc.MASQUERADE:
-                self.masquerade_seen += 1
-            log.append({"id": f.frame_id, "data": f.data.hex(), "rx_ns": f.rx_ns,
-                        "result": "ok" if ok else out.kind})
+            out = feed(f.frame_id, f.data, f.rx_ns, is_extended=f.is_extended, is_error=f.is_error,
+                       is_remote=f.is_remote)
+            if out.__class__ is decoded:
+                log.append((f.frame_id, f.data, f.rx_ns, "ok"))
+            else:
+                if out.kind == cc.MASQUERADE:
+                    self.masquerade_seen += 1
+                log.append((f.frame_id, f.data, f.rx_ns, out.kind))
 
     def read(self, overrun: bool = False) -> tuple[Inputs, list]:
+        """(this cycle's inputs, [(id, data, rx_ns, result)] of the frames received since the last read)."""
         """Drain the bus and build this cycle's inputs.  Freshness counts control cycles the loop
         actually ran without a new frame: a stall of the controller itself (timer expirations it
         slept through) is not evidence of a lost sensor — the overrun detector deals with it."""
@@ -117,6 +122,7 @@ class ExcavatorCanHardware:
         return [getattr(r, n) for n in _FD_ANGLES], [getattr(r, n) for n in _FD_RATES], [getattr(r, n) for n in _PRESSURES]
 
     def write(self, out: Outputs) -> list:
+        """Encode and send the cycle's commands; returns (id, data, ok, tx_ns) per frame sent."""
         self.cycle += 1
         c = out.currents_ma
         en = ENABLE_ENERGISE if out.energise else 0
@@ -133,15 +139,27 @@ class ExcavatorCanHardware:
             sent.append(self._send("CTRL_HB", hb))
         return sent
 
-    def _send(self, name: str, rec) -> dict:
+    def _send(self, name: str, rec) -> tuple:
         fid, data, clamped = self.codec.encode(name, rec, self.counters[name])
         self.counters[name] = next_counter(self.counters[name])
         self.clamped += clamped
         ok = self.bus.send(fid, data)
         # tx_ns: monotonic time just after the send, for latency figures only (never read back)
-        return {"id": fid, "data": data.hex(), "ok": ok, "tx_ns": time.monotonic_ns()}
+        return fid, data, ok, time.monotonic_ns()
 
     def safe(self, repeats: int = 3) -> None:
         """Every coil to 0 mA, driver disabled; sent a few times so one lost frame can't matter."""
         for _ in range(repeats):
             self.write(Outputs([0.0] * 6, False, STOPPING, 0))
+
+
+def rx_record(frame: tuple) -> dict:
+    """The /can/rx log record of a frame poll() kept."""
+    fid, data, rx_ns, result = frame
+    return {"id": fid, "data": data.hex(), "rx_ns": rx_ns, "result": result}
+
+
+def tx_record(frame: tuple) -> dict:
+    """The /can/tx log record of a frame write() sent."""
+    fid, data, ok, tx_ns = frame
+    return {"id": fid, "data": data.hex(), "ok": ok, "tx_ns": tx_ns}

@@ -136,3 +136,28 @@ def test_records_match_dbc_or_codec_refuses(tmp_path):
     bad.write_text(text)
     with pytest.raises(ValueError, match="PRESS_1"):
         cc.Codec(bad)
+
+
+def test_every_single_bit_flip_of_a_classic_frame_is_refused(codec):
+    """The generated decoder writes the CRC's byte lookups out one by one: a flip in any bit of
+    any byte (data, counter or the CRC itself) must still be a CRC rejection."""
+    fid, data = _frame(codec, 3, 12.5)
+    for i in range(8):
+        for bit in range(8):
+            bad = bytearray(data)
+            bad[i] ^= 1 << bit
+            assert codec.decode(fid, bytes(bad)).kind == cc.CRC, (i, bit)
+
+
+def test_generated_encoder_matches_the_dbc_arithmetic(codec, db):
+    """Every signal of every message, encoded by the codec and then by cantools from the same
+    physical values (its own scaling and packing), gives the same bytes before the CRC."""
+    rng = random.Random(5)
+    for m in db.messages:
+        rec, values = random_record(m, rng)
+        fid, data, _ = codec.encode(m.name, rec, 9)
+        phys = {s.name: (values[si_name(s.name)[0]] / si_name(s.name)[1]) for s in m.signals
+                if s.name not in ("counter", "crc")}
+        ref = db.encode_message(fid, {**phys, "counter": 9, "crc": 0}, scaling=True, strict=False)
+        body = m.length - (1 if m.length == 8 else 2)
+        assert data[:body] == ref[:body], m.name

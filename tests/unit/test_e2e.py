@@ -29,3 +29,19 @@ def test_counter_wraps_at_15():
         seq.append(next_counter(seq[-1]))
     assert max(seq) == COUNTER_MODULO - 1 == 14
     assert seq[15] == 0
+
+
+def test_tail_table_is_the_crc_of_the_id_bytes_after_the_data():
+    """crc8_tail_table folds the id's four bytes and the xorout into one lookup: checked
+    against the bitwise reference over random payloads and ids."""
+    import random
+    from drivers.can.e2e import TABLE8, crc8_tail_table
+    rng = random.Random(11)
+    for _ in range(50):
+        fid = rng.randrange(1 << 29)
+        tail = crc8_tail_table(fid)
+        payload = bytes(rng.randrange(256) for _ in range(7))
+        reg = 0xFF
+        for b in payload:
+            reg = TABLE8[reg ^ b]
+        assert tail[reg] == crc8_bitwise(payload + fid.to_bytes(4, "little"))
