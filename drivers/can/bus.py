@@ -21,9 +21,10 @@ from dataclasses import dataclass
 from drivers.errors import BusInitError
 
 try:  # python-can's own wire format for udp_multicast
+    import msgpack
     from can.interfaces.udp_multicast.utils import pack_message, unpack_message
 except ImportError:  # pragma: no cover - the multicast extra is a dependency
-    pack_message = unpack_message = None
+    msgpack = pack_message = unpack_message = None
 
 
 @dataclass(slots=True)
@@ -44,6 +45,17 @@ class BusStats:
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__slots__}
+
+
+def pack_frame(frame_id: int, data: bytes, timestamp: float) -> bytes:
+    """The udp_multicast datagram of one extended data frame: what python-can's pack_message
+    makes of a can.Message with these fields (same keys, same order; a test holds the two
+    byte-identical), without building the Message, which costs more than the packing."""
+    fd = len(data) > 8
+    return msgpack.packb({"timestamp": timestamp, "arbitration_id": frame_id, "is_extended_id": True,
+                          "is_remote_frame": False, "is_error_frame": False, "channel": None, "dlc": len(data),
+                          "data": data, "is_fd": fd, "bitrate_switch": fd, "error_state_indicator": False},
+                         use_bin_type=True)
 
 
 class UdpMulticastBus:
@@ -89,9 +101,13 @@ class UdpMulticastBus:
         return self._rx.fileno()
 
     def send(self, frame_id: int, data: bytes) -> bool:
-        fd = len(data) > 8
-        return self.send_raw(self._Message(arbitration_id=frame_id, data=data, is_extended_id=True,
-                                           timestamp=time.time(), is_fd=fd, bitrate_switch=fd))
+        try:
+            self._tx.sendto(pack_frame(frame_id, data, time.time()), self._group)
+        except OSError:
+            self.stats.tx_errors += 1
+            return False
+        self.stats.tx += 1
+        return True
 
     def send_raw(self, msg) -> bool:
         """Send a python-can Message as is (fault injection: odd lengths, standard ids)."""
@@ -114,13 +130,16 @@ class UdpMulticastBus:
                 self.stats.rx_own_dropped += 1
                 continue
             try:
-                m = unpack_message(datagram, check=False)
+                # the fields python-can's unpack_message would hand to can.Message, read directly
+                # (a datagram without an id or data is garbage here, not an empty frame with id 0)
+                m = msgpack.unpackb(datagram, raw=False)
+                frame = RawFrame(m["arbitration_id"], bytes(m["data"]), now, m.get("is_extended_id", True),
+                                 m.get("is_error_frame", False), m.get("is_remote_frame", False))
             except Exception:  # garbage on the group: count it, keep going
                 self.stats.rx_undecodable += 1
                 continue
             self.stats.rx += 1
-            return RawFrame(m.arbitration_id, bytes(m.data), now, m.is_extended_id, m.is_error_frame,
-                            m.is_remote_frame)
+            return frame
 
     def close(self) -> None:
         for s in (self._rx, self._tx):

@@ -61,3 +61,38 @@ def test_factory_and_memory_bus():
     a.send(1, b"\x00" * 8)
     f = b.recv()
     assert (f.frame_id, f.rx_ns) == (1, 5) and b.recv() is None
+
+
+def test_datagrams_are_byte_identical_to_python_cans_pack_message():
+    """send() packs the datagram itself; python-can's pack_message of the can.Message a
+    python-can sender would build must give the same bytes, classic and FD."""
+    from can.interfaces.udp_multicast.utils import pack_message
+    from drivers.can.bus import pack_frame
+    for data in (bytes(range(8)), bytes(range(64)), b""):
+        fd = len(data) > 8
+        m = can.Message(arbitration_id=0x0CFF1090, data=data, is_extended_id=True, timestamp=1765700000.25,
+                        is_fd=fd, bitrate_switch=fd)
+        assert pack_frame(0x0CFF1090, data, 1765700000.25) == pack_message(m), len(data)
+
+
+def test_undecodable_datagrams_are_counted_not_raised():
+    import socket
+    import time
+    import msgpack
+    b = UdpMulticastBus(GROUP, PORT + 1, 1 << 20)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    tx.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)
+    try:
+        for junk in (b"\xc1garbage", msgpack.packb(7), msgpack.packb({"dlc": 8}),
+                     msgpack.packb({"arbitration_id": 5, "data": b"\x01"})):
+            tx.sendto(junk, (GROUP, PORT + 1))
+        got, t0 = [], time.monotonic()
+        while time.monotonic() - t0 < 1.0 and b.stats.rx_undecodable + len(got) < 4:
+            f = b.recv()
+            if f:
+                got.append(f)
+        assert b.stats.rx_undecodable == 3
+        assert [(f.frame_id, f.data, f.is_extended) for f in got] == [(5, b"\x01", True)]
+    finally:
+        tx.close()
+        b.close()
