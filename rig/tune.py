@@ -97,6 +97,8 @@ def main(argv=None) -> int:
                     "controller.load_ff.mode=velocity")
     ap.add_argument("--search", action="append", default=[], metavar="PATH=LO:HI",
                     help="also search this configuration key linearly within [LO, HI]")
+    ap.add_argument("--exclude", default="", help="comma-separated per-axis keys not to search (e.g. "
+                    "pressure_damping, for the paper's laws without the terms beyond it)")
     ap.add_argument("--chatter-limit", type=float, default=0.02)
     ap.add_argument("--nominal-bound", type=float, default=0.0,
                     help="cm: penalise the nominal plant's worst cell above this (20 per cm), 0 = off")
@@ -123,7 +125,8 @@ def main(argv=None) -> int:
                     cells.append({"name": f"{inc:+.0f}{'c' if contact else ''}/{ph}/{var or 'nominal'}",
                                   "phase_s": ph, "overrides": ov})
     names = [(ax, k) for ax in AXES for k in LOG_KEYS + tuple(LIN_KEYS)
-             if not (ax == "bucket" and k == "lag_comp") and (a.ff or k != FF_KEY)]
+             if not (ax == "bucket" and k == "lag_comp") and (a.ff or k != FF_KEY)
+             and k not in a.exclude.split(",")]
     if a.ff:
         EXTRA[LEAD[0]] = LEAD[1]
     for spec in a.search:
