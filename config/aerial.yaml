@@ -62,6 +62,11 @@ controller:
   pid:
     - {mbar: [0.12, 0.12, 0.1], kp: [3.0, 3.0, 5.0], ki: [0.4, 0.4, 2.0], kd: [0.2, 0.2, 0.0]}
     - {mbar: [0.095, 0.095, 0.1], kp: [1.8, 1.8, 4.0], ki: [0.4, 0.4, 2.0], kd: [0.2, 0.2, 0.0]}
+  # the TDE-PID's equation, which the paper does not give: velocity (PX4's velocity loop, whose
+  # default gains vehicle 2's are exactly: P on the velocity error, I its integral, D its
+  # derivative) | position (the textbook acceleration-level PID on the position error, which with
+  # kd = 0 on z cannot be stable).  firmware_py/aerial/laws.py, TdePid.
+  pid_form: velocity
 
 # Link faults of the virtual vehicles (sim_hil/multicopter/faults.py), e.g.
 #   - {kind: telemetry_drop, vehicle: 0, at_s: 12.0, duration_s: 1.0, message: LOCAL_POSITION_NED}

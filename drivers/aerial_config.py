@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from drivers.config import Bool, Num, Text, Vec, load_yaml, validate
+from drivers.config import Bool, Choice, Num, Text, Vec, load_yaml, validate
 from drivers.errors import ConfigError
 
 
@@ -119,7 +119,8 @@ SCHEMA = {
                    "ntsm": GainList({"mbar": Vec(3, 1e-4, 100.0), "alpha": Vec(3, 1e-3, 100.0), "beta": Vec(3, 1.0, 2.0),
                                      "gamma": Vec(3, 0.0, 1.0), "sigma1": Vec(3, 0.0, 1e3), "sigma2": Vec(3, 0.0, 1e3)}),
                    "pid": GainList({"mbar": Vec(3, 1e-4, 100.0), "kp": Vec(3, 0.0, 1e3), "ki": Vec(3, 0.0, 1e3),
-                                    "kd": Vec(3, 0.0, 1e3)})},
+                                    "kd": Vec(3, 0.0, 1e3)}),
+                   "pid_form": Choice(("velocity", "position"))},
     "faults": FaultList(),
     "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True)},
 }

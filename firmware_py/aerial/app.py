@@ -33,7 +33,7 @@ def make_law(ctl: dict, name: str, masses: list, dcc: bool):
         return NtsmDcc([NtsmGains.from_config(g) for g in ctl["ntsm"]], L, phi=ctl["dcc_phi"] if dcc else 0.0,
                        hover_force=hover)
     if name == "pid":
-        return TdePid([PidGains.from_config(g) for g in ctl["pid"]], L, hover_force=hover)
+        return TdePid([PidGains.from_config(g) for g in ctl["pid"]], L, hover_force=hover, form=ctl["pid_form"])
     raise ValueError(f"law {name!r}: expected ntsm or pid")
 
 

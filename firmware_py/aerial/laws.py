@@ -132,27 +132,46 @@ class NtsmDcc:
 
 
 class TdePid:
-    """The paper's baseline: f = mbar (p_d'' + kp e + ki int e + kd e') + f(t-L) - mbar p''(t-L)."""
+    """The paper's baseline, a PID on top of the same time-delay estimate.  The paper gives its
+    gains (Table 2) but not its equation; vehicle 2's are exactly PX4's default velocity-loop
+    gains (MPC_XY_VEL_P/I/D_ACC = 1.8 / 0.4 / 0.2, MPC_Z_VEL_P/I/D_ACC = 4 / 2 / 0, "correction
+    acceleration in m/s^2 per m/s velocity error"), so the default form is PX4's: P on the
+    velocity error, I on its integral (the position error; taken as e itself, so an initial
+    offset is corrected too), D on its derivative (the acceleration error, with p''(t-L) of
+    Eq. 15, the estimate the TDE uses anyway):
 
-    def __init__(self, gains: list, L: float, hover_force: list | None = None):
+      velocity (default): f = mbar (p_d'' + kp e' + ki e + kd (p_d'' - p''(t-L))) + f(t-L) - mbar p''(t-L)
+      position:           f = mbar (p_d'' + kp e + ki int e + kd e') + f(t-L) - mbar p''(t-L)
+
+    With ideal TDE the position form with kd = 0 (Table 2's z) is s^3 + kp s + ki: unstable for
+    any positive gains; the velocity form is (1 + kd) s^2 + kp s + ki, stable."""
+
+    def __init__(self, gains: list, L: float, hover_force: list | None = None, form: str = "velocity"):
+        if form not in ("velocity", "position"):
+            raise ValueError(f"TDE-PID form {form!r}: expected velocity or position")
         self.gains = list(gains)
         self.n = len(self.gains)
         self.L = L
+        self.form = form
         self.tde = [_Tde(L) for _ in range(self.n)]
         self.integral = [[0.0] * 3 for _ in range(self.n)]
         self.hover_force = hover_force or [(0.0, 0.0, 0.0)] * self.n
 
     def update(self, p, v, p_d, v_d, a_d, stamps: list | None = None) -> list:
         out = []
+        velocity = self.form == "velocity"
         for i, g in enumerate(self.gains):
             acc_prev = self.tde[i].accel_prev(p[i], stamps[i] if stamps else None)
             f_prev = self.tde[i].f_prev or self.hover_force[i]
             f = []
             for k in range(3):
                 e, de = p_d[i][k] - p[i][k], v_d[i][k] - v[i][k]
-                self.integral[i][k] += e * self.L
-                f.append(g.mbar[k] * (a_d[i][k] + g.kp[k] * e + g.ki[k] * self.integral[i][k] + g.kd[k] * de)
-                         + f_prev[k] - g.mbar[k] * acc_prev[k])
+                if velocity:
+                    pid = g.kp[k] * de + g.ki[k] * e + g.kd[k] * (a_d[i][k] - acc_prev[k])
+                else:
+                    self.integral[i][k] += e * self.L
+                    pid = g.kp[k] * e + g.ki[k] * self.integral[i][k] + g.kd[k] * de
+                f.append(g.mbar[k] * (a_d[i][k] + pid) + f_prev[k] - g.mbar[k] * acc_prev[k])
             out.append(tuple(f))
         return out
 

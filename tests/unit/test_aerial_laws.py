@@ -60,3 +60,44 @@ def test_ntsm_gains_refuse_out_of_range_exponents():
     with pytest.raises(ValueError, match="beta"):
         NtsmGains.from_config({"mbar": [1, 1, 1], "alpha": [1, 1, 1], "beta": [2.5, 1.2, 1.2], "gamma": [0.6] * 3,
                                "sigma1": [1] * 3, "sigma2": [1] * 3})
+
+
+def test_tde_pid_both_forms_by_hand():
+    """One vehicle, x axis, first sample (p''(t-L) = 0): e = 0.1, e' = 0.2, p_d'' = 0.5, f(t-L) = 1 N,
+    mbar 0.1, kp 2, ki 0.5, kd 0.3, L = 0.02.
+    velocity form: 0.1 * (0.5 + 2 * 0.2 + 0.5 * 0.1 + 0.3 * (0.5 - 0)) + 1 = 1.11
+    position form: int e = 0.1 * 0.02 = 0.002; 0.1 * (0.5 + 2 * 0.1 + 0.5 * 0.002 + 0.3 * 0.2) + 1 = 1.0761"""
+    g = PidGains(mbar=(0.1,) * 3, kp=(2.0,) * 3, ki=(0.5,) * 3, kd=(0.3,) * 3)
+    args = ([(0.0, 0.0, 0.0)], [(0.0, 0.0, 0.0)], [(0.1, 0.0, 0.0)], [(0.2, 0.0, 0.0)], [(0.5, 0.0, 0.0)])
+    vel = TdePid([g], 0.02, hover_force=[(1.0, 0.0, 0.0)], form="velocity").update(*args)
+    pos = TdePid([g], 0.02, hover_force=[(1.0, 0.0, 0.0)], form="position").update(*args)
+    assert vel[0][0] == pytest.approx(1.11, rel=1e-12)
+    assert pos[0][0] == pytest.approx(1.0761, rel=1e-12)
+    with pytest.raises(ValueError, match="velocity or position"):
+        TdePid([g], 0.02, form="pd")
+
+
+def _hold_altitude(form: str, seconds: float = 30.0) -> float:
+    """An independent 1-D plant for the test: a 3.75 kg mass under gravity driven by the law's
+    force, integrated exactly over each 20 ms period (force held), starting 1 m below the
+    reference; Table 2's z gains of vehicle 1 (mbar 0.1, kp 5, ki 2, kd 0).  Returns the final
+    |error| in m (inf once it has blown up)."""
+    m, g0, L = 3.75, 9.81, 0.02
+    gains = PidGains(mbar=(0.1,) * 3, kp=(5.0,) * 3, ki=(2.0,) * 3, kd=(0.0,) * 3)
+    law = TdePid([gains], L, hover_force=[(m * g0, 0.0, 0.0)], form=form)
+    p, v = 0.0, 0.0
+    for k in range(int(seconds / L)):
+        f = law.update([(p, 0.0, 0.0)], [(v, 0.0, 0.0)], [(1.0, 0.0, 0.0)], [(0.0, 0.0, 0.0)], [(0.0, 0.0, 0.0)],
+                       stamps=[k * L])
+        law.applied(f)
+        a = f[0][0] / m - g0
+        p, v = p + v * L + 0.5 * a * L * L, v + a * L
+        if abs(p) > 1e3:
+            return math.inf
+    return abs(1.0 - p)
+
+
+def test_table_2_z_gains_need_the_velocity_form():
+    """kd = 0 on z: the position form diverges, PX4's velocity form settles on the reference."""
+    assert _hold_altitude("position") > 10.0
+    assert _hold_altitude("velocity") < 0.01
