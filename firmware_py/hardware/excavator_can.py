@@ -78,8 +78,8 @@ class ExcavatorCanHardware:
                 log.append((f.frame_id, f.data, f.rx_ns, out.kind))
 
     def read(self, overrun: bool = False) -> tuple[Inputs, list]:
-        """(this cycle's inputs, [(id, data, rx_ns, result)] of the frames received since the last read)."""
-        """Drain the bus and build this cycle's inputs.  Freshness counts control cycles the loop
+        """Drain the bus and build this cycle's inputs; returns them with [(id, data, rx_ns, result)]
+        of the frames received since the last read.  Freshness counts control cycles the loop
         actually ran without a new frame: a stall of the controller itself (timer expirations it
         slept through) is not evidence of a lost sensor — the overrun detector deals with it."""
         self.poll()
