@@ -204,7 +204,8 @@ def _make_encode(msg: _Message):
     """One message's encoder as straight-line code, the arithmetic the per-signal loop did, term
     for term: an integer signal as int(v); a physical one as round((v / si_factor - offset) /
     scale) with NaN -> the raw minimum; each clamped to its DBC range and counted."""
-    lines = ["def encode(rec, counter):", "    clamped = 0", "    raw = (counter & 15) << %d" % msg.counter_start]
+    lines = ["def encode(rec, counter):", "    clamped = 0",
+             f"    raw = (counter & {(1 << COUNTER_BITS) - 1}) << {msg.counter_start}"]
     for i, s in enumerate(msg.signals):
         v = f"v{i}"
         if s.integer:
