@@ -19,9 +19,8 @@ def writer_throughput(cycles: int = 20_000) -> dict:
     diag = {"t_run_s": 1.23, "l_ref_m": [1.1, 1.2, 1.3], "l_dot_ref_m_s": [0.01, 0.02, 0.03], "e_m": [1e-3] * 3,
             "u": [0.3, -0.2, 0.1], "s": [0.0] * 3}
     out = Outputs([350.0, 0.0, 420.0, 0.0, 0.0, 300.0], True, 3, 0, diag)
-    rx = [{"id": 0x0CFF1090 + i, "data": "00" * 8, "rx_ns": 1, "result": "ok"} for i in range(7)]
-    tx = [{"id": 0x0CFF3080, "data": "00" * 8, "ok": True, "tx_ns": 2}, {"id": 0x0CFF3180, "data": "00" * 8,
-                                                                         "ok": True, "tx_ns": 2}]
+    rx = [(0x0CFF1090 + i, bytes(8), 1, "ok") for i in range(7)]          # as ExcavatorCanHardware.poll keeps them
+    tx = [(0x0CFF3080, bytes(8), True, 2), (0x0CFF3180, bytes(8), True, 2)]   # as its write() returns them
     with tempfile.TemporaryDirectory() as d:
         path = os.path.join(d, "w.mcap")
         logger = McapLogger(path, CHANNELS, {}, 0.1, queue_records=cycles + 10)
