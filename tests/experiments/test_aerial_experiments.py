@@ -40,3 +40,16 @@ def test_ntsm_beats_tde_pid_by_the_papers_margins(exp1):
     for k in AXES:
         for index, least in PAPER_MIN_REDUCTION.items():
             assert -change(pid[k][index], ntsm[k][index]) >= least, (k, index, pid[k][index], ntsm[k][index])
+
+
+def test_hil_tde_pid_agrees_with_its_lockstep_twin(exp1):
+    """Exp. 1's baseline as the two real processes over loopback MAVLink (`--hil`), 40 s on the
+    wall clock: IAE within 10 % of the lockstep run on every axis (the issue's bound).  NTSM's
+    limit cycle is left out: its IAE moves with where the cycle's phase lands (README)."""
+    from rig.aerial_experiment import hil_run
+    hil = hil_run(str(ROOT / "config" / "aerial.yaml"), "TDE-PID", "pid", False, False, 40.0)
+    assert hil["rc"] == 0, hil
+    lock = exp1["TDE-PID"]["metrics"]
+    for k in AXES:
+        ratio = hil["metrics"][k]["IAE"] / lock[k]["IAE"]
+        assert abs(ratio - 1.0) <= 0.10, (k, hil["metrics"][k]["IAE"], lock[k]["IAE"])
