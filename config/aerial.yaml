@@ -35,7 +35,12 @@ environment:
 simulation:
   physics_rate_hz: 1000
   control_rate_hz: 250            # the PX4-like attitude/rate loop inside each vehicle
-  px4_params: {}                  # PX4 parameter overrides, e.g. {COM_OF_LOSS_T: 0.5}
+  # PX4 parameter overrides, e.g. {COM_OF_LOSS_T: 0.5}.  [A] The paper does not give its vehicles'
+  # PX4 tuning; its Table 2 gains were tuned on them, and they need an attitude loop faster than
+  # PX4's default MC_ROLL_P / MC_PITCH_P = 6.5 (time constant ~0.15 s): with 6.5 the NTSM of Table 2
+  # falls into a 0.5 Hz limit cycle of 40-50 cm here, with 12 (PX4's documented maximum, ~0.08 s)
+  # it flies within 27 cm (README, Aerial manipulators).
+  px4_params: {MC_ROLL_P: 12.0, MC_PITCH_P: 12.0}
 
 logging:
   directory: logs

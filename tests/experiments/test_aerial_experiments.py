@@ -1,8 +1,9 @@
-"""The paper's aerial Experiment 1 in lockstep (Wu, Wang et al. 2026, Table 3), with the gains of
-Table 2 as configured: the TDE-PID baseline in PX4's velocity-loop form
+"""The paper's aerial experiments in lockstep (Wu, Wang et al. 2026, Tables 3-4), with the gains
+of Table 2 as configured: the TDE-PID baseline in PX4's velocity-loop form
 (`controller.pid_form: velocity`, whose gains are PX4's defaults for vehicle 2) and NTSM + TDE +
-DCC.  The paper's margins are the reference values; where this build misses them the test is a
-strict expected failure, so the suite says so the day it passes."""
+DCC, on the virtual vehicles of config/aerial.yaml (attitude gains MC_ROLL_P / MC_PITCH_P = 12,
+an assumption: README).  The paper's figures are the reference values; where this build misses
+one the test is a strict expected failure, so the suite says so the day it passes."""
 import math
 
 import pytest
@@ -14,42 +15,56 @@ from tests.conftest import ROOT
 AXES = ("Xe1", "Xe2", "Ye1", "Ye2")
 # Table 3: NTSM's reductions against TDE-PID; the issue asks for at least the smallest of each
 PAPER_MIN_REDUCTION = {"IAE": 0.458, "ITAE": 0.441, "ISE": 0.665}
+PAPER_MAX_SWING_RISE = 0.183       # Exp. 2: the arm's swing raises NTSM's IAE by at most 18.3 %
 
 
 @pytest.fixture(scope="module")
-def exp1():
+def runs():
     cfg = aerial_config.load(ROOT / "config" / "aerial.yaml")
-    runs = run_experiments(cfg, names=("exp1",))["exp1"]
-    return {r["label"]: r for r in runs}
+    return {n: {r["label"]: r for r in rs} for n, rs in run_experiments(cfg).items()}
 
 
-def test_the_table_2_tde_pid_flies_the_circle(exp1):
+def test_the_table_2_tde_pid_flies_the_circle(runs):
     """The position-form PID with Table 2's k_D,z = 0 cannot be stable; PX4's form is, and its
     errors are of the paper's order (Table 3, PID: IAE 304-466 cm s)."""
-    pid = exp1["TDE-PID"]
+    pid = runs["exp1"]["TDE-PID"]
     assert not pid["diverged"] and pid["max_abs_error_cm"] < 100.0, pid["max_abs_error_cm"]
     for k in AXES:
         iae = pid["metrics"][k]["IAE"]
         assert math.isfinite(iae) and 50.0 < iae < 1500.0, (k, iae)
 
 
-@pytest.mark.xfail(strict=True, reason="with Table 2's reaching gains NTSM settles into a 0.5 Hz horizontal limit cycle "
-                                        "of 40-50 cm here (IAE 900-1100 cm s against the PID's 180-450): README, Aerial")
-def test_ntsm_beats_tde_pid_by_the_papers_margins(exp1):
-    pid, ntsm = exp1["TDE-PID"]["metrics"], exp1["NTSM"]["metrics"]
+def test_ntsm_beats_tde_pid_by_the_papers_margins(runs):
+    """Exp. 1: IAE, ITAE and ISE reduced by at least Table 3's smallest reductions on every axis."""
+    pid, ntsm = runs["exp1"]["TDE-PID"]["metrics"], runs["exp1"]["NTSM"]["metrics"]
     for k in AXES:
         for index, least in PAPER_MIN_REDUCTION.items():
             assert -change(pid[k][index], ntsm[k][index]) >= least, (k, index, pid[k][index], ntsm[k][index])
 
 
-def test_hil_tde_pid_agrees_with_its_lockstep_twin(exp1):
+def test_removing_the_deviation_coupling_raises_the_synchronisation_error(runs):
+    """Exp. 3 (Table 4): without DCC the synchronisation IAE rises, in X (paper +22.7 %) and Y (+5 %)."""
+    dcc, no = runs["exp3"]["NTSM with DCC"]["metrics"], runs["exp3"]["NTSM without DCC"]["metrics"]
+    for k in ("Xs1", "Ys1"):
+        assert no[k]["IAE"] > 1.05 * dcc[k]["IAE"], (k, dcc[k]["IAE"], no[k]["IAE"])
+
+
+@pytest.mark.xfail(strict=True, reason="the assumed arm swing (0.35 kg, +-15 cm in x at 0.5 Hz) tilts the platform "
+                                        "and raises NTSM's IAE in x 3-6 fold here; y is unaffected (README, Aerial)")
+def test_the_arm_swing_raises_ntsm_iae_by_at_most_the_papers_18_percent(runs):
+    still, swing = runs["exp2"]["NTSM, arm still"]["metrics"], runs["exp2"]["NTSM, arm swinging"]["metrics"]
+    for k in AXES:
+        assert change(still[k]["IAE"], swing[k]["IAE"]) <= PAPER_MAX_SWING_RISE, (k, still[k]["IAE"], swing[k]["IAE"])
+
+
+def test_hil_tde_pid_agrees_with_its_lockstep_twin(runs):
     """Exp. 1's baseline as the two real processes over loopback MAVLink (`--hil`), 40 s on the
-    wall clock: IAE within 10 % of the lockstep run on every axis (the issue's bound).  NTSM's
-    limit cycle is left out: its IAE moves with where the cycle's phase lands (README)."""
+    wall clock: IAE within 10 % of the lockstep run on every axis (the issue's bound).  NTSM is
+    left out: over the bus its IAE came out 1.27-1.37x its lockstep twin's (README)."""
     from rig.aerial_experiment import hil_run
     hil = hil_run(str(ROOT / "config" / "aerial.yaml"), "TDE-PID", "pid", False, False, 40.0)
     assert hil["rc"] == 0, hil
-    lock = exp1["TDE-PID"]["metrics"]
+    lock = runs["exp1"]["TDE-PID"]["metrics"]
     for k in AXES:
         ratio = hil["metrics"][k]["IAE"] / lock[k]["IAE"]
         assert abs(ratio - 1.0) <= 0.10, (k, hil["metrics"][k]["IAE"], lock[k]["IAE"])
