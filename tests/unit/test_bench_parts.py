@@ -1,0 +1,22 @@
+"""The benchmarks' measuring code, run small: `make bench` is never part of `make test`, so a change
+to the controller's interfaces could otherwise break it unseen (the MCAP writer bench once stopped
+a 30-minute run at its last part).  Only what each part produces is checked here; its figures
+belong to `make bench`."""
+from bench.costs import aerial_costs, excavator_cycle_costs
+from bench.logbench import writer_throughput
+
+
+def test_the_log_bench_writes_and_reads_back_every_record():
+    r = writer_throughput(300)
+    assert r["records"] > 300 and r["records_written"] == r["records"] == r["read_back"] and r["dropped"] == 0
+
+
+def test_the_cycle_cost_bench_times_every_part_of_the_excavator_cycle():
+    parts = excavator_cycle_costs(max_s=6.0)
+    assert set(parts) == {"decode", "checks", "inputs", "control law", "encode + send", "log enqueue", "whole cycle"}
+    assert all(p["n"] > 50 and 0.0 < p["p50_us"] <= p["p99_us"] <= p["max_us"] for p in parts.values()), parts
+
+
+def test_the_aerial_cost_bench_runs_two_vehicles():
+    r = aerial_costs(2, duration_s=2.0)
+    assert r["vehicles"] == 2 and r["cycles"] > 50 and r["cycle_p50_us"] > 0.0
