@@ -22,9 +22,9 @@ from drivers.errors import BusInitError
 
 try:  # python-can's own wire format for udp_multicast
     import msgpack
-    from can.interfaces.udp_multicast.utils import pack_message, unpack_message
+    from can.interfaces.udp_multicast.utils import pack_message
 except ImportError:  # pragma: no cover - the multicast extra is a dependency
-    msgpack = pack_message = unpack_message = None
+    msgpack = pack_message = None
 
 
 @dataclass(slots=True)
@@ -60,7 +60,6 @@ def pack_frame(frame_id: int, data: bytes, timestamp: float) -> bytes:
 
 class UdpMulticastBus:
     def __init__(self, group: str, port: int, receive_buffer_bytes: int):
-        import can  # noqa: F401  (python-can provides the message type and wire format)
         if pack_message is None:
             raise BusInitError("udp_multicast needs python-can[multicast] (msgpack)")
         self.stats = BusStats()
@@ -95,7 +94,6 @@ class UdpMulticastBus:
         self._rx, self._tx = rx, tx
         self._own_port = tx.getsockname()[1]
         self.receive_buffer_bytes = rx.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
-        self._Message = can.Message
 
     def fileno(self) -> int:
         return self._rx.fileno()
