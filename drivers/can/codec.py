@@ -78,7 +78,6 @@ class _Message:
     crc_bytes: int
     crc: object              # crc(frame_id, bytes before the CRC) -> int
     is_fd: bool
-    unpack: object = None    # unpack(frame_id, raw int) -> Decoded | Rejection (generated, below)
     decode: object = None    # decode(frame_id, data) -> Decoded | Rejection: length, CRC, unpack (generated)
     encode: object = None    # encode(record, counter) -> (frame id, data, clamped) (generated)
 
@@ -115,8 +114,7 @@ class Codec:
                 raise ValueError(f"{m.name}: DBC signals {[s.si_name for s in sigs]} != {cls.__name__} {fields}")
             msg = _Message(m.name, m.frame_id, tuple(sigs), cls, m.length, counter.start, crc.length // 8,
                            _CRC_OF_WIDTH[crc.length], m.is_fd)
-            unpack = _make_unpack(msg)
-            msg = dataclasses.replace(msg, unpack=unpack, decode=_make_decode(msg, unpack), encode=_make_encode(msg))
+            msg = dataclasses.replace(msg, decode=_make_decode(msg, _make_unpack(msg)), encode=_make_encode(msg))
             self.by_id[m.frame_id] = msg
             self.by_name[m.name] = msg
 
