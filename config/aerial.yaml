@@ -72,6 +72,11 @@ controller:
   # derivative) | position (the textbook acceleration-level PID on the position error, which with
   # kd = 0 on z cannot be stable).  firmware_py/aerial/laws.py, TdePid.
   pid_form: velocity
+  # bring each vehicle's newest LOCAL_POSITION_NED to the cycle's time before the law sees it
+  # (its age from the vehicle's time_boot_ms, the vehicle's clock mapped to ours by the smallest
+  # arrival - stamp).  An unsynchronised 20 ms loop reads samples 0-10 ms old; uncompensated,
+  # every 4 ms of age costs NTSM about a sixth more IAE (README, Aerial manipulators).
+  extrapolate_telemetry: true
 
 # Link faults of the virtual vehicles (sim_hil/multicopter/faults.py), e.g.
 #   - {kind: telemetry_drop, vehicle: 0, at_s: 12.0, duration_s: 1.0, message: LOCAL_POSITION_NED}

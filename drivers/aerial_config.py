@@ -120,7 +120,7 @@ SCHEMA = {
                                      "gamma": Vec(3, 0.0, 1.0), "sigma1": Vec(3, 0.0, 1e3), "sigma2": Vec(3, 0.0, 1e3)}),
                    "pid": GainList({"mbar": Vec(3, 1e-4, 100.0), "kp": Vec(3, 0.0, 1e3), "ki": Vec(3, 0.0, 1e3),
                                     "kd": Vec(3, 0.0, 1e3)}),
-                   "pid_form": Choice(("velocity", "position"))},
+                   "pid_form": Choice(("velocity", "position")), "extrapolate_telemetry": Bool()},
     "faults": FaultList(),
     "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True)},
 }

@@ -50,6 +50,7 @@ class AerialApp:
         self.masses = ctl["nominal_mass_kg"]
         self.law = make_law(ctl, law_name, self.masses, dcc)
         self.takeoff_s = takeoff_s
+        self.extrapolate = ctl["extrapolate_telemetry"]
         self.t_exp0 = None
         self.rows: list = []
 
@@ -63,17 +64,29 @@ class AerialApp:
     def cycle(self, t: float) -> list:
         clients, n = self.clients, self.n
         ready = all(c.state == FLYING and c.pos for c in clients)
-        if ready and t >= self.takeoff_s and self.t_exp0 is None:
-            self.t_exp0 = t
+        if ready and self.t_exp0 is None:
+            # the trajectory's clock is vehicle 1's: it starts when that vehicle's own time reads
+            # takeoff_s (or at once, for vehicles up longer), so a lockstep run and a run over the
+            # network with the same simulator seed meet the same gusts at the same point of it
+            t_start = self.takeoff_s + clients[0].clock_offset
+            if t >= t_start:
+                self.t_exp0 = t_start if t - t_start < self.ctl["period_s"] else t
         if self.t_exp0 is None:
             sps = [c.position_setpoint(reference(0.0, self.offsets[i])[0]) for i, c in enumerate(clients)]
         else:
             te = t - self.t_exp0
             refs = [reference(te, self.offsets[i]) for i in range(n)]
-            p = [c.pos[1] for c in clients]
-            v = [c.pos[2] for c in clients]
-            stamps = [c.pos[3] for c in clients]
-            forces = self.law.update(p, v, [r[0] for r in refs], [r[1] for r in refs], [r[2] for r in refs], stamps)
+            if self.extrapolate:
+                # every vehicle's state brought to this cycle's time; the law then sees evenly
+                # spaced samples (stamps None: Eq. 15's spacing is L)
+                est = [c.state_at(t) for c in clients]
+                p_law, v_law, stamps = [x[0] for x in est], [x[1] for x in est], None
+                ages = [x[2] for x in est]
+            else:
+                p_law, v_law = [c.pos[1] for c in clients], [c.pos[2] for c in clients]
+                stamps = [c.pos[3] for c in clients]
+                ages = [0.0] * n
+            forces = self.law.update(p_law, v_law, [r[0] for r in refs], [r[1] for r in refs], [r[2] for r in refs], stamps)
             applied, sps = [], []
             lim = math.radians(self.ctl["tilt_max_deg"])
             hover = self.ctl["hover_thrust"]
@@ -88,5 +101,7 @@ class AerialApp:
                 applied.append((-f_app * cr * sp, f_app * sr, -f_app * cr * cp))
                 sps.append(clients[i].attitude_setpoint(roll, pitch, 0.0, thrust))
             self.law.applied(applied)
-            self.rows.append({"t_s": te, "p": p, "p_d": [r[0] for r in refs]})
+            # the record is what was measured, against the reference at the time it was measured
+            self.rows.append({"t_s": te, "p": [c.pos[1] for c in clients],
+                              "p_d": [reference(te - ages[i], self.offsets[i])[0] for i in range(n)]})
         return [c.step(t, sps[i]) for i, c in enumerate(clients)]

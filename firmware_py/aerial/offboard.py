@@ -30,6 +30,13 @@ class OffboardClient:
         self.stale_s, self.prestream_s, self.rate_hz = stale_s, prestream_s, position_rate_hz
         self.t_state = 0.0
         self.pos = None            # (t received, p, v, t measured on the vehicle) from LOCAL_POSITION_NED
+        self.pos_prev = None       # the sample before it: the acceleration for extrapolating
+        # the vehicle's clock in ours: t_ours = t_vehicle + offset.  The smallest (arrival -
+        # stamp) seen is the offset plus the shortest transit; the minimum is kept over two
+        # 1 s buckets so a clock that steps (a vehicle reboot) is followed within 2 s.
+        self.clock_offset = None
+        self._offset_buckets = [math.inf, math.inf]
+        self._bucket_t = None
         self.hb = None             # (t, custom_mode, armed)
         self.pending = None        # (command, sent_t, tries)
         self.rejections = 0
@@ -52,7 +59,11 @@ class OffboardClient:
                 # a valid CRC does not make a number: never let a NaN reach the law (row 19)
                 self.rejected_nonfinite += 1
                 return
-            self.pos = (t, vals[:3], vals[3:], msg.time_boot_ms / 1000.0)
+            stamp = msg.time_boot_ms / 1000.0
+            if self.pos is not None and stamp > self.pos[3]:
+                self.pos_prev = self.pos
+            self.pos = (t, vals[:3], vals[3:], stamp)
+            self._track_offset(t - stamp, t)
         elif typ == "COMMAND_ACK" and self.pending and msg.command == self.pending[0]:
             if msg.result == mav.MAV_RESULT_ACCEPTED:
                 self.pending = None
@@ -65,6 +76,27 @@ class OffboardClient:
                 self.pending = (self.pending[0], -math.inf, self.pending[2])   # retry next cycle
             else:
                 self._go(t, FAULT, f"command {msg.command} refused with result {msg.result}")
+
+    def _track_offset(self, d: float, t: float) -> None:
+        if self._bucket_t is None or t - self._bucket_t >= 1.0:
+            self._offset_buckets = [self._offset_buckets[1], math.inf]
+            self._bucket_t = t
+        self._offset_buckets[1] = min(self._offset_buckets[1], d)
+        self.clock_offset = min(self._offset_buckets)
+
+    def state_at(self, t: float) -> tuple:
+        """Position and velocity extrapolated from the newest sample to our time t, with the
+        sample's age from the vehicle's own stamp (a 100 Hz stream read by an unsynchronised
+        20 ms loop is 0-10 ms old, and the sliding-mode law loses accuracy with every millisecond
+        of it); the acceleration is the velocity's last difference.  Returns (p, v, age_s)."""
+        _, p, v, stamp = self.pos
+        age = min(max(t - (stamp + self.clock_offset), 0.0), self.stale_s)
+        if self.pos_prev is None or age == 0.0:
+            return p, v, age
+        dt = stamp - self.pos_prev[3]
+        a = [(v[k] - self.pos_prev[2][k]) / dt for k in range(3)]
+        return (tuple(p[k] + v[k] * age + 0.5 * a[k] * age * age for k in range(3)),
+                tuple(v[k] + a[k] * age for k in range(3)), age)
 
     def _command(self, t, cmd, *params) -> list:
         p = list(params) + [0.0] * (7 - len(params))

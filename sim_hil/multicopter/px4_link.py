@@ -320,7 +320,9 @@ class Px4Link:
 
     def _stream(self, mid, t, state):
         roll, pitch, yaw = euler_from_quat(state.q)
-        tb = int((t - self.boot_t) * 1000) & 0xFFFFFFFF
+        # whole microseconds first (as PX4's hrt clock), then floored to ms: t = k * 0.004 in
+        # floating point must not land a millisecond early
+        tb = (int(round((t - self.boot_t) * 1e6)) // 1000) & 0xFFFFFFFF
         p, v, w = state.p, state.v, state.w
         if mid == mav.MAVLINK_MSG_ID_HEARTBEAT:
             base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mav.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)

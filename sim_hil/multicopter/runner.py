@@ -70,14 +70,19 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
     print("READY", flush=True)
     truth_every = max(1, int(round(0.02 / sim.period_s)))
     exit_code = 0
+    held: list = []                 # the last tick's telemetry, sent at the next wake
     try:
         while not stop.signal_name and (duration_s <= 0 or sim.t < duration_s):
             n, wake, release = waiter.wait()
             batch = []
             for _ in range(n):
-                for i, msgs in sim.tick():
+                # a tick integrates the period that starts now, so its telemetry describes the
+                # state one period ahead: it leaves at the next wake, when that state is due,
+                # never before (a vehicle cannot report its future)
+                for i, msgs in held:
                     for m in msgs:
                         socks[i].sendto(m.pack(sim.vehicles[i].link.mav), remotes[i])
+                held = sim.tick()
                 now = time.monotonic_ns()
                 for i, v in enumerate(sim.vehicles):
                     ev = v.link.events

@@ -86,6 +86,9 @@ class MulticopterSim:
                 v.gust[i] += -a * v.gust[i] + env["wind_gust_n"] * math.sqrt(2 * a) * v.rng.gauss(0.0, 1.0)
             wind = tuple(env["wind_mean_n"][i] + v.gust[i] for i in range(3))
             fly(v.state, v.motor_cmd, v.par, self.dt, self.substeps, t, v.arm_motion, wind)
-            out.append((v.index, self.faults.outgoing(v.index, t, v.link.telemetry(t, v.state))))
+            # telemetry describes the state just integrated, so it carries that state's time
+            # (time_boot_ms is when the estimate holds, as PX4 stamps its estimator output)
+            t_state = t + self.period_s
+            out.append((v.index, self.faults.outgoing(v.index, t, v.link.telemetry(t_state, v.state))))
         self.k += 1
         return out

@@ -57,14 +57,16 @@ def test_the_arm_swing_raises_ntsm_iae_by_at_most_the_papers_18_percent(runs):
         assert change(still[k]["IAE"], swing[k]["IAE"]) <= PAPER_MAX_SWING_RISE, (k, still[k]["IAE"], swing[k]["IAE"])
 
 
-def test_hil_tde_pid_agrees_with_its_lockstep_twin(runs):
-    """Exp. 1's baseline as the two real processes over loopback MAVLink (`--hil`), 40 s on the
-    wall clock: IAE within 10 % of the lockstep run on every axis (the issue's bound).  NTSM is
-    left out: over the bus its IAE came out 1.27-1.37x its lockstep twin's (README)."""
+@pytest.mark.parametrize("label,law,dcc", [("TDE-PID", "pid", False), ("NTSM", "ntsm", True)])
+def test_hil_exp1_agrees_with_its_lockstep_twin(runs, label, law, dcc):
+    """Exp. 1 as the two real processes over loopback MAVLink (`--hil`), 40 s on the wall clock:
+    IAE within 10 % of the lockstep run on every axis (the issue's bound).  The same simulator
+    seed and the trajectory started on the vehicle's clock give both the same gusts; the client
+    brings every sample to the cycle's time, so the unsynchronised timing of the network costs nothing."""
     from rig.aerial_experiment import hil_run
-    hil = hil_run(str(ROOT / "config" / "aerial.yaml"), "TDE-PID", "pid", False, False, 40.0)
+    hil = hil_run(str(ROOT / "config" / "aerial.yaml"), label, law, dcc, False, 40.0)
     assert hil["rc"] == 0, hil
-    lock = runs["exp1"]["TDE-PID"]["metrics"]
+    lock = runs["exp1"][label]["metrics"]
     for k in AXES:
         ratio = hil["metrics"][k]["IAE"] / lock[k]["IAE"]
         assert abs(ratio - 1.0) <= 0.10, (k, hil["metrics"][k]["IAE"], lock[k]["IAE"])
