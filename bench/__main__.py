@@ -162,8 +162,8 @@ def bench_experiments(a):
         g <= 60.0)
     acfg = aerial_config.load(ROOT / "config" / "aerial.yaml")
     t0 = time.perf_counter()
-    run_experiments(acfg, duration_s=40.0)
-    row("experiments", "aerial experiments 1-3 (6 flights of 40 s + take-off), lockstep, 2 workers",
+    run_experiments(acfg, duration_s=40.0, seeds=5)
+    row("experiments", "aerial experiments 1-3 (6 configurations x 5 seeds, flights of 40 s + take-off), lockstep, 2 workers",
         time.perf_counter() - t0, "s", "")
 
 

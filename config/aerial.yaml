@@ -31,6 +31,15 @@ environment:
   seed: 2026
   wind_mean_n: [0.0, 0.0, 0.0]
   wind_gust_n: 0.3                # standard deviation of the gust force (Ornstein-Uhlenbeck, 1 s)
+  # [A] the error of what each vehicle reports (LOCAL_POSITION_NED etc.): a GPS-aided EKF's, the
+  # paper's vehicles fly on GPS.  Slow: a wandering velocity error integrated into the position
+  # and pulled back by the fixes; fast: a little white noise (sim_hil/multicopter/estimator.py).
+  nav_error:
+    velocity_drift_m_s: 0.02
+    velocity_drift_tau_s: 1.0
+    position_pull_tau_s: 5.0
+    position_white_m: 0.0002
+    velocity_white_m_s: 0.005
 
 simulation:
   physics_rate_hz: 1000

@@ -93,30 +93,46 @@ PAPER = {"exp1": "NTSM vs TDE-PID: IAE -45.8 ... -66.6 %, ITAE -44.1 ... -66.5 %
 
 
 def _one(args):
-    cfg, label, law, dcc, swing, duration_s = args
+    cfg, label, law, dcc, swing, duration_s, seed = args
     import copy
     c = copy.deepcopy(cfg)
     c["airframe"]["arm"]["swing"] = swing
+    c["environment"]["seed"] = seed
     r = run(c, c["controller"], law, dcc, duration_s=duration_s)
     rows = r["rows"]
     m = metrics(rows, len(c["vehicles"]), c["controller"]["period_s"])
     worst_cm = max((abs(e) for x in rows for i in range(len(c["vehicles"])) for e in
                     ((x["p_d"][i][0] - x["p"][i][0]) * 100, (x["p_d"][i][1] - x["p"][i][1]) * 100)), default=float("nan"))
-    return {"label": label, "controller": law, "dcc": dcc, "arm_swing": swing, "clients": r["clients"],
+    return {"label": label, "controller": law, "dcc": dcc, "arm_swing": swing, "seed": seed, "clients": r["clients"],
             "metrics": m, "max_abs_error_cm": worst_cm, "diverged": not worst_cm < 100.0, "t_s": [x["t_s"] for x in rows],
             "errors_cm": [[[(x["p_d"][i][k] - x["p"][i][k]) * 100 for k in range(2)] for i in range(len(c["vehicles"]))]
                           for x in rows], "wall_s": r["wall_s"]}
 
 
-def run_experiments(cfg: dict, names=("exp1", "exp2", "exp3"), duration_s: float = 40.0) -> dict:
+def _pooled(per_seed: list) -> dict:
+    """One configuration over its seeds: the metrics averaged (the result), each seed's kept
+    (the spread); traces and client states from the first seed (the configured one)."""
+    first = per_seed[0]
+    keys = first["metrics"]
+    mean = {k: {m: sum(r["metrics"][k][m] for r in per_seed) / len(per_seed) for m in keys[k]} for k in keys}
+    return dict(first, metrics=mean, seeds=[r["seed"] for r in per_seed], seed_metrics=[r["metrics"] for r in per_seed],
+                max_abs_error_cm=max(r["max_abs_error_cm"] for r in per_seed),
+                diverged=any(r["diverged"] for r in per_seed), wall_s=sum(r["wall_s"] for r in per_seed))
+
+
+def run_experiments(cfg: dict, names=("exp1", "exp2", "exp3"), duration_s: float = 40.0, seeds: int = 1) -> dict:
+    """Every configuration of the named experiments, each flown with the configured seed and the
+    seeds - 1 that follow it (gusts and navigation errors differ, everything else is the same);
+    a configuration's metrics are the mean over its seeds."""
     from concurrent.futures import ProcessPoolExecutor
-    jobs = [(cfg, *spec, duration_s) for n in names for spec in EXPERIMENTS[n]]
-    keys = [(n, spec[0]) for n in names for spec in EXPERIMENTS[n]]
+    base = cfg["environment"]["seed"]
+    specs = [(n, spec) for n in names for spec in EXPERIMENTS[n]]
+    jobs = [(cfg, *spec, duration_s, base + j) for _, spec in specs for j in range(seeds)]
     with ProcessPoolExecutor(max_workers=2) as pool:
         results = list(pool.map(_one, jobs))
     out = {n: [] for n in names}
-    for (n, _), r in zip(keys, results):
-        out[n].append(r)
+    for i, (n, _) in enumerate(specs):
+        out[n].append(_pooled(results[i * seeds:(i + 1) * seeds]))
     return out
 
 

@@ -21,12 +21,15 @@ def summarise(results: dict) -> dict:
     out = {}
     for name, runs in results.items():
         entry = {"configurations": [{"label": r["label"], "clients": r["clients"], "diverged": r["diverged"],
-                                     "max_abs_error_cm": r["max_abs_error_cm"],
+                                     "max_abs_error_cm": r["max_abs_error_cm"], "seeds": r["seeds"],
                                      **{k: r["metrics"][k] for k in AXES}, **({k: r["metrics"][k] for k in SYNC} if name == "exp3" else {})}
                                     for r in runs]}
         a, b = runs[0]["metrics"], runs[1]["metrics"]
         keys = SYNC if name == "exp3" else AXES
         entry["change_second_vs_first"] = {k: {m: change(a[k][m], b[k][m]) for m in ("IAE", "ITAE", "ISE")} for k in keys}
+        # the same change seed by seed (both configurations meet the same gusts and sensor errors)
+        entry["change_per_seed"] = {k: {m: [change(x[k][m], y[k][m]) for x, y in zip(runs[0]["seed_metrics"], runs[1]["seed_metrics"])]
+                                        for m in ("IAE", "ITAE", "ISE")} for k in keys}
         out[name] = entry
     return out
 
@@ -47,9 +50,14 @@ def markdown(summary: dict, wall_s: float) -> str:
         for c in e["configurations"]:
             for k in keys:
                 lines.append(f"| {c['label']} | {k} | {c[k]['IAE']:.1f} | {c[k]['ITAE']:.1f} | {c[k]['ISE']:.1f} |")
-        lines += ["", "| axis | IAE change | ITAE change | ISE change |", "|---|---:|---:|---:|"]
+        n_seeds = len(e["configurations"][0]["seeds"])
+        lines += ["", f"Mean over {n_seeds} simulator seed{'s' if n_seeds > 1 else ''} "
+                      f"({', '.join(map(str, e['configurations'][0]['seeds']))}); in brackets the range seed by seed.", "",
+                  "| axis | IAE change | ITAE change | ISE change |", "|---|---:|---:|---:|"]
         for k, v in e["change_second_vs_first"].items():
-            lines.append(f"| {k} | {v['IAE'] * 100:+.1f} % | {v['ITAE'] * 100:+.1f} % | {v['ISE'] * 100:+.1f} % |")
+            per = e["change_per_seed"][k]
+            lines.append(f"| {k} | " + " | ".join(f"{v[m] * 100:+.1f} % [{min(per[m]) * 100:+.0f} … {max(per[m]) * 100:+.0f}]"
+                                                 for m in ("IAE", "ITAE", "ISE")) + " |")
         lines.append("")
     lines.append(f"{sum(len(e['configurations']) for e in summary.values())} runs in {wall_s:.1f} s wall time.")
     return "\n".join(lines) + "\n"
@@ -83,6 +91,9 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--config", default=str(ROOT / "config" / "aerial.yaml"))
     ap.add_argument("--experiments", default="exp1,exp2,exp3")
     ap.add_argument("--duration", type=float, default=40.0, help="seconds of the trajectory per run")
+    ap.add_argument("--seeds", type=int, default=5,
+                    help="fly each configuration with this many simulator seeds (the configured one and the "
+                         "following), report the mean (lockstep only)")
     ap.add_argument("--out", default=None)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--hil", action="store_true")
@@ -97,10 +108,13 @@ def main(argv: list[str]) -> int:
     if bad:
         print(f"error: --experiments {bad[0]!r}: expected a comma list of {', '.join(EXPERIMENTS)}", file=sys.stderr)
         return 2
+    if a.seeds < 1:
+        print(f"error: --seeds {a.seeds}: expected 1 or more", file=sys.stderr)
+        return 2
     if a.hil:
         return _hil(a, cfg, names)
     t0 = time.monotonic()
-    results = run_experiments(cfg, names, a.duration)
+    results = run_experiments(cfg, names, a.duration, a.seeds)
     wall = time.monotonic() - t0
     summary = summarise(results)
     out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("aerial-%Y%m%d-%H%M%S"))

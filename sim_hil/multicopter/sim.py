@@ -11,6 +11,7 @@ import math
 import random
 
 from drivers.mavlink_signing import key_from_hex, now_timestamp
+from sim_hil.multicopter.estimator import Estimate, NavError
 from sim_hil.multicopter.faults import LinkFaults
 from sim_hil.multicopter.px4_link import Px4Link
 from sim_hil.multicopter.quad import GRAVITY, QuadParams, QuadState, fly
@@ -34,6 +35,9 @@ class Vehicle:
         swing_w = 2 * math.pi / self.arm["swing_period_s"] if self.arm["swing"] else 0.0
         self.arm_motion = (*self.arm["rest_body_m"], *self.arm["swing_amplitude_m"], swing_w)
         self.rng = rng
+        # the estimate's errors draw from their own stream, so the gusts stay what they were
+        self.nav = NavError(random.Random(cfg["environment"]["seed"] + 1000 * index + 500), cfg["environment"]["nav_error"])
+        self.estimate = Estimate(self.state, self.nav)
         self.gust = [0.0, 0.0, 0.0]
         self.motor_cmd = [0.0] * 4
 
@@ -89,6 +93,8 @@ class MulticopterSim:
             # telemetry describes the state just integrated, so it carries that state's time
             # (time_boot_ms is when the estimate holds, as PX4 stamps its estimator output)
             t_state = t + self.period_s
-            out.append((v.index, self.faults.outgoing(v.index, t, v.link.telemetry(t_state, v.state))))
+            # what the vehicle reports is its estimate (its own controllers fly on the truth)
+            v.nav.step(self.period_s)
+            out.append((v.index, self.faults.outgoing(v.index, t, v.link.telemetry(t_state, v.estimate))))
         self.k += 1
         return out

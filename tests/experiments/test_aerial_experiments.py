@@ -16,12 +16,14 @@ AXES = ("Xe1", "Xe2", "Ye1", "Ye2")
 # Table 3: NTSM's reductions against TDE-PID; the issue asks for at least the smallest of each
 PAPER_MIN_REDUCTION = {"IAE": 0.458, "ITAE": 0.441, "ISE": 0.665}
 PAPER_MAX_SWING_RISE = 0.183       # Exp. 2: the arm's swing raises NTSM's IAE by at most 18.3 %
+SEEDS = 5
 
 
 @pytest.fixture(scope="module")
 def runs():
     cfg = aerial_config.load(ROOT / "config" / "aerial.yaml")
-    return {n: {r["label"]: r for r in rs} for n, rs in run_experiments(cfg).items()}
+    # five simulator seeds (gusts and navigation errors); each figure is the mean over them
+    return {n: {r["label"]: r for r in rs} for n, rs in run_experiments(cfg, seeds=SEEDS).items()}
 
 
 def test_the_table_2_tde_pid_flies_the_circle(runs):
@@ -35,7 +37,8 @@ def test_the_table_2_tde_pid_flies_the_circle(runs):
 
 
 def test_ntsm_beats_tde_pid_by_the_papers_margins(runs):
-    """Exp. 1: IAE, ITAE and ISE reduced by at least Table 3's smallest reductions on every axis."""
+    """Exp. 1: IAE, ITAE and ISE reduced by at least Table 3's smallest reductions on every axis
+    (means over the seeds; one seed alone can miss on one axis: README)."""
     pid, ntsm = runs["exp1"]["TDE-PID"]["metrics"], runs["exp1"]["NTSM"]["metrics"]
     for k in AXES:
         for index, least in PAPER_MIN_REDUCTION.items():
@@ -66,7 +69,8 @@ def test_hil_exp1_agrees_with_its_lockstep_twin(runs, label, law, dcc):
     from rig.aerial_experiment import hil_run
     hil = hil_run(str(ROOT / "config" / "aerial.yaml"), label, law, dcc, False, 40.0)
     assert hil["rc"] == 0, hil
-    lock = runs["exp1"][label]["metrics"]
+    lock = runs["exp1"][label]["seed_metrics"][0]          # the configured seed, which the HIL run flies
+    assert runs["exp1"][label]["seeds"][0] == aerial_config.load(ROOT / "config" / "aerial.yaml")["environment"]["seed"]
     for k in AXES:
         ratio = hil["metrics"][k]["IAE"] / lock[k]["IAE"]
         assert abs(ratio - 1.0) <= 0.10, (k, hil["metrics"][k]["IAE"], lock[k]["IAE"])

@@ -70,3 +70,42 @@ def test_the_virtual_vehicle_stamps_telemetry_with_the_time_of_the_state_it_carr
     assert len(stamps) >= 35                       # PX4's default 30 Hz over 1.2 s
     for t_before, ms in stamps:
         assert ms == round((t_before + sim.period_s) * 1000), (t_before, ms)
+
+
+def _nav(**over):
+    from sim_hil.multicopter.estimator import NavError
+    import random
+    spec = {"velocity_drift_m_s": 0.0, "velocity_drift_tau_s": 1.0, "position_pull_tau_s": 5.0,
+            "position_white_m": 0.0, "velocity_white_m_s": 0.0, **over}
+    return NavError(random.Random(11), spec)
+
+
+def test_navigation_error_zero_is_the_truth_and_white_noise_has_its_sigma():
+    n = _nav()
+    for _ in range(100):
+        n.step(0.004)
+        assert n.p == (0.0, 0.0, 0.0) and n.v == (0.0, 0.0, 0.0)
+    n = _nav(position_white_m=0.002, velocity_white_m_s=0.01)
+    xs, vs = [], []
+    for _ in range(20000):
+        n.step(0.004)
+        xs.append(n.p[0])
+        vs.append(n.v[1])
+    sd = lambda a: (sum(x * x for x in a) / len(a)) ** 0.5     # noqa: E731 (zero-mean by construction)
+    assert sd(xs) == pytest.approx(0.002, rel=0.03) and sd(vs) == pytest.approx(0.01, rel=0.03)
+
+
+def test_navigation_velocity_drift_is_gauss_markov_with_its_sigma_and_correlation_time():
+    """Stationary sigma of the velocity error = sigma_v; its lag-tau autocorrelation = e^-1."""
+    n = _nav(velocity_drift_m_s=0.02, velocity_drift_tau_s=0.5)
+    dt, vs = 0.004, []
+    for _ in range(500):              # settle
+        n.step(dt)
+    for _ in range(300000):           # 1200 s, 2400 correlation times
+        n.step(dt)
+        vs.append(n.v[0])
+    var = sum(v * v for v in vs) / len(vs)
+    lag = int(0.5 / dt)
+    rho = sum(vs[i] * vs[i + lag] for i in range(len(vs) - lag)) / (len(vs) - lag) / var
+    assert var ** 0.5 == pytest.approx(0.02, rel=0.08)
+    assert rho == pytest.approx(2.718281828 ** -1, abs=0.06)
