@@ -12,11 +12,12 @@ from sim_hil.multicopter.sim import MulticopterSim
 
 
 def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, duration_s: float = 40.0,
-        takeoff_s: float = 8.0, phase_ticks: int = 0) -> dict:
+        takeoff_s: float = 8.0, phase_ticks: int = 0, latency_ticks: int = 0) -> dict:
     """Simulator and controller in one process; every message is packed to bytes by its sender and
     parsed by its receiver, exactly as over UDP.  The controller's 20 ms cycle runs phase_ticks
     simulator ticks after the telemetry-aligned one (a real controller's timer is not in step
-    with the vehicles')."""
+    with the vehicles'), and what it sends reaches the vehicles latency_ticks ticks later (0: in
+    time for the very next control step)."""
     cfg = dict(sim_cfg, controller=ctl)
     sim = MulticopterSim(sim_cfg, signing_timestamp=0)       # fixed signing clocks: runs repeat
     app = AerialApp(cfg, law_name, dcc, takeoff_s, signing_timestamp=0)
@@ -46,14 +47,15 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
         for dm in parsers[i].parse_buffer(data) or []:
             app.receive(i, dm, t)
         pending_decode[0] += clock() - t_dec
-    in_flight: list = []                       # controller -> vehicle bytes, delivered at the next tick
+    in_flight: list = []                       # (due tick, vehicle, bytes) controller -> vehicle
     while app.t_exp0 is None or sim.t < app.t_exp0 + duration_s:
         if sim.t > takeoff_s + duration_s + 30.0:
             break                              # never came up: the result says so
-        for i, data in in_flight:
+        due = [x for x in in_flight if x[0] <= sim.k]
+        in_flight = [x for x in in_flight if x[0] > sim.k]
+        for _, i, data in due:
             for r in sim.receive(i, data):
                 deliver(i, r.pack(sim.vehicles[i].link.mav), sim.t)
-        in_flight = []
         t0 = clock()
         ticked = sim.tick()
         sim_ns += clock() - t0
@@ -69,7 +71,7 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
         t1 = clock()
         for i, out in enumerate(outs):
             # like the UDP path: what the controller sends reaches the vehicle at its next tick
-            in_flight += [(i, m.pack(app.clients[i].mav)) for m in out]
+            in_flight += [(sim.k + latency_ticks, i, m.pack(app.clients[i].mav)) for m in out]
         t2 = clock()
         cycle_ns.append(t2 - t0)        # the cycle itself; telemetry is parsed as it arrives, between cycles
         for k, v in (("decode + receive", pending_decode[0]), ("law", law_ns[0]),
@@ -134,6 +136,32 @@ def run_experiments(cfg: dict, names=("exp1", "exp2", "exp3"), duration_s: float
     for i, (n, _) in enumerate(specs):
         out[n].append(_pooled(results[i * seeds:(i + 1) * seeds]))
     return out
+
+
+def _twin_run(args):
+    cfg, law, dcc, swing, duration_s, phase, latency = args
+    import copy
+    c = copy.deepcopy(cfg)
+    c["airframe"]["arm"]["swing"] = swing
+    r = run(c, c["controller"], law, dcc, duration_s=duration_s, phase_ticks=phase, latency_ticks=latency)
+    return metrics(r["rows"], len(c["vehicles"]), c["controller"]["period_s"])
+
+
+def lockstep_twin(cfg: dict, law: str, dcc: bool, swing: bool = False, duration_s: float = 40.0) -> dict:
+    """What a HIL run of one configuration should give: its lockstep runs with the same seed over
+    what the real loop's timing leaves open.  Its timer keeps one unknown phase against the
+    vehicles' 4 ms ticks (every phase of the 20 ms cycle is flown), and a setpoint it sends waits
+    up to one tick for the vehicle's next control step (0 and 1 tick of latency are flown).  With
+    noisy telemetry each of these samples the noise differently; their IAE spread by 5-30 % per
+    axis.  Returns {"metrics": the mean, "runs": [metrics per phase and latency]}."""
+    from concurrent.futures import ProcessPoolExecutor
+    tick_s = 1.0 / cfg["simulation"]["control_rate_hz"]
+    every = int(round(cfg["controller"]["period_s"] / tick_s))
+    jobs = [(cfg, law, dcc, swing, duration_s, ph, lat) for lat in (0, 1) for ph in range(every)]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        per = list(pool.map(_twin_run, jobs))
+    mean = {k: {m: sum(x[k][m] for x in per) / len(per) for m in per[0][k]} for k in per[0]}
+    return {"metrics": mean, "runs": per}
 
 
 def change(a: float, b: float) -> float:

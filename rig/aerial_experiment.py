@@ -159,11 +159,22 @@ def hil_run(config: str, label: str, law: str, dcc: bool, swing: bool, duration_
 
 
 def _hil(a, cfg, names) -> int:
+    """Each configuration over the bus, beside its lockstep twin (rig.aerial.lockstep_twin): IAE
+    per axis, the ratio HIL / lockstep per axis and of the four axes' total."""
+    from rig.aerial import lockstep_twin
     rows = []
     for n in names:
         for label, law, dcc, swing in EXPERIMENTS[n]:
-            rows.append({"experiment": n, **hil_run(a.config, label, law, dcc, swing, a.duration)})
+            r = {"experiment": n, **hil_run(a.config, label, law, dcc, swing, a.duration)}
+            twin = lockstep_twin(cfg, law, dcc, swing, a.duration)["metrics"]
+            r["lockstep_twin"] = {k: twin[k] for k in AXES}
+            r["hil_over_lockstep_IAE"] = {k: r["metrics"][k]["IAE"] / twin[k]["IAE"] for k in AXES}
+            r["hil_over_lockstep_IAE"]["total"] = (sum(r["metrics"][k]["IAE"] for k in AXES)
+                                                   / sum(twin[k]["IAE"] for k in AXES))
+            rows.append(r)
     print(json.dumps(rows, indent=1) if a.json else "\n".join(
-        f"{r['experiment']} {r['label']}: " + ", ".join(f"{k} IAE {v['IAE']:.1f}" for k, v in r["metrics"].items())
+        f"{r['experiment']} {r['label']}: " + ", ".join(
+            f"{k} IAE {r['metrics'][k]['IAE']:.1f} (lockstep {r['lockstep_twin'][k]['IAE']:.1f}, "
+            f"{r['hil_over_lockstep_IAE'][k]:.2f}x)" for k in AXES) + f"; total {r['hil_over_lockstep_IAE']['total']:.2f}x"
         for r in rows))
     return 0 if all(r["rc"] == 0 for r in rows) else 1
