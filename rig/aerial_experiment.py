@@ -59,7 +59,9 @@ def markdown(summary: dict, wall_s: float) -> str:
             lines.append(f"| {k} | " + " | ".join(f"{v[m] * 100:+.1f} % [{min(per[m]) * 100:+.0f} … {max(per[m]) * 100:+.0f}]"
                                                  for m in ("IAE", "ITAE", "ISE")) + " |")
         lines.append("")
-    lines.append(f"{sum(len(e['configurations']) for e in summary.values())} runs in {wall_s:.1f} s wall time.")
+    n_cfg = sum(len(e["configurations"]) for e in summary.values())
+    n_flights = sum(len(c["seeds"]) for e in summary.values() for c in e["configurations"])
+    lines.append(f"{n_cfg} configurations, {n_flights} flights in {wall_s:.1f} s wall time; the plots show the first seed.")
     return "\n".join(lines) + "\n"
 
 

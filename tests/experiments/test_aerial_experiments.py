@@ -53,7 +53,7 @@ def test_removing_the_deviation_coupling_raises_the_synchronisation_error(runs):
 
 
 @pytest.mark.xfail(strict=True, reason="the assumed arm swing (0.35 kg, +-15 cm in x at 0.5 Hz) tilts the platform "
-                                        "and raises NTSM's IAE in x 3-6 fold here; y is unaffected (README, Aerial)")
+                                        "and raises NTSM's IAE in x 3-5 fold here; y is unaffected (README, Aerial)")
 def test_the_arm_swing_raises_ntsm_iae_by_at_most_the_papers_18_percent(runs):
     still, swing = runs["exp2"]["NTSM, arm still"]["metrics"], runs["exp2"]["NTSM, arm swinging"]["metrics"]
     for k in AXES:
