@@ -92,7 +92,7 @@ def test_chunk_indexes_live_on_disk_and_the_file_stays_fully_indexed(tmp_path):
         assert [i.message_start_time for i in idx] == [k * 1000 + chans[0] for k in range(n_chunks)]
         assert all(len(i.message_index_offsets) == 10 for i in idx)
         # a time-range query goes through the chunk indexes
-        got = [m.log_time for _, _, m in reader.iter_messages(start_time=2_000_000, end_time=2_001_000)]
+        got = [m.log_time for _, _, m in reader.iter_messages(starting_at=2_000_000, ending_before=2_001_000)]
     assert got == [2_000_000 + c for c in chans]
 
 
