@@ -70,7 +70,8 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
         outs = app.cycle(t)
         t1 = clock()
         for i, out in enumerate(outs):
-            # like the UDP path: what the controller sends reaches the vehicle at its next tick
+            # like the UDP path: what the controller sends is used at the vehicle's next tick
+            # (latency_ticks = 1: one tick later, as when it arrives just after a tick began)
             in_flight += [(sim.k + latency_ticks, i, m.pack(app.clients[i].mav)) for m in out]
         t2 = clock()
         cycle_ns.append(t2 - t0)        # the cycle itself; telemetry is parsed as it arrives, between cycles
@@ -95,12 +96,13 @@ PAPER = {"exp1": "NTSM vs TDE-PID: IAE -45.8 ... -66.6 %, ITAE -44.1 ... -66.5 %
 
 
 def _one(args):
-    cfg, label, law, dcc, swing, duration_s, seed = args
+    cfg, label, law, dcc, swing, duration_s, seed, *timing = args      # timing: (phase, latency) ticks
     import copy
     c = copy.deepcopy(cfg)
     c["airframe"]["arm"]["swing"] = swing
     c["environment"]["seed"] = seed
-    r = run(c, c["controller"], law, dcc, duration_s=duration_s)
+    phase, latency = timing or (0, 0)
+    r = run(c, c["controller"], law, dcc, duration_s=duration_s, phase_ticks=phase, latency_ticks=latency)
     rows = r["rows"]
     m = metrics(rows, len(c["vehicles"]), c["controller"]["period_s"])
     worst_cm = max((abs(e) for x in rows for i in range(len(c["vehicles"])) for e in
@@ -138,28 +140,20 @@ def run_experiments(cfg: dict, names=("exp1", "exp2", "exp3"), duration_s: float
     return out
 
 
-def _twin_run(args):
-    cfg, law, dcc, swing, duration_s, phase, latency = args
-    import copy
-    c = copy.deepcopy(cfg)
-    c["airframe"]["arm"]["swing"] = swing
-    r = run(c, c["controller"], law, dcc, duration_s=duration_s, phase_ticks=phase, latency_ticks=latency)
-    return metrics(r["rows"], len(c["vehicles"]), c["controller"]["period_s"])
-
-
 def lockstep_twin(cfg: dict, law: str, dcc: bool, swing: bool = False, duration_s: float = 40.0) -> dict:
     """What a HIL run of one configuration should give: its lockstep runs with the same seed over
     what the real loop's timing leaves open.  Its timer keeps one unknown phase against the
     vehicles' 4 ms ticks (every phase of the 20 ms cycle is flown), and a setpoint it sends waits
     up to one tick for the vehicle's next control step (0 and 1 tick of latency are flown).  With
-    noisy telemetry each of these samples the noise differently; their IAE spread by 5-30 % per
+    noisy telemetry each of these samples the noise differently; their IAE spread by 6-33 % per
     axis.  Returns {"metrics": the mean, "runs": [metrics per phase and latency]}."""
     from concurrent.futures import ProcessPoolExecutor
     tick_s = 1.0 / cfg["simulation"]["control_rate_hz"]
     every = int(round(cfg["controller"]["period_s"] / tick_s))
-    jobs = [(cfg, law, dcc, swing, duration_s, ph, lat) for lat in (0, 1) for ph in range(every)]
+    seed = cfg["environment"]["seed"]
+    jobs = [(cfg, law, law, dcc, swing, duration_s, seed, ph, lat) for lat in (0, 1) for ph in range(every)]
     with ProcessPoolExecutor(max_workers=2) as pool:
-        per = list(pool.map(_twin_run, jobs))
+        per = [r["metrics"] for r in pool.map(_one, jobs)]
     mean = {k: {m: sum(x[k][m] for x in per) / len(per) for m in per[0][k]} for k in per[0]}
     return {"metrics": mean, "runs": per}
 
