@@ -103,5 +103,5 @@ class AerialApp:
             self.law.applied(applied)
             # the record is what was measured, against the reference at the time it was measured
             self.rows.append({"t_s": te, "p": [c.pos[1] for c in clients],
-                              "p_d": [reference(te - ages[i], self.offsets[i])[0] for i in range(n)]})
+                              "p_d": [reference(te - ages[i], self.offsets[i])[0] for i in range(n)], "age_s": ages})
         return [c.step(t, sps[i]) for i, c in enumerate(clients)]

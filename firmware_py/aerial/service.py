@@ -24,7 +24,8 @@ from firmware_py.aerial.metrics import metrics
 
 log_event = EventLog("firmware-py")
 CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:array:number",
-                                             "p_ref_ned_m": "array:array:number"}, "AerialTracking"),
+                                             "p_ref_ned_m": "array:array:number", "sample_age_s": "array:number"},
+                                            "AerialTracking"),
             "/aerial/client": json_schema({"t_s": "number", "sysid": "integer", "state": "string", "reason": "string"},
                                           "OffboardClientState"),
             # what replay needs to re-run the loop bit for bit (firmware_py/aerial/replay.py): every
@@ -118,7 +119,8 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
             if app.rows:
                 r = app.rows[-1]
                 batch.append(("/aerial/tracking", wake, {"t_s": r["t_s"], "p_ned_m": [list(x) for x in r["p"]],
-                                                         "p_ref_ned_m": [list(x) for x in r["p_d"]]}))
+                                                         "p_ref_ned_m": [list(x) for x in r["p_d"]],
+                                                         "sample_age_s": list(r["age_s"])}))
             stats.record(n, wake, release, time.monotonic_ns())
             logger.log_batch(batch)
             k += 1
