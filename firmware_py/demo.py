@@ -79,7 +79,9 @@ def format_summary(r: dict) -> str:
               f"rejected {fw['frames']['rx_rejected']}",
               f"frames, simulator     : sent {sim['frames']['bus']['tx']}, received {sim['frames']['rx_accepted']}, "
               f"rejected {sim['frames']['rx_rejected']}, valve-driver timeouts while the controller ran "
-              f"{m.get('driver_timeouts_while_controller_up', '?')}",
+              f"{m.get('driver_timeouts_while_controller_up', '?')} (after a stall of the controller's commands: "
+              f"{m.get('controller_command_gaps_near_timeout', '?')} stalls, "
+              f"{m.get('driver_timeouts_unexplained', '?')} unexplained)",
               f"MCAP logs             : {fw['log']}", f"                        {sim['log']}"]
     for w in m.get("warnings", []):
         lines.append(f"warning: {w}")

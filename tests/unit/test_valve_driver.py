@@ -27,3 +27,22 @@ def test_driver_limits_current():
     d.command(1, (0.0, 0.0, 0.0), 0xA, 0)
     d.command(1, (0.0, 900.0, 0.0), 0xA, 1 * MS)
     assert d.coil_currents_a(2 * MS)[4] == pytest.approx(0.7)
+
+
+def test_a_driver_timeout_is_explained_only_by_a_gap_in_the_controllers_commands():
+    """firmware_py.analysis.attribute_timeouts on hand-made logs: 100 Hz commands, 50 ms timeout."""
+    from firmware_py.analysis import attribute_timeouts
+    ms = 1_000_000
+
+    def commands(missing):                       # every 10 ms over 1 s, less the missing ones
+        return [k * 10 * ms for k in range(100) if k * 10 not in missing]
+
+    def driver(timed_out_at):                    # a record every 20 ms, both coils
+        return [(t * ms, [t in timed_out_at] * 2) for t in range(0, 1000, 20)]
+
+    stall = commands(range(400, 460, 10))        # 390 -> 460 ms: a 70 ms gap
+    assert attribute_timeouts(stall, driver({440, 460}), 0.050, 0.010) == (1, 0)     # explained
+    assert attribute_timeouts(commands(()), driver({440, 460}), 0.050, 0.010) == (0, 1)   # no stall
+    assert attribute_timeouts(stall, driver({800}), 0.050, 0.010) == (1, 1)          # long after it
+    short = commands((400, 410))                 # 390 -> 420 ms: 30 ms, under timeout - period
+    assert attribute_timeouts(short, driver({440}), 0.050, 0.010) == (0, 1)

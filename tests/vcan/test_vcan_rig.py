@@ -106,7 +106,7 @@ def test_controller_reaches_run_and_closes_the_loop_on_vcan0(clean_run):
     # truth: an open loop or a dead link leaves it metres off, a working one within centimetres
     m = hil_summary(fw["log"], sim["log"])
     assert m["tip_error_truth"]["max_abs_m"] < 0.10, m
-    assert m["driver_timeouts_while_controller_up"] == 0
+    assert m["driver_timeouts_unexplained"] == 0, m       # analysis.attribute_timeouts
 
 
 def check_candump(rig, fw, sim, fd: bool) -> dict:
