@@ -55,11 +55,9 @@ def hil_summary(fw_path: str, sim_path: str) -> dict:
     cmd_t = [t for t, _ in fw.topic("/ctrl/command")]
     fw_end = max(cmd_t, default=t1)
     records = [(t, v["timed_out"]) for t, v in sim.topic("/sim/valve_driver") if t <= fw_end]
-    states = [[False, False]] + [x for _, x in records]
-    out["driver_timeouts_while_controller_up"] = sum(
-        1 for a, b in zip(states, states[1:]) for was, now in zip(a, b) if now and not was)
-    gaps, unexplained = attribute_timeouts(cmd_t, records, cfg["simulation"]["valve_driver_timeout_s"],
-                                           cfg["controller"]["period_s"])
+    gaps, per_driver, unexplained = attribute_timeouts(cmd_t, records, cfg["simulation"]["valve_driver_timeout_s"],
+                                                       cfg["controller"]["period_s"])
+    out["driver_timeouts_while_controller_up"] = per_driver
     out["controller_command_gaps_near_timeout"] = gaps
     out["driver_timeouts_unexplained"] = unexplained
     return out
@@ -73,13 +71,15 @@ def attribute_timeouts(cmd_ns: list, driver_records: list, timeout_s: float, per
     cmd_ns: log times of the controller's commands; driver_records: (log time, timed_out per
     driver).  A gap counts when it is longer than the timeout less one period; a timeout's onset
     is explained by a gap that began before it and ended at most notice_s earlier.  Returns
-    (gaps, unexplained onsets)."""
+    (gaps, timeouts counted per driver, unexplained onsets)."""
     gaps = [(a, b) for a, b in zip(cmd_ns, cmd_ns[1:]) if b - a > (timeout_s - period_s) * 1e9]
     was = [False] * (len(driver_records[0][1]) if driver_records else 0)
-    onsets = []
+    onsets, per_driver = [], 0
     for t, now in driver_records:
-        if any(n and not w for w, n in zip(was, now)):
+        new = sum(1 for w, x in zip(was, now) if x and not w)
+        if new:
             onsets.append(t)
+            per_driver += new
         was = now
     late = notice_s * 1e9
-    return len(gaps), sum(1 for t in onsets if not any(a <= t <= b + late for a, b in gaps))
+    return len(gaps), per_driver, sum(1 for t in onsets if not any(a <= t <= b + late for a, b in gaps))

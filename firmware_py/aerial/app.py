@@ -85,7 +85,7 @@ class AerialApp:
             else:
                 p_law, v_law = [c.pos[1] for c in clients], [c.pos[2] for c in clients]
                 stamps = [c.pos[3] for c in clients]
-                ages = [0.0] * n
+                ages = [c.sample_age(t) for c in clients]
             forces = self.law.update(p_law, v_law, [r[0] for r in refs], [r[1] for r in refs], [r[2] for r in refs], stamps)
             applied, sps = [], []
             lim = math.radians(self.ctl["tilt_max_deg"])

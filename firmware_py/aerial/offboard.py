@@ -84,13 +84,17 @@ class OffboardClient:
         self._offset_buckets[1] = min(self._offset_buckets[1], d)
         self.clock_offset = min(self._offset_buckets)
 
+    def sample_age(self, t: float) -> float:
+        """How old the newest sample is at our time t, from its vehicle stamp (0 .. stale_s)."""
+        return min(max(t - (self.pos[3] + self.clock_offset), 0.0), self.stale_s)
+
     def state_at(self, t: float) -> tuple:
         """Position and velocity extrapolated from the newest sample to our time t, with the
         sample's age from the vehicle's own stamp (a 100 Hz stream read by an unsynchronised
         20 ms loop is 0-10 ms old, and the sliding-mode law loses accuracy with every millisecond
         of it); the acceleration is the velocity's last difference.  Returns (p, v, age_s)."""
         _, p, v, stamp = self.pos
-        age = min(max(t - (stamp + self.clock_offset), 0.0), self.stale_s)
+        age = self.sample_age(t)
         if self.pos_prev is None or age == 0.0:
             return p, v, age
         dt = stamp - self.pos_prev[3]

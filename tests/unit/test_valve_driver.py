@@ -41,8 +41,8 @@ def test_a_driver_timeout_is_explained_only_by_a_gap_in_the_controllers_commands
         return [(t * ms, [t in timed_out_at] * 2) for t in range(0, 1000, 20)]
 
     stall = commands(range(400, 460, 10))        # 390 -> 460 ms: a 70 ms gap
-    assert attribute_timeouts(stall, driver({440, 460}), 0.050, 0.010) == (1, 0)     # explained
-    assert attribute_timeouts(commands(()), driver({440, 460}), 0.050, 0.010) == (0, 1)   # no stall
-    assert attribute_timeouts(stall, driver({800}), 0.050, 0.010) == (1, 1)          # long after it
+    assert attribute_timeouts(stall, driver({440, 460}), 0.050, 0.010) == (1, 2, 0)     # explained
+    assert attribute_timeouts(commands(()), driver({440, 460}), 0.050, 0.010) == (0, 2, 1)   # no stall
+    assert attribute_timeouts(stall, driver({800}), 0.050, 0.010) == (1, 2, 1)          # long after it
     short = commands((400, 410))                 # 390 -> 420 ms: 30 ms, under timeout - period
-    assert attribute_timeouts(short, driver({440}), 0.050, 0.010) == (0, 1)
+    assert attribute_timeouts(short, driver({440}), 0.050, 0.010) == (0, 2, 1)
