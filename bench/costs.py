@@ -88,9 +88,10 @@ class _TimedCore(ControllerCore):
         return self.last
 
 
-def excavator_cycle_costs(config="excavator.yaml", max_s=12.0) -> dict:
+def excavator_cycle_costs(config="excavator.yaml", max_s=12.0, overrides: dict | None = None) -> dict:
+    from rig.cells import with_overrides
     from sim_hil.lockstep import run_lockstep
-    cfg = excavator_config.load(ROOT / "config" / config)
+    cfg = with_overrides(excavator_config.load(ROOT / "config" / config), overrides or {})
     with tempfile.TemporaryDirectory() as d:
         logger = McapLogger(f"{d}/costs.mcap", CHANNELS, {}, 0.1, 20000)
         try:

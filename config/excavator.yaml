@@ -245,6 +245,9 @@ controller:
   ready_hold_s: 0.5                    # sensors live this long before the run starts
   exit_on_done: true
   max_overruns_in_row: 5
+  # the RUN step compiled with numba (firmware_py/control/run_step.py), bit-identical to the pure
+  # classes it stands for; false runs those classes in the interpreter (slower, same outputs)
+  compiled_step: true
 
 realtime:
   sched_fifo_priority: 0               # 0 = normal scheduling; 1..99 = SCHED_FIFO

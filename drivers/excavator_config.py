@@ -161,6 +161,7 @@ SCHEMA = {
         "start_tolerance_m": Num(0.001, 5.0), "sensor_timeout_cycles": Num(1, 1000, integer=True),
         "stuck_sensor_s": Num(0.02, 10.0),
         "ready_hold_s": Num(0.0, 60.0), "exit_on_done": Bool(), "max_overruns_in_row": Num(1, 10000, integer=True),
+        "compiled_step": Bool(),
     },
     "realtime": {"sched_fifo_priority": Num(0, 99, integer=True), "cpu": Num(-1, 1023, integer=True),
                  "gc_freeze": Bool(), "gc_scheduled": Bool(), "mlockall": Bool(), "cpu_dma_latency_zero": Bool(),

@@ -9,10 +9,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from drivers.geometry import FrontGeometry
 from firmware_py.control.compensators import LagCompensator, PressureDamping, deadzone_comp
+from firmware_py.control import run_step as rs
 from firmware_py.control.load_ff import LoadFeedForward
 from firmware_py.control.pid import PidGains
 from firmware_py.control.tdcsa import AxisGains, make_law
@@ -107,6 +111,18 @@ class ExcavatorController:
         self.du_sum = [0.0, 0.0, 0.0]
         self.du_cycles = 0
         self.transitions: list = []   # (cycle, state, reason)
+        # the compiled RUN step (control/run_step.py): its parameters, state and tables as arrays
+        self.compiled = c["compiled_step"]
+        if self.compiled:
+            self._S = np.zeros(rs.state_size(self.tde_cycles))
+            self._S[rs.S_ALAST:rs.S_ALAST + 3] = math.nan      # angle_last: none yet
+            self._T = np.array(self.table, dtype=float)
+            self._F = (np.array(self.ff_force, dtype=float) if self.ff_force is not None
+                       else np.zeros((len(self.table), 3)))
+            if self._F.shape != (len(self.table), 3):
+                raise ValueError(f"feed-forward force table {self._F.shape} does not match the reference ({len(self.table)} rows)")
+            self._X = np.zeros(rs.N_X)
+            self._P = rs.pack_params(self)
 
     # live-reloadable part of the configuration (gains and limits; SIGHUP, between two cycles)
     LIVE_KEYS = ("boom", "arm", "bucket", "pid", "deadzone_band", "stuck_sensor_s", "lag_comp_release_m_s", "lag_comp_decay_s",
@@ -144,6 +160,8 @@ class ExcavatorController:
         """New gains and limits (an already validated `controller` section), effective this cycle;
         the law's state (u(t-L), the integral) carries over."""
         self._gains_and_limits(c)
+        if self.compiled:
+            self._P = rs.pack_params(self)
 
     # ---- helpers ------------------------------------------------------------------------
     def _enter(self, state: int, reason: str) -> None:
@@ -178,6 +196,9 @@ class ExcavatorController:
 
     def chatter(self) -> list:
         """Mean |change of the spool command| per cycle over RUN, per axis: how hard the valves work."""
+        if self.compiled:
+            S = self._S
+            return [float(S[rs.S_DU + j]) / max(int(S[rs.S_DUN]), 1) for j in range(3)]
         return [d / max(self.du_cycles, 1) for d in self.du_sum]
 
     def _sensors_live(self, inp: Inputs) -> str:
@@ -251,8 +272,12 @@ class ExcavatorController:
         self.ld_hist = deque([ld] * self.tde_cycles, maxlen=self.tde_cycles)   # piston speeds, oldest first
         self.dpf.reset(inp.pressure_pa)
         self.accel = [0.0, 0.0, 0.0]
+        if self.compiled:
+            rs.begin_run(self._P, self._S, ld, inp.pressure_pa)
 
     def _run(self, inp: Inputs) -> Outputs:
+        if self.compiled:
+            return self._run_compiled(inp)
         T = self.period_s
         q = inp.angle_rad
         l, jac = self.geo.piston_displacements(q[0], q[1], q[2])
@@ -320,3 +345,71 @@ class ExcavatorController:
             self._enter(DONE, "straight line finished")
             return self._safe(False)
         return Outputs(currents, True, self.state, self.fault_bits, diag)
+
+    def _run_compiled(self, inp: Inputs) -> Outputs:
+        """_run's twin on the compiled step: the same outputs to the last bit, the log's values
+        made only when something reads them (after the cycle)."""
+        T = self.period_s
+        last = len(self.table) - 1
+        kk = min(self.k_run, last)
+        t_run = self.k_run * T
+        kf = min(kk + self.ff_lead_cycles, last)
+        neutral = self.neutral(t_run)
+        X = self._X
+        X[:] = inp.angle_rad[:3] + inp.rate_rad_s[:3] + inp.pressure_pa[:8] + [kk, kf, neutral]
+        Y = np.empty(rs.N_Y)
+        code = rs.run_step(self._P, self._S, self._T, self._F, X, Y)
+        if code == rs.NEUTRAL:
+            self.k_run += 1
+            return Outputs([0.0] * 6, True, self.state, self.fault_bits, {"t_run_s": t_run, "neutral": True})
+        if code == rs.NON_FINITE:
+            self.fault(F_NON_FINITE, "non-finite control output")
+            return self._safe(False)
+        if code == rs.STUCK:
+            j = int(Y[rs.Y_STUCK])
+            self.fault(F_STUCK, f"{REQUIRED[j]} frozen for {int(self._S[rs.S_FROZ + j])} cycles while its valve was open")
+            return self._safe(False)
+        if code == rs.NO_CLOSURE:
+            raise ValueError(f"bucket linkage cannot close at q3 = {math.degrees(inp.angle_rad[2]):.1f} deg")
+        currents = Y[rs.Y_CUR:rs.Y_CUR + 6].tolist()
+        diag = _RunDiag(Y, t_run, self.table[kk], self.ff_force[kf] if self.ff_force is not None else _ZERO3, self.line)
+        self.k_run += 1
+        if t_run >= self.line.duration_s + self.hold_after_s:
+            self._enter(DONE, "straight line finished")
+            return self._safe(False)
+        return Outputs(currents, True, self.state, self.fault_bits, diag)
+
+
+class _RunDiag(Mapping):
+    """The RUN cycle's values for the log (/ctrl/control), as _run's dict has them, built from the
+    compiled step's output array on first access, which the live loop makes after the cycle."""
+    __slots__ = ("_y", "_t_run", "_ref", "_force", "_line", "_d")
+
+    def __init__(self, y, t_run, ref, force, line):
+        self._y, self._t_run, self._ref, self._force, self._line, self._d = y, t_run, ref, force, line, None
+
+    def _dict(self) -> dict:
+        if self._d is None:
+            y, ref, t_run = self._y.tolist(), self._ref, self._t_run
+
+            def part(i, n=3):
+                return y[i:i + n]
+            tx, ty = part(rs.Y_TIP, 2)
+            rx, ry = self._line.tip(t_run)
+            self._d = {"t_run_s": t_run, "l_ref_m": [r[0] for r in ref], "l_dot_ref_m_s": [r[1] for r in ref],
+                       "l_ddot_ref_m_s2": [r[2] for r in ref], "l_m": part(rs.Y_L), "l_dot_m_s": part(rs.Y_LD),
+                       "l_ddot_est_m_s2": part(rs.Y_ACC), "e_m": part(rs.Y_E), "s": part(rs.Y_S),
+                       "u_tdcsa": part(rs.Y_UT), "u_comp1": part(rs.Y_C1), "u_comp2": part(rs.Y_C2),
+                       "u_ff": part(rs.Y_FF), "u_dpf": part(rs.Y_DPF), "ff_force_n": list(self._force),
+                       "u": part(rs.Y_U), "tip_ref_m": [rx, ry], "tip_meas_m": [tx, ty],
+                       "tip_normal_error_m": self._line.tracking_error_m(t_run, tx, ty)}
+        return self._d
+
+    def __getitem__(self, key):
+        return self._dict()[key]
+
+    def __iter__(self):
+        return iter(self._dict())
+
+    def __len__(self) -> int:
+        return len(self._dict())

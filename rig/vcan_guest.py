@@ -106,7 +106,7 @@ def run_guest(out: Path, memory: str, cpus: int) -> tuple[int, str]:
     # the guest sees the checkout read-only: compile the plant here, hand the guest a copy of the cache
     if subprocess.run([sys.executable, "-m", "sim_hil.warm"], cwd=ROOT).returncode != 0:
         raise ProvisionError("could not compile the excavator plant (python -m sim_hil.warm) before the guest")
-    from sim_hil.jit import CACHE_DIR
+    from drivers.jit import CACHE_DIR
     say(f"booting {kernel} in a qemu guest (TCG, {cpus} CPUs, {memory}); results in {out}")
     env = dict(os.environ, PATH=f"{Path(vng).parent}:{os.environ.get('PATH', '')}")
     cmd = [vng, "--disable-kvm", "-r", kernel, "--user", "root", "--memory", memory, "--cpus", str(cpus),

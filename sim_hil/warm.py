@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from drivers import excavator_config
-from sim_hil.jit import CACHE_DIR
+from drivers.jit import CACHE_DIR
 from sim_hil.plants import excavator as ex
 
 CONFIG = Path(__file__).resolve().parents[1] / "config" / "excavator.yaml"

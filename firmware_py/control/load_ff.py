@@ -56,24 +56,8 @@ class LoadFeedForward:
 
     def opening(self, j: int, v: float, force: float) -> float:
         """Valve opening (0..1 of its area) for piston speed v under piston force `force`."""
-        if v == 0.0:
-            return 0.0
-        if v > 0.0:
-            pump = self.a_head[j] * v / (self.q_max * self.pumps[j])
-            over = force < 0.0 and self.mode == "model"
-            a_out, out_max, load = self.a_rod[j], self.out_rod[j], -force
-        else:
-            pump = self.a_rod[j] * -v / self.q_max
-            over = force > 0.0 and self.mode == "model"
-            a_out, out_max, load = self.a_head[j], self.out_head[j], force
-        meter_out = 0.0
-        if over:
-            # only a load that can drive the motion by itself sets it; a weaker one leaves the
-            # pump pushing, and the pump branch stands
-            dp = load / a_out - self.p_tank
-            if dp >= self.min_drive_pa:
-                meter_out = a_out * abs(v) / (self.k * out_max * math.sqrt(dp))
-        return min(1.0, min(pump, meter_out) if meter_out > 0.0 else pump)
+        return valve_opening(v, force, self.a_head[j], self.a_rod[j], self.out_head[j], self.out_rod[j], self.pumps[j],
+                             self.q_max, self.k, self.p_tank, self.min_drive_pa, self.mode == "model")
 
     def spools(self, v, force, overlap) -> list:
         """The three spool commands past the overlap, with pump 2's sharing between boom-2 and
@@ -83,12 +67,45 @@ class LoadFeedForward:
             n = 1.0 / self.inv_n
             boom_opening = (out[0] / (1.0 - overlap[0])) ** n          # what pump 2 strokes for
             o = max(0.0, self.opening(1, v[1], force[1]) - self.share_pump2 * boom_opening)
-            out[1] = math.copysign(self.gain[1] * (1.0 - overlap[1]) * o ** self.inv_n, v[1])
+            out[1] = spool_past_overlap(self.gain[1], overlap[1], o, self.inv_n, v[1])
         return out
 
     def spool(self, j: int, v: float, force: float, overlap: float) -> float:
         """The spool command past the overlap (the dead-zone step is added separately)."""
         if self.mode == "off" or v == 0.0:
             return 0.0
-        o = self.opening(j, v, force)
-        return math.copysign(self.gain[j] * (1.0 - overlap) * o ** self.inv_n, v)
+        return spool_past_overlap(self.gain[j], overlap, self.opening(j, v, force), self.inv_n, v)
+
+
+# ---- the valve map as plain scalar functions ------------------------------------------------
+# Written in the subset numba compiles: the controller's compiled RUN step
+# (firmware_py/control/run_step.py) compiles these same functions, so the map is written once.
+
+def valve_opening(v: float, force: float, a_head: float, a_rod: float, out_head_max: float, out_rod_max: float,
+                  pumps: float, q_max: float, k: float, p_tank: float, min_drive_pa: float, model: bool) -> float:
+    """Valve opening (0..1 of its area) for piston speed v (m/s, + extends) under piston force
+    `force` (N, + pushes out): the pump branch, or with `model` the meter-out edge of an
+    overrunning load when that needs less opening."""
+    if v == 0.0:
+        return 0.0
+    if v > 0.0:
+        pump = a_head * v / (q_max * pumps)
+        over = force < 0.0 and model
+        a_out, out_max, load = a_rod, out_rod_max, -force
+    else:
+        pump = a_rod * -v / q_max
+        over = force > 0.0 and model
+        a_out, out_max, load = a_head, out_head_max, force
+    meter_out = 0.0
+    if over:
+        # only a load that can drive the motion by itself sets it; a weaker one leaves the
+        # pump pushing, and the pump branch stands
+        dp = load / a_out - p_tank
+        if dp >= min_drive_pa:
+            meter_out = a_out * abs(v) / (k * out_max * math.sqrt(dp))
+    return min(1.0, min(pump, meter_out) if meter_out > 0.0 else pump)
+
+
+def spool_past_overlap(gain: float, overlap: float, opening: float, inv_n: float, v: float) -> float:
+    """u_ff = sign(v) gain (1 - overlap) opening^(1/n)."""
+    return math.copysign(gain * (1.0 - overlap) * opening ** inv_n, v)

@@ -17,7 +17,7 @@ import numpy as np
 
 from drivers import rotations
 from drivers.rotations import quat_from_euler
-from sim_hil.jit import njit
+from drivers.jit import njit
 
 GRAVITY = 9.81
 # motor order and spin as in the paper's mixer (Eq. 3): rows tau_x, tau_y signs, tau_z sign

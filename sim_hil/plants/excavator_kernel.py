@@ -8,7 +8,7 @@ evaluation costs ~28 us and RK4 at 2 kHz needs 8,000 a simulated second, which h
 at ~4x real time (issue 9 asks for 20x).  Compiled, the whole tick's integration is one call.
 
 Without numba (or with NUMBA_DISABLE_JIT=1) the same functions run as Python, slowly, with the
-same results (sim_hil/jit.py).  The pin geometry is drivers/geometry.py's own scalar functions, compiled here.
+same results (drivers/jit.py).  The pin geometry is drivers/geometry.py's own scalar functions, compiled here.
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from drivers import geometry as _geo
-from sim_hil.jit import njit
+from drivers.jit import njit
 
 N_STATES = 30
 Q0, DQ0, SWING, DSWING, P0, S0, DS0, PILOT0, PUMP_P0, PUMP_Q0 = 0, 3, 6, 7, 8, 14, 17, 20, 26, 28

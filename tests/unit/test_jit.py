@@ -1,4 +1,4 @@
-"""sim_hil.jit: numba refuses to decorate a cache=True function when no cache location is
+"""drivers.jit: numba refuses to decorate a cache=True function when no cache location is
 writable (a read-only checkout, as in the SocketCAN guest, or a sandboxed service); the wrapper
 must then compile it uncached and still give the right numbers."""
 import math
@@ -7,7 +7,7 @@ import pytest
 
 numba_config = pytest.importorskip("numba.core.config")
 
-from sim_hil import jit  # noqa: E402
+from drivers import jit  # noqa: E402
 
 
 def _hypot3(a, b, c):

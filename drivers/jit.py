@@ -1,4 +1,4 @@
-"""numba's `njit` for the simulator's compiled plants (excavator and multicopter), set up once.
+"""numba's `njit` for the compiled kernels (the simulator's plants and the controller's RUN step), set up once.
 
 Compiled for a generic x86-64 (or the platform's baseline), not for this host's CPU: the on-disk
 cache then serves every machine that shares the checkout, such as the qemu guest of the SocketCAN
@@ -9,7 +9,7 @@ The cache lives in one directory, `<checkout>/.cache/numba` (NUMBA_CACHE_DIR ove
 read-only view of the checkout can be given a writable copy of it (the guest does exactly that).
 When no writable cache location exists at all (a read-only install, a sandboxed service), numba
 would refuse to decorate the function; this wrapper then compiles it uncached and says so once,
-instead of the simulator dying at import.  Without numba the decorated functions run as plain
+instead of the process dying at import.  Without numba the decorated functions run as plain
 Python, slowly, with the same results.
 """
 from __future__ import annotations
@@ -43,8 +43,8 @@ def njit(**options):
                 raise
             if not _warned_uncached:
                 _warned_uncached = True
-                print(f"sim_hil.jit: no writable numba cache ({CACHE_DIR} and the fallbacks); "
-                      "compiling the plants uncached, start-up will be slower", file=sys.stderr)
+                print(f"drivers.jit: no writable numba cache ({CACHE_DIR} and the fallbacks); "
+                      "compiling the kernels uncached, start-up will be slower", file=sys.stderr)
             return _njit(**dict(options, cache=False))(func)
     return decorate
 
