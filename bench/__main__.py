@@ -75,10 +75,22 @@ def bench_costs(a):
     for cfg_name, label in (("excavator.yaml", "100 Hz classic"), ("rig-fd-1khz.yaml", "1 kHz FD")):
         parts = excavator_cycle_costs(cfg_name)
         for k, v in parts.items():
-            whole = k == "whole cycle"
+            target = k == "compute"
             row(f"cost excavator {label}", f"{k} (p50 / p99 / max over {v['n']} RUN cycles)", v["p99_us"], "us p99",
-                f"p50 {v['p50_us']:.1f}, max {v['max_us']:.0f}" + ("; target p99 <= 100 us" if whole else ""),
-                (v["p99_us"] <= 100.0) if whole else None)
+                f"p50 {v['p50_us']:.1f}, max {v['max_us']:.0f}" + ("; target p99 <= 100 us" if target else ""),
+                (v["p99_us"] <= 100.0) if target else None)
+    # the compiled RUN step against the same step in the interpreter, alternating, side by side
+    ab = {True: [], False: []}
+    for _ in range(1 if a.quick else 3):
+        for compiled in (False, True):
+            ab[compiled].append(excavator_cycle_costs(overrides={"controller.compiled_step": compiled}))
+    for k in ("control law", "compute"):
+        med = {c: (statistics.median(r[k]["p50_us"] for r in ab[c]), statistics.median(r[k]["p99_us"] for r in ab[c]))
+               for c in ab}
+        row("cost excavator 100 Hz classic", f"{k}, interpreted -> compiled step (p50 / p99, medians of {len(ab[True])} "
+            "alternating runs)", med[True][1], "us p99",
+            f"p50 {med[False][0]:.1f} -> {med[True][0]:.1f}, p99 {med[False][1]:.1f} -> {med[True][1]:.1f} "
+            f"({med[False][1] / med[True][1]:.2f}x)")
     for n in (2, 8):
         r = aerial_costs(n, duration_s=10.0 if a.quick else 20.0)
         for k, v in r["parts"].items():

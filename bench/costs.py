@@ -4,7 +4,9 @@ pacing, so nothing but the work is timed); and how fast the plants run.
 Excavator controller: decode (the codec on every frame of the cycle), checks (the receiver's
 id/counter/masquerade checks and the cache, i.e. feed minus decode), inputs (building the
 controller's inputs), control law (the state machine and TDCSA-ISS step), encode + send, log
-enqueue (building the cycle's records and one put on the real MCAP writer's queue).  Garbage
+enqueue (building the cycle's records and one put on the real MCAP writer's queue); compute is
+the first five together, what the live loop counts (it builds the log records after its outputs
+are sent), whole cycle all six.  Garbage
 collection as configured (`realtime.gc_scheduled`: after each cycle, outside the timed parts, as
 the live loop does), but the plant shares the process here, so its garbage is collected too.
 """
@@ -41,7 +43,7 @@ class _TimedCore(ControllerCore):
         self.logger = logger
         self.collector = ScheduledGc(cfg["realtime"]["gc_scheduled"])
         self.parts = {k: [] for k in ("decode", "checks", "inputs", "control law", "encode + send", "log enqueue",
-                                      "whole cycle")}
+                                      "compute", "whole cycle")}
         self._seen = []
         recv = bus.recv
 
@@ -78,6 +80,7 @@ class _TimedCore(ControllerCore):
             p["control law"].append(t3 - t2)
             p["encode + send"].append(t4 - t3)
             p["log enqueue"].append(t5 - t4)
+            p["compute"].append(t4 - t0)          # what the live loop times: read, step, write
             p["whole cycle"].append(t5 - t0)
         self.last = (inp, out, rx_frames, tx)
         self.collector.after_cycle()              # as the live loop with gc_scheduled (not timed)

@@ -103,9 +103,11 @@ def run_guest(out: Path, memory: str, cpus: int) -> tuple[int, str]:
     ensure_packages()
     vng = ensure_vng()
     kernel, release = find_kernel()
-    # the guest sees the checkout read-only: compile the plant here, hand the guest a copy of the cache
-    if subprocess.run([sys.executable, "-m", "sim_hil.warm"], cwd=ROOT).returncode != 0:
-        raise ProvisionError("could not compile the excavator plant (python -m sim_hil.warm) before the guest")
+    # the guest sees the checkout read-only: compile the plant and the controller's RUN step here,
+    # hand the guest a copy of the cache
+    for module, what in (("sim_hil.warm", "the excavator plant"), ("firmware_py.warm", "the controller's RUN step")):
+        if subprocess.run([sys.executable, "-m", module], cwd=ROOT).returncode != 0:
+            raise ProvisionError(f"could not compile {what} (python -m {module}) before the guest")
     from drivers.jit import CACHE_DIR
     say(f"booting {kernel} in a qemu guest (TCG, {cpus} CPUs, {memory}); results in {out}")
     env = dict(os.environ, PATH=f"{Path(vng).parent}:{os.environ.get('PATH', '')}")
