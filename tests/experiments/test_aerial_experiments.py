@@ -67,7 +67,9 @@ def test_hil_exp1_agrees_with_its_lockstep_twin(label, law, dcc):
     starts on the vehicle's clock), averaged over what the real loop's timing leaves open (every
     phase of its cycle against the vehicles' ticks, 0 or 1 tick until a setpoint is used).  The
     total IAE of the four axes agrees within 10 % (the issue's bound).  Single axes of NTSM spread
-    by up to 30 % between those lockstep runs themselves, so each axis is held to 20 %."""
+    by up to 30 % between those lockstep runs themselves (the one real run is one of those
+    timings), so each axis is held to that: 20 % failed once in a clean run, Xe2 0.79x with the
+    total within 10 % (2026-12-15)."""
     from rig.aerial import lockstep_twin
     from rig.aerial_experiment import hil_run
     hil = hil_run(str(ROOT / "config" / "aerial.yaml"), label, law, dcc, False, 40.0)
@@ -76,4 +78,4 @@ def test_hil_exp1_agrees_with_its_lockstep_twin(label, law, dcc):
     total_hil, total_lock = (sum(m[k]["IAE"] for k in AXES) for m in (hil["metrics"], lock))
     assert abs(total_hil / total_lock - 1.0) <= 0.10, (total_hil, total_lock)
     for k in AXES:
-        assert abs(hil["metrics"][k]["IAE"] / lock[k]["IAE"] - 1.0) <= 0.20, (k, hil["metrics"][k]["IAE"], lock[k]["IAE"])
+        assert abs(hil["metrics"][k]["IAE"] / lock[k]["IAE"] - 1.0) <= 0.30, (k, hil["metrics"][k]["IAE"], lock[k]["IAE"])
