@@ -25,7 +25,7 @@ from tests.faults.test_fault_rows import ROWS, T
 pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
 BUS_PORT, CONTROL_PORT = 43141, 43142
-LINE_UNDER_WAY_S = 3.5            # after the controller starts: READY hold, then ~2.5 s of the line
+LINE_UNDER_WAY_S = 4.0            # after the controller starts: its start-up (numba and the compiled step, ~0.6 s), READY hold, ~2.5 s of the line
 
 
 def _request(spec: bytes) -> dict:

@@ -13,8 +13,12 @@ def test_the_log_bench_writes_and_reads_back_every_record():
 
 def test_the_cycle_cost_bench_times_every_part_of_the_excavator_cycle():
     parts = excavator_cycle_costs(max_s=6.0)
-    assert set(parts) == {"decode", "checks", "inputs", "control law", "encode + send", "log enqueue", "whole cycle"}
+    assert set(parts) == {"decode", "checks", "inputs", "control law", "encode + send", "log enqueue", "compute",
+                          "whole cycle"}
     assert all(p["n"] > 50 and 0.0 < p["p50_us"] <= p["p99_us"] <= p["max_us"] for p in parts.values()), parts
+    # compute is the first five parts of each cycle together, the whole cycle all six
+    first5 = sum(parts[k]["p50_us"] for k in ("decode", "checks", "inputs", "control law", "encode + send"))
+    assert parts["compute"]["p50_us"] <= parts["whole cycle"]["p50_us"] and parts["compute"]["p50_us"] <= 1.5 * first5
 
 
 def test_the_aerial_cost_bench_runs_two_vehicles():
