@@ -19,10 +19,13 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(VENV)/bin/firmware-py demo --config $(CONFIG)
 
-# host tests, then the SocketCAN tests: on this kernel's vcan0 if it has CAN, else inside a
+# host tests (after compiling the numba kernels into the cache, so no test's start-up pays for it),
+# then the SocketCAN tests: on this kernel's vcan0 if it has CAN, else inside a
 # virtme-ng qemu guest booting Debian's kernel (provisioned here, idempotently; rig/vcan_guest.py)
 test: $(STAMP)
 	$(PY) -m rig.provision host
+	$(PY) -m sim_hil.warm
+	$(PY) -m firmware_py.warm
 	$(PY) -m pytest -ra tests --ignore=tests/vcan
 	$(PY) -m rig.vcan_guest
 

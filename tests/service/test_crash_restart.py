@@ -74,7 +74,7 @@ def test_kill_9_loses_at_most_a_flush_period_and_the_restart_holds_safe(tmp_path
 
         # the restarted controller: FAULT latched from its first cycle, nothing energised, stays up
         fw2 = _start_fw(tmp_path, env)
-        time.sleep(3.0)
+        time.sleep(4.0)          # its start-up (numba and the compiled step, ~0.7-1 s), then > 2 s of cycles
         assert fw2.poll() is None, fw2.communicate()
         fw2.send_signal(signal.SIGTERM)                   # the operator's stop
         out, err = fw2.communicate(timeout=20)
