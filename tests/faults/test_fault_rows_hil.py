@@ -19,13 +19,13 @@ import pytest
 
 from drivers.mcap_read import read_mcap
 from firmware_py.excavator import FAULT
-from tests.conftest import CONFIG
+from tests.conftest import CONFIG, wait_until_started
 from tests.faults.test_fault_rows import ROWS, T
 
 pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
 BUS_PORT, CONTROL_PORT = 43141, 43142
-LINE_UNDER_WAY_S = 4.0            # after the controller starts: its start-up (numba and the compiled step, ~0.6 s), READY hold, ~2.5 s of the line
+LINE_UNDER_WAY_S = 3.0            # after the controller's "started": READY hold, then ~2.5 s of the line
 
 
 def _request(spec: bytes) -> dict:
@@ -49,7 +49,8 @@ def hil_fault_run(tmp_path, spec: dict, extra_requests=()):
     try:
         assert sim.stdout.readline().strip() == "READY"
         fw = subprocess.Popen([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG), *sets],
-                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        wait_until_started(fw)
         time.sleep(LINE_UNDER_WAY_S)
         reply = _request(json.dumps(spec).encode())
         extra = [_request(r) for r in extra_requests]

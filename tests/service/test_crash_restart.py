@@ -11,7 +11,7 @@ import time
 import pytest
 
 from drivers.mcap_read import read_mcap
-from tests.conftest import CONFIG
+from tests.conftest import CONFIG, wait_until_started
 
 pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
@@ -64,7 +64,8 @@ def test_kill_9_loses_at_most_a_flush_period_and_the_restart_holds_safe(tmp_path
     try:
         assert sim.stdout.readline().strip() == "READY"
         fw = _start_fw(tmp_path, env)
-        time.sleep(3.0)                                   # well into RUN
+        wait_until_started(fw)
+        time.sleep(2.5)                                   # well into RUN
         assert fw.poll() is None and (run_dir / "running").exists()
         log1 = _kill_9(fw, tmp_path, "*_firmware_*.mcap")
         assert "died" in str(log1.metadata["run_summary"].get("exit", "")), log1.metadata["run_summary"]
@@ -74,7 +75,8 @@ def test_kill_9_loses_at_most_a_flush_period_and_the_restart_holds_safe(tmp_path
 
         # the restarted controller: FAULT latched from its first cycle, nothing energised, stays up
         fw2 = _start_fw(tmp_path, env)
-        time.sleep(4.0)          # its start-up (numba and the compiled step, ~0.7-1 s), then > 2 s of cycles
+        wait_until_started(fw2)
+        time.sleep(3.0)
         assert fw2.poll() is None, fw2.communicate()
         fw2.send_signal(signal.SIGTERM)                   # the operator's stop
         out, err = fw2.communicate(timeout=20)

@@ -78,6 +78,10 @@ def test_ready_watchdog_reload_and_stop_as_systemd_sees_them(tmp_path):
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     got = []
     try:
+        # until READY=1 (start-up takes 0.7-1.7 s with numba, with the machine's load), then 3 s
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and not any(m.startswith("READY=1") for _, m in got):
+            _collect(rx, time.monotonic() + 0.1, got)
         _collect(rx, time.monotonic() + 3.0, got)
         cfg.write_text(f"base: {CONFIG}\ncontroller: {{exit_on_done: false, boom: {{kw: 0.002}}}}\n")   # a gain
         fw.send_signal(signal.SIGHUP)
