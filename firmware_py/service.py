@@ -19,6 +19,7 @@ from drivers.process import CAN_CHANNELS, EventLog, StopFlag, load_config, start
 from drivers.sdnotify import Notifier
 from drivers.timing import CycleWaiter, ScheduledGc, TimingStats, apply_realtime
 from firmware_py import __version__
+from firmware_py.control import run_step
 from firmware_py.core import ControllerCore
 from firmware_py.hardware.excavator_can import bus_names as hw_names, rx_record, tx_record
 from firmware_py.excavator import (DONE, F_OVERRUN, F_RESTART, FAULT, READY, RUN, STATE_NAMES, STOPPING,
@@ -100,6 +101,9 @@ def cycle_records(k: int, inp, out, rx_frames: list, tx_frames: list, expiration
 
 
 def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
+    # the compiled RUN step first: loading it takes seconds in the emulated guest, and a bus opened
+    # before that would fill its socket unread and drop frames (counter jumps once the loop runs)
+    run_step.load()
     node = start_node(config_path, dbc_path, overrides, "firmware",
                       {"name": "firmware-py", "version": __version__}, CHANNELS, log_event, hw_names)
     if isinstance(node, int):

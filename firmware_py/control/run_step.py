@@ -169,6 +169,17 @@ def pack_params(app) -> np.ndarray:
     return P
 
 
+def load() -> None:
+    """Load the compiled step (from numba's cache, or compile it) with a call on placeholder
+    arrays that returns at once (a bucket linkage that cannot close).  The first call costs
+    0.1-0.2 s here and seconds in the emulated guest; a process calls this before it opens its
+    bus, so frames do not pile up unread in the socket meanwhile."""
+    P = np.zeros(N_P)
+    P[P_NL], P[P_T] = 1.0, 0.01
+    P[P_BBASE] = P[P_ACR] = P[P_KPIV] = 1.0          # no zero-length cylinder on the way
+    run_step(P, np.zeros(state_size(1)), np.zeros((1, 3, 3)), np.zeros((1, 3)), np.zeros(N_X), np.empty(N_Y))
+
+
 def reset_law(S: np.ndarray, tde_cycles: int) -> None:
     """The law's reset(): u(t-L) history, sliding variables, integral, surface offset, start flag."""
     S[S_STARTED] = 0.0
