@@ -123,9 +123,8 @@ class ExcavatorController:
                 raise ValueError(f"feed-forward force table {self._F.shape} does not match the reference ({len(self.table)} rows)")
             self._X = np.zeros(rs.N_X)
             self._P = rs.pack_params(self)
-            # load the compiled code now (from numba's cache, or compile it): the first call costs
-            # 0.1-0.2 s, which in the first RUN cycle would be a string of overruns
-            rs.run_step(self._P, self._S.copy(), self._T, self._F, np.zeros(rs.N_X), np.empty(rs.N_Y))
+            # load the compiled code now, not in the first RUN cycle (0.1-0.2 s: a string of overruns)
+            rs.load()
 
     # live-reloadable part of the configuration (gains and limits; SIGHUP, between two cycles)
     LIVE_KEYS = ("boom", "arm", "bucket", "pid", "deadzone_band", "stuck_sensor_s", "lag_comp_release_m_s", "lag_comp_decay_s",
