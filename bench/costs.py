@@ -42,8 +42,8 @@ class _TimedCore(ControllerCore):
         self.codec = codec
         self.logger = logger
         self.collector = ScheduledGc(cfg["realtime"]["gc_scheduled"])
-        self.parts = {k: [] for k in ("decode", "checks", "inputs", "control law", "encode + send", "log enqueue",
-                                      "compute", "whole cycle")}
+        self.parts = {k: [] for k in ("receive", "decode", "checks", "inputs", "control law", "encode + send",
+                                      "log enqueue", "compute", "whole cycle")}
         self._seen = []
         recv = bus.recv
 
@@ -74,8 +74,10 @@ class _TimedCore(ControllerCore):
         decode = clock() - td0
         if app.state == RUN:
             p = self.parts
-            p["decode"].append(decode)
-            p["checks"].append(max(0, (t1 - t0) - decode))
+            p["receive"].append(t1 - t0)
+            if not hw.compiled:       # the compiled receiver decodes and checks in one call
+                p["decode"].append(decode)
+                p["checks"].append(max(0, (t1 - t0) - decode))
             p["inputs"].append(t2 - t1)
             p["control law"].append(t3 - t2)
             p["encode + send"].append(t4 - t3)
@@ -104,7 +106,7 @@ def excavator_cycle_costs(config="excavator.yaml", max_s=12.0, overrides: dict |
             logger.finish()
     parts = res["node"].parts
     return {k: {"p50_us": _pct(v, 0.5) / 1e3, "p99_us": _pct(v, 0.99) / 1e3, "max_us": max(v) / 1e3, "n": len(v)}
-            for k, v in parts.items()}
+            for k, v in parts.items() if v}
 
 
 def excavator_plant_speed(seconds=10.0) -> dict:

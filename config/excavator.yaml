@@ -245,8 +245,9 @@ controller:
   ready_hold_s: 0.5                    # sensors live this long before the run starts
   exit_on_done: true
   max_overruns_in_row: 5
-  # the RUN step compiled with numba (firmware_py/control/run_step.py), bit-identical to the pure
-  # classes it stands for; false runs those classes in the interpreter (slower, same outputs)
+  # the RUN step and the receiver compiled with numba (firmware_py/control/run_step.py,
+  # drivers/can/fast_receiver.py), bit-identical to the pure classes and the reference receiver
+  # they stand for; false runs those in the interpreter (slower, same outputs)
   compiled_step: true
 
 realtime:

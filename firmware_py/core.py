@@ -16,7 +16,8 @@ class ControllerCore:
         self.app = ExcavatorController(cfg, reference)
         self.period_s = self.app.period_s
         heartbeat_every = max(1, round(0.1 / self.period_s))       # CTRL_HB every 100 ms at any rate
-        self.hw = ExcavatorCanHardware(bus, codec, heartbeat_every, kind=message_set(cfg["bus"]))
+        self.hw = ExcavatorCanHardware(bus, codec, heartbeat_every, kind=message_set(cfg["bus"]),
+                                       compiled=cfg["controller"]["compiled_step"])
         self.exit_states = exit_states
         self.last = None
 

@@ -13,6 +13,7 @@ import json
 import time
 
 from drivers.errors import ConfigError
+from drivers.can import fast_receiver
 from drivers.mcap_log import json_schema
 from drivers.run_marker import RunMarker
 from drivers.process import CAN_CHANNELS, EventLog, StopFlag, load_config, start_node
@@ -101,9 +102,10 @@ def cycle_records(k: int, inp, out, rx_frames: list, tx_frames: list, expiration
 
 
 def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
-    # the compiled RUN step first: loading it takes seconds in the emulated guest, and a bus opened
+    # the compiled RUN step and receiver first: loading them takes seconds in the emulated guest, and a bus opened
     # before that would fill its socket unread and drop frames (counter jumps once the loop runs)
     run_step.load()
+    fast_receiver.load()
     node = start_node(config_path, dbc_path, overrides, "firmware",
                       {"name": "firmware-py", "version": __version__}, CHANNELS, log_event, hw_names)
     if isinstance(node, int):

@@ -1,5 +1,5 @@
 """`python -m firmware_py.warm`: compile the controller's RUN step (firmware_py/control/run_step.py)
-into the on-disk numba cache, as `python -m sim_hil.warm` does for the plant: run on the host
+and its receiver (drivers/can/fast_receiver.py) into the on-disk numba cache, as `python -m sim_hil.warm` does for the plant: run on the host
 before the SocketCAN guest boots, so the guest's controller loads compiled code instead of
 compiling it under TCG emulation.  One call with the argument types the controller uses;
 idempotent (a warm cache makes it a fast no-op)."""
@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from drivers import excavator_config
+from drivers.can import fast_receiver
 from drivers.jit import CACHE_DIR
 from firmware_py.control import run_step as rs
 from firmware_py.excavator import ExcavatorController
@@ -28,7 +29,8 @@ def main() -> None:
     X = np.zeros(rs.N_X)
     X[rs.X_Q:rs.X_Q + 3] = q
     rs.run_step(app._P, app._S.copy(), app._T, app._F, X, np.empty(rs.N_Y))
-    print(f"firmware_py.warm: the RUN step compiled into {CACHE_DIR} ({time.perf_counter() - t0:.1f} s)")
+    fast_receiver.load()
+    print(f"firmware_py.warm: the RUN step and the receiver compiled into {CACHE_DIR} ({time.perf_counter() - t0:.1f} s)")
 
 
 if __name__ == "__main__":

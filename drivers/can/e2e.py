@@ -53,6 +53,7 @@ def frame_crc(arbitration_id: int, payload7: bytes) -> int:
 
 
 _TABLE16 = _table(0x1021, 16)
+TABLE16 = _TABLE16   # for the compiled receiver (drivers.can.fast_receiver)
 
 
 def crc16_ccitt_false(data: bytes, crc: int = 0xFFFF) -> int:

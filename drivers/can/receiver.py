@@ -32,14 +32,18 @@ class CacheEntry:
 
 class Receiver:
     def __init__(self, codec: c.Codec, rx_names, tx_names, max_counter_delta: int = 2):
+        self._init_common(codec, rx_names, tx_names, max_counter_delta)
+        # a received id -> its message's generated decoder: the whitelist and the codec's lookup in one
+        self._decoders = {fid: codec.by_id[fid].decode for fid in self.rx_ids}
+        self.last_counter: dict[int, int] = {}
+        self.cache: dict[str, CacheEntry] = {}
+
+    def _init_common(self, codec: c.Codec, rx_names, tx_names, max_counter_delta: int) -> None:
+        """The ids, limits and counts every receiver has (drivers/can/fast_receiver.py too)."""
         self.codec = codec
         self.rx_ids = {codec.frame_id(n): n for n in rx_names}
         self.tx_ids = {codec.frame_id(n): n for n in tx_names}
-        # a received id -> its message's generated decoder: the whitelist and the codec's lookup in one
-        self._decoders = {fid: codec.by_id[fid].decode for fid in self.rx_ids}
         self.max_delta = max_counter_delta
-        self.last_counter: dict[int, int] = {}
-        self.cache: dict[str, CacheEntry] = {}
         self.rejects = {k: 0 for k in c.REJECTION_KINDS}
         self.accepted = 0
         self.recent_rejections: deque = deque(maxlen=32)
@@ -82,6 +86,12 @@ class Receiver:
             entry.record, entry.rx_ns, entry.seq = out.record, rx_ns, entry.seq + 1
         self.accepted += 1
         return out
+
+    def feed_kind(self, frame_id: int, data: bytes, rx_ns: int, is_extended: bool = True,
+                  is_error: bool = False, is_remote: bool = False) -> str:
+        """The frame's outcome as the log names it: 'ok' or the rejection kind."""
+        out = self.feed(frame_id, data, rx_ns, is_extended=is_extended, is_error=is_error, is_remote=is_remote)
+        return "ok" if out.__class__ is c.Decoded else out.kind
 
     def _refuse(self, frame_id: int, is_extended: bool, is_error: bool, is_remote: bool) -> c.Rejection:
         """Why a frame that is not a data frame of a received message is refused, in this order."""

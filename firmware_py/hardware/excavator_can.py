@@ -10,8 +10,11 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
+
 from drivers.can import codec as cc
 from drivers.can.e2e import next_counter
+from drivers.can.fast_receiver import ST_SEQ, FastReceiver
 from drivers.can.receiver import Receiver
 from drivers.can.records import (COMMAND_MESSAGES, ENABLE_ENERGISE, SENSOR_MESSAGES, CtrlHeartbeat, ValveCmd1,
                                  ValveCmd2, ValveCmdFd, message_set)
@@ -39,14 +42,32 @@ def bus_names(cfg: dict) -> tuple:
     return rx + tx
 
 
+def _input_slots(kind: str) -> tuple:
+    """'MESSAGE.field' of each input value, in Inputs order: 4 angles, 4 rates, 9 pressures."""
+    if kind == "fd":
+        return tuple(f"SENSORS_FD.{f}" for f in _FD_ANGLES + _FD_RATES + _PRESSURES)
+    press = ("PRESS_1",) * 3 + ("PRESS_2",) * 3 + ("PRESS_3",) * 3
+    return (tuple(f"{n}.angle_rad" for n in _ANG) + tuple(f"{n}.rate_rad_s" for n in _ANG)
+            + tuple(f"{m}.{f}" for m, f in zip(press, _PRESSURES)))
+
+
 class ExcavatorCanHardware:
-    def __init__(self, bus, codec: cc.Codec, heartbeat_every: int = 10, kind: str = "classic"):
+    def __init__(self, bus, codec: cc.Codec, heartbeat_every: int = 10, kind: str = "classic",
+                 compiled: bool = False):
+        """compiled: receive through the compiled receiver (drivers/can/fast_receiver.py), whose
+        outcomes, counts and values are the reference receiver's to the bit."""
         self.bus = bus
         self.codec = codec
         self.fd = kind == "fd"
         rx, tx = names(kind)
         self.required = SENSOR_MESSAGES[kind]
-        self.rx = Receiver(codec, rx, tx)
+        self.compiled = compiled
+        if compiled:
+            self.rx = FastReceiver(codec, rx, tx)
+            self._in_idx = np.array([self.rx.slot[s] for s in _input_slots(kind)], dtype=np.intp)
+            self._req_idx = tuple((n, self.rx.names.index(n)) for n in self.required)
+        else:
+            self.rx = Receiver(codec, rx, tx)
         self.counters = {n: 0 for n in tx}
         self.heartbeat_every = heartbeat_every
         self.last_seq = {n: 0 for n in self.required}
@@ -62,20 +83,15 @@ class ExcavatorCanHardware:
         """Drain the bus into the receiver (called whenever the bus fd is readable).  Each frame
         is kept for the log as (id, data, rx_ns, result); rx_record() makes the log record later,
         outside the cycle's deadline."""
-        bus, feed, log = self.bus, self.rx.feed, self.pending_log
-        decoded = cc.Decoded
+        bus, feed, log = self.bus, self.rx.feed_kind, self.pending_log
         while True:
             f = bus.recv()
             if f is None:
                 return
-            out = feed(f.frame_id, f.data, f.rx_ns, is_extended=f.is_extended, is_error=f.is_error,
-                       is_remote=f.is_remote)
-            if out.__class__ is decoded:
-                log.append((f.frame_id, f.data, f.rx_ns, "ok"))
-            else:
-                if out.kind == cc.MASQUERADE:
-                    self.masquerade_seen += 1
-                log.append((f.frame_id, f.data, f.rx_ns, out.kind))
+            kind = feed(f.frame_id, f.data, f.rx_ns, f.is_extended, f.is_error, f.is_remote)
+            if kind == cc.MASQUERADE:
+                self.masquerade_seen += 1
+            log.append((f.frame_id, f.data, f.rx_ns, kind))
 
     def read(self, overrun: bool = False) -> tuple[Inputs, list]:
         """Drain the bus and build this cycle's inputs; returns them with [(id, data, rx_ns, result)]
@@ -83,22 +99,32 @@ class ExcavatorCanHardware:
         actually ran without a new frame: a stall of the controller itself (timer expirations it
         slept through) is not evidence of a lost sensor — the overrun detector deals with it."""
         self.poll()
-        cache = self.rx.cache
-        for n in self.required:
-            seq = self.rx.seq(n)
-            if seq != self.last_seq[n]:
-                self.last_seq[n] = seq
-                self.missed[n] = 0
-            elif self.missed[n] is not None:
-                self.missed[n] += 1
-        if self.fd:
-            angles, rates, pressures = self._fd_values(cache.get("SENSORS_FD"))
+        if self.compiled:
+            seqs = self.rx.state[:, ST_SEQ].tolist()
+            for n, m in self._req_idx:
+                self._freshness(n, seqs[m])
+            v = self.rx.values[self._in_idx].tolist()     # NaN where a message never arrived
+            angles, rates, pressures = v[0:4], v[4:8], v[8:17]
         else:
-            angles, rates, pressures = self._classic_values(cache)
+            for n in self.required:
+                self._freshness(n, self.rx.seq(n))
+            angles, rates, pressures = self._values(self.rx.cache)
         inp = Inputs(angles, rates, pressures, dict(self.missed), self.masquerade_seen, overrun)
         self.masquerade_seen = 0
         frames, self.pending_log = self.pending_log, []
         return inp, frames
+
+    def _freshness(self, n: str, seq: int) -> None:
+        if seq != self.last_seq[n]:
+            self.last_seq[n] = seq
+            self.missed[n] = 0
+        elif self.missed[n] is not None:
+            self.missed[n] += 1
+
+    def _values(self, cache) -> tuple:
+        if self.fd:
+            return self._fd_values(cache.get("SENSORS_FD"))
+        return self._classic_values(cache)
 
     @staticmethod
     def _classic_values(cache) -> tuple:

@@ -1,7 +1,8 @@
 """The compiled RUN step (firmware_py/control/run_step.py) against the pure classes it stands for:
 whole closed-loop runs in lockstep, once with `controller.compiled_step: false` (the classes in
-the interpreter) and once with it on, every cycle's currents, state, fault bits, log values and
-sent frames compared for exact equality — every law, the model feed-forward on the digging pass,
+the interpreter) and once with it on, every cycle's currents, state, fault bits, log values,
+sent frames, received frames' outcomes and decoded inputs (the compiled receiver,
+drivers/can/fast_receiver.py, comes with the same switch) compared for exact equality — every law, the model feed-forward on the digging pass,
 the identification poses (valves-neutral holds), the 1 kHz set (L = 10 cycles), a gain reload in
 mid-run and the stuck-sensor and non-finite faults."""
 import math
@@ -45,7 +46,10 @@ def _record(cfg, reference=None, tamper=None, at_run_cycle=None, max_s=None):
             if at_run_cycle and self.app.state == RUN:
                 at_run_cycle(self.app, self.app.k_run)
             inp, out, rx, tx = super().cycle(overrun)
-            rows.append((out.currents_ma, out.state, out.fault_bits, _plain(out.diag), [(f[0], bytes(f[1])) for f in tx]))
+            rows.append((out.currents_ma, out.state, out.fault_bits, _plain(out.diag), [(f[0], bytes(f[1])) for f in tx],
+                         [(f[0], f[2], f[3]) for f in rx],
+                         [repr(v) for v in inp.angle_rad + inp.rate_rad_s + inp.pressure_pa],   # NaN == NaN here
+                         inp.missed_cycles))
             return inp, out, rx, tx
 
         @property
