@@ -1,12 +1,14 @@
 """What one cycle costs, part by part, measured on the real objects in lockstep (no wall-clock
 pacing, so nothing but the work is timed); and how fast the plants run.
 
-Excavator controller: decode (the codec on every frame of the cycle), checks (the receiver's
-id/counter/masquerade checks and the cache, i.e. feed minus decode), inputs (building the
-controller's inputs), control law (the state machine and TDCSA-ISS step), encode + send, log
-enqueue (building the cycle's records and one put on the real MCAP writer's queue); compute is
-the first five together, what the live loop counts (it builds the log records after its outputs
-are sent), whole cycle all six.  Garbage
+Excavator controller: receive (draining the bus through the receiver: decode, checks, cache),
+inputs (building the controller's inputs), control law (the state machine and the RUN step),
+encode + send, log enqueue (building the cycle's records and one put on the real MCAP writer's
+queue); compute is the first four together, what the live loop counts (it builds the log records
+after its outputs are sent), whole cycle all five.  With the interpreted receiver
+(`controller.compiled_step: false`) receive is also split into decode (the codec alone on the
+same frames) and checks (the rest).  As the live loop with `realtime.prewarm_us`, the cycle's
+compiled paths are rehearsed that long before each timed cycle.  Garbage
 collection as configured (`realtime.gc_scheduled`: after each cycle, outside the timed parts, as
 the live loop does), but the plant shares the process here, so its garbage is collected too.
 """
@@ -42,6 +44,7 @@ class _TimedCore(ControllerCore):
         self.codec = codec
         self.logger = logger
         self.collector = ScheduledGc(cfg["realtime"]["gc_scheduled"])
+        self.prewarm_s = cfg["realtime"]["prewarm_us"] * 1e-6
         self.parts = {k: [] for k in ("receive", "decode", "checks", "inputs", "control law", "encode + send",
                                       "log enqueue", "compute", "whole cycle")}
         self._seen = []
@@ -57,6 +60,9 @@ class _TimedCore(ControllerCore):
     def cycle(self, overrun: bool = False):
         hw, app = self.hw, self.app
         self._seen = []
+        if self.prewarm_s:                        # as the live loop: rehearse, wait, then the cycle
+            self.rehearse()
+            time.sleep(self.prewarm_s)
         t0 = clock()
         hw.poll()
         t1 = clock()

@@ -53,5 +53,8 @@ def loop_runs(rate_hz: int, duration_s: float, rt: bool, fw_only=(), sim_rt: boo
             "compute_p50_us": med(lambda x: x["compute_us"]["p50"]),
             "compute_p99_us": med(lambda x: x["compute_us"]["p99"]),
             "compute_max_us": max(x["compute_us"]["max"] for x in t),
+            "compute_parts_us": {k: {q: med(lambda x: x["compute_parts_us"][k][q]) for q in ("p50", "p99")}
+                                 for k in t[0].get("compute_parts_us", {})},
+            "prewarms": sum(x.get("prewarms", 0) for x in t),
             "overruns": overruns, "missed_releases": sum(x["missed_releases"] for x in t),
             "miss_fraction": overruns / cycles if cycles else float("nan")}

@@ -264,6 +264,10 @@ realtime:
   # > 1 runs the whole rig in slow motion (same cycles, same frames, same results) on a host
   # too slow for real time, such as the emulated vcan guest (config/rig-vcan-guest.yaml)
   time_scale: 1.0
+  # wake this long before each release and rehearse the cycle on scratch data (the compiled
+  # kernels, the frame packing), so the real cycle runs on warm caches; 0 = off.  Less than half
+  # the period.  See drivers/timing.py (CycleWaiter) and the README's performance section.
+  prewarm_us: 300
 
 logging:
   directory: logs

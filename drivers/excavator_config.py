@@ -165,7 +165,7 @@ SCHEMA = {
     },
     "realtime": {"sched_fifo_priority": Num(0, 99, integer=True), "cpu": Num(-1, 1023, integer=True),
                  "gc_freeze": Bool(), "gc_scheduled": Bool(), "mlockall": Bool(), "cpu_dma_latency_zero": Bool(),
-                 "time_scale": Num(1.0, 100.0)},
+                 "time_scale": Num(1.0, 100.0), "prewarm_us": Num(0, 100_000, integer=True)},
     "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True),
                 "enabled": Bool()},
 }
@@ -223,6 +223,9 @@ def check(cfg: dict) -> dict:
             validate({**varied, "plant_variants": {}}, SCHEMA)
         except ConfigError as exc:
             raise ConfigError(f"plant_variants.{name}: {exc.key}", exc.value, exc.allowed) from None
+    if cfg["realtime"]["prewarm_us"] * 1e-6 >= c["period_s"] / 2:
+        raise ConfigError("realtime.prewarm_us", cfg["realtime"]["prewarm_us"],
+                          f"less than half the control period ({c['period_s'] / 2 * 1e6:.0f} us)")
     s = cfg["simulation"]
     if s["plant_rate_hz"] % s["ecu_rate_hz"]:
         raise ConfigError("simulation.plant_rate_hz", s["plant_rate_hz"],

@@ -69,9 +69,15 @@ class CycleWaiter:
 
     While waiting, `on_readable()` is called whenever a bus fd becomes readable, so frames
     are drained (and stamped) as they arrive instead of piling up in the socket.
+
+    prewarm_ns > 0: a second timer fires that long before each release and `on_prewarm()`
+    runs then: a rehearsal of the cycle's code on scratch data.  On this VM a thread that slept
+    10 ms wakes to caches the host has emptied, and its first ~100 us of work run up to 10x
+    slower (packing one frame: 37 us p50 right after the sleep, 4.7 us after a rehearsal 300 us
+    earlier; README, Performance).  The rehearsal pays that refill outside the deadline.
     """
 
-    def __init__(self, period_s: float, bus_fds: list, on_readable):
+    def __init__(self, period_s: float, bus_fds: list, on_readable, prewarm_ns: int = 0, on_prewarm=None):
         self.period_ns = int(round(period_s * 1e9))
         self.timer = PeriodicTimer(self.period_ns)
         self.ep = select.epoll()
@@ -82,20 +88,37 @@ class CycleWaiter:
         self.on_readable = on_readable
         self.ticks = 0          # timer expirations so far
         self.tfd = self.timer.fd
+        self.prewarm = None
+        self.pfd = -1
+        self.on_prewarm = on_prewarm
+        self.prewarms = 0       # rehearsals run
+        if prewarm_ns > 0 and on_prewarm is not None:
+            if prewarm_ns >= self.period_ns:
+                raise ValueError(f"prewarm {prewarm_ns} ns: less than the period ({self.period_ns} ns)")
+            self.prewarm = PeriodicTimer(self.period_ns, self.timer.start_ns - prewarm_ns)
+            self.pfd = self.prewarm.fd
+            self.ep.register(self.pfd, select.EPOLLIN)
 
     def wait(self) -> tuple[int, int, int]:
-        tfd = self.tfd
+        tfd, pfd = self.tfd, self.pfd
         while True:
             try:
                 events = self.ep.poll(-1)
             except InterruptedError:
                 continue
-            fired = False
+            fired = warm = False
             for fd, _ in events:
                 if fd == tfd:
                     fired = True
+                elif fd == pfd:
+                    warm = True
                 else:
                     self.on_readable()
+            if warm:
+                self.prewarm.read_expirations()
+                if not fired:               # late already: the cycle itself comes first
+                    self.on_prewarm()
+                    self.prewarms += 1
             if fired:
                 wake = time.monotonic_ns()
                 n = self.timer.read_expirations()
@@ -108,6 +131,8 @@ class CycleWaiter:
     def close(self) -> None:
         self.ep.close()
         self.timer.close()
+        if self.prewarm is not None:
+            self.prewarm.close()
 
 
 class Histogram:
@@ -189,6 +214,14 @@ class TimingStats:
         self.overruns = 0
         self.missed_releases = 0
         self.prev_wake = None
+        self.parts = {"read": Histogram(), "step": Histogram(), "write": Histogram()}
+
+    def record_parts(self, wake_ns: int, read_done_ns: int, step_done_ns: int, end_ns: int) -> None:
+        """Where the compute time went: bus drain + inputs, the controller's step, encode + send."""
+        p = self.parts
+        p["read"].add((read_done_ns - wake_ns) / 1e3)
+        p["step"].add((step_done_ns - read_done_ns) / 1e3)
+        p["write"].add((end_ns - step_done_ns) / 1e3)
 
     def record(self, expirations: int, wake_ns: int, release_ns: int, end_ns: int) -> bool:
         """Returns True if this cycle overran (missed a release or finished after the next one)."""
@@ -214,6 +247,7 @@ class TimingStats:
                 "compute_us": {"p50": comp.pct(0.5), "p99": comp.pct(0.99), "max": comp.max if comp.count else nan},
                 "period_us": {"p50": per.pct(0.5), "min": per.min if per.count else nan,
                               "max": per.max if per.count else nan},
+                "compute_parts_us": {k: {"p50": h.pct(0.5), "p99": h.pct(0.99)} for k, h in self.parts.items() if h.count},
                 "overruns": self.overruns, "missed_releases": self.missed_releases}
 
 

@@ -5,6 +5,8 @@ lockstep harness, so both run exactly the same code between the bus and the law.
 """
 from __future__ import annotations
 
+from time import monotonic_ns
+
 from drivers.can.codec import Codec
 from drivers.can.records import message_set
 from firmware_py.excavator import DONE, FAULT, ExcavatorController
@@ -20,6 +22,7 @@ class ControllerCore:
                                        compiled=cfg["controller"]["compiled_step"])
         self.exit_states = exit_states
         self.last = None
+        self.read_done_ns = self.step_done_ns = 0
 
     @property
     def finished(self) -> bool:
@@ -29,9 +32,17 @@ class ControllerCore:
     def faulted(self) -> bool:
         return self.app.state == FAULT
 
+    def rehearse(self) -> None:
+        """Shortly before a cycle: its compiled paths on scratch data, so the cycle itself finds
+        them in cache (realtime.prewarm_us; drivers/timing.CycleWaiter)."""
+        self.hw.rehearse()
+        self.app.rehearse()
+
     def cycle(self, overrun: bool = False):
         inp, rx_frames = self.hw.read(overrun)
+        self.read_done_ns = monotonic_ns()        # the parts of the compute time (service summary)
         out = self.app.step(inp)
+        self.step_done_ns = monotonic_ns()
         tx_frames = self.hw.write(out)
         self.last = (inp, out, rx_frames, tx_frames)
         return self.last

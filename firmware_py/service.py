@@ -13,7 +13,7 @@ import json
 import time
 
 from drivers.errors import ConfigError
-from drivers.can import fast_receiver
+from drivers.can import fast_encoder, fast_receiver
 from drivers.mcap_log import json_schema
 from drivers.run_marker import RunMarker
 from drivers.process import CAN_CHANNELS, EventLog, StopFlag, load_config, start_node
@@ -106,6 +106,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     # before that would fill its socket unread and drop frames (counter jumps once the loop runs)
     run_step.load()
     fast_receiver.load()
+    fast_encoder.load()
     node = start_node(config_path, dbc_path, overrides, "firmware",
                       {"name": "firmware-py", "version": __version__}, CHANNELS, log_event, hw_names)
     if isinstance(node, int):
@@ -131,7 +132,8 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
                       f"{core.period_s * 1e3:.1f} ms, log {log_path}, rt: {', '.join(applied) or 'none'}")
     wall_period_s = core.period_s * cfg["realtime"]["time_scale"]   # > 1: slow-motion rig (see config)
     period_ns = int(round(wall_period_s * 1e9))
-    waiter = CycleWaiter(wall_period_s, [bus.fileno()], core.hw.poll)
+    waiter = CycleWaiter(wall_period_s, [bus.fileno()], core.hw.poll, cfg["realtime"]["prewarm_us"] * 1000,
+                         core.rehearse)
     stats = TimingStats(period_ns)
     collector = ScheduledGc(cfg["realtime"]["gc_scheduled"])
     exit_on_done = cfg["controller"]["exit_on_done"]
@@ -166,6 +168,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
         inp, out, rx_frames, tx_frames = core.cycle(overrun=overrun)
         end = time.monotonic_ns()
         overrun = stats.record(n, wake, release, end)
+        stats.record_parts(wake, core.read_done_ns, core.step_done_ns, end)
         k = app.k
         core.hw.overruns = stats.overruns
         core.hw.max_period_us = max(core.hw.max_period_us, int(stats.last_period_us))
@@ -204,6 +207,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
         sd.stopping()
     waiter.close()
     timing = stats.summary()
+    timing["prewarms"] = waiter.prewarms
     rx = core.hw.rx
     summary = {"final_state": STATE_NAMES[app.state], "reason": app.reason, "fault_bits": app.fault_bits,
                "transitions": [(k, STATE_NAMES[s], r) for k, s, r in app.transitions],

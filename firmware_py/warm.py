@@ -1,5 +1,6 @@
-"""`python -m firmware_py.warm`: compile the controller's RUN step (firmware_py/control/run_step.py)
-and its receiver (drivers/can/fast_receiver.py) into the on-disk numba cache, as `python -m sim_hil.warm` does for the plant: run on the host
+"""`python -m firmware_py.warm`: compile the controller's RUN step (firmware_py/control/run_step.py),
+its receiver and its encoder (drivers/can/fast_receiver.py, fast_encoder.py) into the on-disk
+numba cache, as `python -m sim_hil.warm` does for the plant: run on the host
 before the SocketCAN guest boots, so the guest's controller loads compiled code instead of
 compiling it under TCG emulation.  One call with the argument types the controller uses;
 idempotent (a warm cache makes it a fast no-op)."""
@@ -12,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from drivers import excavator_config
-from drivers.can import fast_receiver
+from drivers.can import fast_encoder, fast_receiver
 from drivers.jit import CACHE_DIR
 from firmware_py.control import run_step as rs
 from firmware_py.excavator import ExcavatorController
@@ -30,7 +31,8 @@ def main() -> None:
     X[rs.X_Q:rs.X_Q + 3] = q
     rs.run_step(app._P, app._S.copy(), app._T, app._F, X, np.empty(rs.N_Y))
     fast_receiver.load()
-    print(f"firmware_py.warm: the RUN step and the receiver compiled into {CACHE_DIR} ({time.perf_counter() - t0:.1f} s)")
+    fast_encoder.load()
+    print(f"firmware_py.warm: the RUN step, the receiver and the encoder compiled into {CACHE_DIR} ({time.perf_counter() - t0:.1f} s)")
 
 
 if __name__ == "__main__":

@@ -130,6 +130,25 @@ def _pack(blocks: list, dtype) -> tuple:
     return np.concatenate([np.asarray(b, dtype=dtype).ravel() for b in blocks]), starts
 
 
+def message_tables(msgs) -> tuple:
+    """(message rows, signal rows, signal widths, {"MESSAGE.si_field": signal index}) of codec
+    messages, for the compiled receiver and encoder."""
+    slot: dict[str, int] = {}
+    sig_rows, nbits, msg_rows = [], [], []
+    for m in msgs:
+        lo = len(sig_rows)
+        for s in m.signals:
+            width = s.mask.bit_length()
+            if (s.start & 7) + width > 64 or s.start + width > 8 * m.length:
+                raise ValueError(f"{m.name}.{s.name}: a signal must fit 64 bits from its first byte")
+            slot[f"{m.name}.{s.si_name}"] = len(sig_rows)
+            sig_rows.append((s.start, s.mask, 1.0 if s.signed else 0.0, s.scale, s.offset, s.raw_min,
+                             s.raw_max, s.si_factor, 1.0 if s.integer else 0.0))
+            nbits.append(width)
+        msg_rows.append((m.length, m.crc_bytes, m.counter_start, lo, len(sig_rows), m.frame_id))
+    return msg_rows, sig_rows, nbits, slot
+
+
 class FastReceiver(Receiver):
     """Receiver with the data-frame path compiled; the rare refusals (error, remote, 11-bit,
     unknown, masquerade) stay on the inherited Python path.  `cache` is built on demand from
@@ -140,19 +159,7 @@ class FastReceiver(Receiver):
         self.names = tuple(rx_names)
         self.index = {codec.frame_id(n): i for i, n in enumerate(self.names)}
         msgs = [codec.by_name[n] for n in self.names]
-        self.slot: dict[str, int] = {}       # "MESSAGE.si_field" -> index in values
-        sig_rows, nbits, msg_rows = [], [], []
-        for m in msgs:
-            lo = len(sig_rows)
-            for s in m.signals:
-                width = s.mask.bit_length()
-                if (s.start & 7) + width > 64 or s.start + width > 8 * m.length:
-                    raise ValueError(f"{m.name}.{s.name}: a signal must fit 64 bits from its first byte")
-                self.slot[f"{m.name}.{s.si_name}"] = len(sig_rows)
-                sig_rows.append((s.start, s.mask, 1.0 if s.signed else 0.0, s.scale, s.offset, s.raw_min,
-                                 s.raw_max, s.si_factor, 1.0 if s.integer else 0.0))
-                nbits.append(width)
-            msg_rows.append((m.length, m.crc_bytes, m.counter_start, lo, len(sig_rows), m.frame_id))
+        msg_rows, sig_rows, nbits, self.slot = message_tables(msgs)   # slot: "MESSAGE.si_field" -> values index
         self._msgs = msgs
         ns = len(sig_rows)
         tail8 = [crc8_tail_table(m.frame_id) for m in msgs]
@@ -172,6 +179,20 @@ class FastReceiver(Receiver):
         self.state = ints[ioff[6]:ioff[7]].reshape(-1, _NST)
         self._aux = ints[ioff[7]:ioff[7] + 4]
         feed_kernel(0, b"", 0, ints, flts)      # load the compiled code now (a DLC refusal, no state)
+        # rehearse(): one frame per message that fails only at its CRC (the stored CRC inverted)
+        self._rehearsal = []
+        for i, m in enumerate(msgs):
+            body = m.length - m.crc_bytes
+            good = m.crc(m.frame_id, bytes(body))
+            self._rehearsal.append((i, bytes(body) + (good ^ ((1 << (8 * m.crc_bytes)) - 1)).to_bytes(m.crc_bytes, "little")))
+
+    def rehearse(self) -> None:
+        """Run every message's length and CRC path on the real tables with a frame whose CRC is
+        wrong, so nothing is written and nothing counted: warms the kernel and its tables before
+        a cycle (drivers/timing.CycleWaiter prewarm)."""
+        I, F = self._I, self._F
+        for m, frame in self._rehearsal:
+            feed_kernel(m, frame, 0, I, F)
 
     def feed_kind(self, frame_id: int, data: bytes, rx_ns: int, is_extended: bool = True,
                   is_error: bool = False, is_remote: bool = False) -> str:

@@ -14,6 +14,7 @@ import numpy as np
 
 from drivers.can import codec as cc
 from drivers.can.e2e import next_counter
+from drivers.can.fast_encoder import FastEncoder
 from drivers.can.fast_receiver import ST_SEQ, FastReceiver
 from drivers.can.receiver import Receiver
 from drivers.can.records import (COMMAND_MESSAGES, ENABLE_ENERGISE, SENSOR_MESSAGES, CtrlHeartbeat, ValveCmd1,
@@ -29,6 +30,9 @@ _FD_ANGLES = tuple(f"{j}_angle_rad" for j in _JOINTS)    # SensorsFd fields, loo
 _FD_RATES = tuple(f"{j}_rate_rad_s" for j in _JOINTS)
 _PRESSURES = ("boom_head_pa", "boom_rod_pa", "arm_head_pa", "arm_rod_pa", "bucket_head_pa", "bucket_rod_pa",
               "pump1_pa", "pump2_pa", "pilot_pa")
+
+
+_CMD_LAYOUT = ("boom_up_ma", "boom_down_ma", "arm_in_ma", "arm_out_ma", "bucket_curl_ma", "bucket_dump_ma", "enable")
 
 
 def names(kind: str) -> tuple[tuple, tuple]:
@@ -54,8 +58,9 @@ def _input_slots(kind: str) -> tuple:
 class ExcavatorCanHardware:
     def __init__(self, bus, codec: cc.Codec, heartbeat_every: int = 10, kind: str = "classic",
                  compiled: bool = False):
-        """compiled: receive through the compiled receiver (drivers/can/fast_receiver.py), whose
-        outcomes, counts and values are the reference receiver's to the bit."""
+        """compiled: receive through the compiled receiver (drivers/can/fast_receiver.py) and encode
+        the valve commands with the compiled encoder (fast_encoder.py), whose outcomes, counts,
+        values and bytes are the reference receiver's and codec's to the bit."""
         self.bus = bus
         self.codec = codec
         self.fd = kind == "fd"
@@ -66,6 +71,9 @@ class ExcavatorCanHardware:
             self.rx = FastReceiver(codec, rx, tx)
             self._in_idx = np.array([self.rx.slot[s] for s in _input_slots(kind)], dtype=np.intp)
             self._req_idx = tuple((n, self.rx.names.index(n)) for n in self.required)
+            self._seq_view = self.rx.state[:, ST_SEQ]
+            self._enc = FastEncoder(codec, {n: _CMD_LAYOUT for n in COMMAND_MESSAGES[kind]})
+            self._cmd = np.zeros(len(_CMD_LAYOUT))      # six coil currents (mA), the enable nibble
         else:
             self.rx = Receiver(codec, rx, tx)
         self.counters = {n: 0 for n in tx}
@@ -100,10 +108,16 @@ class ExcavatorCanHardware:
         slept through) is not evidence of a lost sensor — the overrun detector deals with it."""
         self.poll()
         if self.compiled:
-            seqs = self.rx.state[:, ST_SEQ].tolist()
-            for n, m in self._req_idx:
-                self._freshness(n, seqs[m])
-            v = self.rx.values[self._in_idx].tolist()     # NaN where a message never arrived
+            seqs = self._seq_view.tolist()
+            last, missed = self.last_seq, self.missed
+            for n, m in self._req_idx:                   # _freshness, inlined: once per message per cycle
+                seq = seqs[m]
+                if seq != last[n]:
+                    last[n] = seq
+                    missed[n] = 0
+                elif missed[n] is not None:
+                    missed[n] += 1
+            v = self.rx.values.take(self._in_idx).tolist()     # NaN where a message never arrived
             angles, rates, pressures = v[0:4], v[4:8], v[8:17]
         else:
             for n in self.required:
@@ -113,6 +127,17 @@ class ExcavatorCanHardware:
         self.masquerade_seen = 0
         frames, self.pending_log = self.pending_log, []
         return inp, frames
+
+    def rehearse(self) -> None:
+        """The cycle's receive, encode and packing paths on scratch data: no frame sent, no state
+        or count changed (CycleWaiter prewarm)."""
+        if self.compiled:
+            self.rx.rehearse()
+            for m in range(len(self._enc.names)):
+                self._enc.encode(m, self._cmd, 0)
+        warm = getattr(self.bus, "rehearse", None)
+        if warm is not None:
+            warm()
 
     def _freshness(self, n: str, seq: int) -> None:
         if seq != self.last_seq[n]:
@@ -153,7 +178,14 @@ class ExcavatorCanHardware:
         c = out.currents_ma
         en = ENABLE_ENERGISE if out.energise else 0
         sent = []
-        if self.fd:
+        if self.compiled:                  # both command frames straight from one array
+            cmd = self._cmd
+            cmd[:6] = c
+            cmd[6] = en
+            for m, name in enumerate(self._enc.names):
+                fid, data, clamped = self._enc.encode(m, cmd, self.counters[name])
+                sent.append(self._sent(name, fid, data, clamped))
+        elif self.fd:
             sent.append(self._send("VALVE_CMD_FD", ValveCmdFd(*c, en)))
         else:
             for name, rec in (("VALVE_CMD_1", ValveCmd1(c[0], c[1], c[2], en)),
@@ -166,7 +198,9 @@ class ExcavatorCanHardware:
         return sent
 
     def _send(self, name: str, rec) -> tuple:
-        fid, data, clamped = self.codec.encode(name, rec, self.counters[name])
+        return self._sent(name, *self.codec.encode(name, rec, self.counters[name]))
+
+    def _sent(self, name: str, fid: int, data: bytes, clamped: int) -> tuple:
         self.counters[name] = next_counter(self.counters[name])
         self.clamped += clamped
         ok = self.bus.send(fid, data)

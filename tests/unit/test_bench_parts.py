@@ -2,6 +2,8 @@
 to the controller's interfaces could otherwise break it unseen (the MCAP writer bench once stopped
 a 30-minute run at its last part).  Only what each part produces is checked here; its figures
 belong to `make bench`."""
+import pytest
+
 from bench.costs import aerial_costs, excavator_cycle_costs
 from bench.logbench import writer_throughput
 
@@ -11,14 +13,16 @@ def test_the_log_bench_writes_and_reads_back_every_record():
     assert r["records"] > 300 and r["records_written"] == r["records"] == r["read_back"] and r["dropped"] == 0
 
 
-def test_the_cycle_cost_bench_times_every_part_of_the_excavator_cycle():
-    parts = excavator_cycle_costs(max_s=6.0)
-    assert set(parts) == {"decode", "checks", "inputs", "control law", "encode + send", "log enqueue", "compute",
-                          "whole cycle"}
+@pytest.mark.parametrize("compiled", [True, False])
+def test_the_cycle_cost_bench_times_every_part_of_the_excavator_cycle(compiled):
+    parts = excavator_cycle_costs(max_s=6.0, overrides={"controller.compiled_step": compiled})
+    split = {"decode", "checks"} if not compiled else set()
+    assert set(parts) == {"receive", "inputs", "control law", "encode + send", "log enqueue", "compute",
+                          "whole cycle"} | split
     assert all(p["n"] > 50 and 0.0 < p["p50_us"] <= p["p99_us"] <= p["max_us"] for p in parts.values()), parts
-    # compute is the first five parts of each cycle together, the whole cycle all six
-    first5 = sum(parts[k]["p50_us"] for k in ("decode", "checks", "inputs", "control law", "encode + send"))
-    assert parts["compute"]["p50_us"] <= parts["whole cycle"]["p50_us"] and parts["compute"]["p50_us"] <= 1.5 * first5
+    # compute is the first four parts of each cycle together, the whole cycle all five
+    first4 = sum(parts[k]["p50_us"] for k in ("receive", "inputs", "control law", "encode + send"))
+    assert parts["compute"]["p50_us"] <= parts["whole cycle"]["p50_us"] and parts["compute"]["p50_us"] <= 1.5 * first4
 
 
 def test_the_aerial_cost_bench_runs_two_vehicles():
