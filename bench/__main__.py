@@ -56,8 +56,10 @@ def bench_loop(a):
             f"{r['wake_p99_us'] / ct['p99_us']:.2f}x cyclictest p99"
             + ("; target <= 1.5x" if (rate == 100 and hog and rt) else ""),
             (r["wake_p99_us"] <= 1.5 * ct["p99_us"]) if (rate == 100 and hog and rt) else None)
+        cp = r["compute_parts_us"]
         row(b, "loop compute p50 / p99 / max", r["compute_p99_us"], "us p99",
-            f"p50 {r['compute_p50_us']:.0f}, max {r['compute_max_us']:.0f}")
+            f"p50 {r['compute_p50_us']:.0f}, max {r['compute_max_us']:.0f}; read / step / write p50 "
+            + "/".join(f"{cp[k]['p50']:.0f}" for k in ("read", "step", "write") if k in cp))
         target_misses = ""
         met = None
         if rate == 100 and hog and rt:
@@ -71,7 +73,7 @@ def bench_loop(a):
 
 def bench_costs(a):
     """Per-cycle cost breakdown (lockstep, real objects); aerial controller with 2 and 8 vehicles."""
-    from bench.costs import aerial_costs, excavator_cycle_costs
+    from bench.costs import aerial_costs, excavator_cycle_costs, floor_iterations
     for cfg_name, label in (("excavator.yaml", "100 Hz classic"), ("rig-fd-1khz.yaml", "1 kHz FD")):
         parts = excavator_cycle_costs(cfg_name)
         for k, v in parts.items():
@@ -84,13 +86,39 @@ def bench_costs(a):
     for _ in range(1 if a.quick else 3):
         for compiled in (False, True):
             ab[compiled].append(excavator_cycle_costs(overrides={"controller.compiled_step": compiled}))
-    for k in ("control law", "compute"):
+    for k in ("receive", "control law", "encode + send", "compute"):
         med = {c: (statistics.median(r[k]["p50_us"] for r in ab[c]), statistics.median(r[k]["p99_us"] for r in ab[c]))
                for c in ab}
-        row("cost excavator 100 Hz classic", f"{k}, interpreted -> compiled step (p50 / p99, medians of {len(ab[True])} "
-            "alternating runs)", med[True][1], "us p99",
+        row("cost excavator 100 Hz classic", f"{k}, interpreted -> compiled (step, receiver, encoder; p50 / p99, "
+            f"medians of {len(ab[True])} alternating runs)", med[True][1], "us p99",
             f"p50 {med[False][0]:.1f} -> {med[True][0]:.1f}, p99 {med[False][1]:.1f} -> {med[True][1]:.1f} "
             f"({med[False][1] / med[True][1]:.2f}x)")
+    # the machine's floor for a cycle of this length: fixed work with the compute's median, timed
+    # in turn with the cycle in one run (no variation in the work: its spread is the machine's)
+    n = floor_iterations(statistics.median(r["compute"]["p50_us"] for r in ab[True]))
+    side = excavator_cycle_costs(floor=(n,))
+    cp, fl = side["compute"], side[f"floor {n}"]
+    row("cost excavator 100 Hz classic", "compute beside fixed work of the same median, alternate cycles of one run (p99)",
+        cp["p99_us"], "us p99", f"compute p50 {cp['p50_us']:.0f} p99 {cp['p99_us']:.0f}; fixed work ({n} iterations) "
+        f"p50 {fl['p50_us']:.0f} p99 {fl['p99_us']:.0f}: the p99 / p50 of work that never varies is "
+        f"{fl['p99_us'] / fl['p50_us']:.2f} here, the compute's {cp['p99_us'] / cp['p50_us']:.2f}")
+    # live: the loop's rehearsal before each release (realtime.prewarm_us) off and on, alternating
+    from bench.loop import loop_runs
+    live = {0: [], 300: []}
+    for _ in range(1 if a.quick else 2):
+        for pw in live:
+            live[pw].append(loop_runs(100, 20.0, True, fw_only=(f"realtime.prewarm_us={pw}",)))
+    for key in ("compute", "wake"):
+        m = {pw: (statistics.median(r[f"{key}_p50_us"] for r in v), statistics.median(r[f"{key}_p99_us"] for r in v))
+             for pw, v in live.items()}
+        parts = ""
+        if key == "compute":
+            parts = "; read / step / write p50 " + ", ".join(
+                "/".join(f"{statistics.median(r['compute_parts_us'][k]['p50'] for r in live[pw]):.0f}"
+                         for k in ("read", "step", "write")) for pw in live)
+        row("loop 100 Hz, idle, rt options", f"live {key}, rehearsal off -> on (prewarm_us 0 -> 300; p50 / p99, "
+            f"medians of {len(live[0])} alternating pairs of 20 s)", m[300][1], "us p99",
+            f"p50 {m[0][0]:.0f} -> {m[300][0]:.0f}, p99 {m[0][1]:.0f} -> {m[300][1]:.0f}{parts}")
     for n in (2, 8):
         r = aerial_costs(n, duration_s=10.0 if a.quick else 20.0)
         for k, v in r["parts"].items():

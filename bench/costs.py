@@ -7,8 +7,10 @@ encode + send, log enqueue (building the cycle's records and one put on the real
 queue); compute is the first four together, what the live loop counts (it builds the log records
 after its outputs are sent), whole cycle all five.  With the interpreted receiver
 (`controller.compiled_step: false`) receive is also split into decode (the codec alone on the
-same frames) and checks (the rest).  As the live loop with `realtime.prewarm_us`, the cycle's
-compiled paths are rehearsed that long before each timed cycle.  Garbage
+same frames) and checks (the rest).  The live loop's rehearsal (`realtime.prewarm_us`) is not
+mirrored: here a cycle follows the plant's tick with no sleep in between, so there is no idle
+time to refill caches after (in lockstep a rehearsal and a 300 us sleep made it slower, 64 -> 85
+us p50); the live loop's figures (`bench loop`) include it.  Garbage
 collection as configured (`realtime.gc_scheduled`: after each cycle, outside the timed parts, as
 the live loop does), but the plant shares the process here, so its garbage is collected too.
 """
@@ -39,14 +41,18 @@ def _pct(values, q):
 class _TimedCore(ControllerCore):
     """ControllerCore.cycle, with each part timed (same calls, same order)."""
 
-    def __init__(self, cfg, bus, codec, logger):
+    def __init__(self, cfg, bus, codec, logger, floor=()):
         super().__init__(cfg, bus, codec)
+        # floor: loop counts of fixed work timed in turn with the cycle (see excavator_cycle_costs)
+        self.floor = tuple(floor)
+        self.turn = 0
         self.codec = codec
         self.logger = logger
         self.collector = ScheduledGc(cfg["realtime"]["gc_scheduled"])
-        self.prewarm_s = cfg["realtime"]["prewarm_us"] * 1e-6
         self.parts = {k: [] for k in ("receive", "decode", "checks", "inputs", "control law", "encode + send",
                                       "log enqueue", "compute", "whole cycle")}
+        for n in self.floor:
+            self.parts[f"floor {n}"] = []
         self._seen = []
         recv = bus.recv
 
@@ -60,9 +66,20 @@ class _TimedCore(ControllerCore):
     def cycle(self, overrun: bool = False):
         hw, app = self.hw, self.app
         self._seen = []
-        if self.prewarm_s:                        # as the live loop: rehearse, wait, then the cycle
-            self.rehearse()
-            time.sleep(self.prewarm_s)
+        if self.floor:
+            self.turn = (self.turn + 1) % (len(self.floor) + 1)
+            if self.turn:                  # this cycle times the fixed work instead
+                n = self.floor[self.turn - 1]
+                t0 = clock()
+                _busy(n)
+                dt = clock() - t0
+                if app.state == RUN:
+                    self.parts[f"floor {n}"].append(dt)
+                self.last = ControllerCore.cycle(self, overrun)
+                self.logger.log_batch(cycle_records(app.k, *self.last, 1, t0, t0, clock(), False))
+                self.collector.after_cycle()
+                time.sleep(SLACK_S)
+                return self.last
         t0 = clock()
         hw.poll()
         t1 = clock()
@@ -99,20 +116,44 @@ class _TimedCore(ControllerCore):
         return self.last
 
 
-def excavator_cycle_costs(config="excavator.yaml", max_s=12.0, overrides: dict | None = None) -> dict:
+def excavator_cycle_costs(config="excavator.yaml", max_s=12.0, overrides: dict | None = None, floor=()) -> dict:
+    """Each part's p50 / p99 / max over the RUN cycles.  floor: loop counts of fixed interpreter
+    work (_busy) to time in turn with the cycle in the same run ("floor <n>" parts): after the
+    same plant tick and the same idle time, so their spread is the machine's alone (no variation
+    in the work), side by side with the compute's."""
     from rig.cells import with_overrides
     from sim_hil.lockstep import run_lockstep
     cfg = with_overrides(excavator_config.load(ROOT / "config" / config), overrides or {})
     with tempfile.TemporaryDirectory() as d:
         logger = McapLogger(f"{d}/costs.mcap", CHANNELS, {}, 0.1, 20000)
         try:
-            res = run_lockstep(cfg, str(DBC), lambda bus, codec: _TimedCore(cfg, bus, codec, logger), max_s=max_s)
+            res = run_lockstep(cfg, str(DBC), lambda bus, codec: _TimedCore(cfg, bus, codec, logger, floor),
+                               max_s=max_s)
         finally:
             gc.enable()                               # ScheduledGc turned it off
             logger.finish()
     parts = res["node"].parts
     return {k: {"p50_us": _pct(v, 0.5) / 1e3, "p99_us": _pct(v, 0.99) / 1e3, "max_us": max(v) / 1e3, "n": len(v)}
             for k, v in parts.items() if v}
+
+
+def _busy(n: int) -> int:
+    """Fixed interpreter work: the same instructions every call."""
+    acc = 0
+    for i in range(n):
+        acc += i * i
+    return acc
+
+
+def floor_iterations(target_us: float, max_s: float = 5.0) -> int:
+    """Loop count of _busy whose median in situ (timed where the compute is) is target_us: two
+    counts measured alternately in one lockstep run, a straight line through them.  In situ the
+    work costs a fixed cold-cache part plus a part per iteration, hence the line."""
+    counts = (300, 2400)
+    res = excavator_cycle_costs(max_s=max_s, floor=counts)
+    (n1, t1), (n2, t2) = [(n, res[f"floor {n}"]["p50_us"]) for n in counts]
+    per = (t2 - t1) / (n2 - n1)
+    return max(10, int(round(n1 + (target_us - t1) / per))) if per > 0 else n2
 
 
 def excavator_plant_speed(seconds=10.0) -> dict:
