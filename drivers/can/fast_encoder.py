@@ -19,7 +19,8 @@ import numpy as np
 from drivers.can import codec as c
 from drivers.can.e2e import TABLE8, TABLE16, crc8_tail_table
 from drivers.can.fast_receiver import (_NG, _NM, G_INT, G_MASK, G_OFFSET, G_RMAX, G_RMIN, G_SCALE, G_SI, G_START,
-                                       M_CRCB, M_CSTART, M_FID, M_LEN, M_SHI, M_SLO, _pack, message_tables)
+                                       M_CRCB, M_CSTART, M_FID, M_LEN, M_SHI, M_SLO, _pack, crc8_register,
+                                       crc16_frame, message_tables)
 from drivers.jit import njit
 
 # where each block of the int array starts (I[0:_H]); the float array is the signal table alone
@@ -77,19 +78,9 @@ def encode_kernel(m, vals, counter, I, F, out):
             clamped += 1
         _put(out, np.int64(F[g + G_START]), I[nbits + s], v & np.int64(F[g + G_MASK]))
     if I[mo + M_CRCB] == 1:
-        t8 = I[E_T8]
-        reg = 0xFF
-        for i in range(body):
-            reg = I[t8 + (reg ^ out[i])]
-        out[body] |= np.uint8(I[I[E_TAIL8] + 256 * m + reg])
+        out[body] |= np.uint8(I[I[E_TAIL8] + 256 * m + crc8_register(out, body, I, I[E_T8])])
     else:
-        t16 = I[E_T16]
-        crc = 0xFFFF
-        for i in range(body):
-            crc = ((crc << 8) & 0xFFFF) ^ I[t16 + ((crc >> 8) ^ out[i])]
-        fid = I[mo + M_FID]
-        for i in range(4):
-            crc = ((crc << 8) & 0xFFFF) ^ I[t16 + ((crc >> 8) ^ ((fid >> (8 * i)) & 0xFF))]
+        crc = crc16_frame(out, body, I[mo + M_FID], I, I[E_T16])
         out[body] = np.uint8(crc & 0xFF)
         out[body + 1] = np.uint8(crc >> 8)
     return clamped

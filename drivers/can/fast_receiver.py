@@ -59,6 +59,26 @@ def _field(data, start, nbits):
 
 
 @njit(cache=True)
+def crc8_register(data, body, I, t8):
+    """CRC-8 register after bytes 0..body-1 (table at I[t8:]); the per-id tail table finishes it."""
+    reg = 0xFF
+    for i in range(body):
+        reg = I[t8 + (reg ^ data[i])]
+    return reg
+
+
+@njit(cache=True)
+def crc16_frame(data, body, fid, I, t16):
+    """CRC-16/CCITT-FALSE of bytes 0..body-1 then the id's four bytes (table at I[t16:])."""
+    crc = 0xFFFF
+    for i in range(body):
+        crc = ((crc << 8) & 0xFFFF) ^ I[t16 + ((crc >> 8) ^ data[i])]
+    for i in range(4):
+        crc = ((crc << 8) & 0xFFFF) ^ I[t16 + ((crc >> 8) ^ ((fid >> (8 * i)) & 0xFF))]
+    return crc
+
+
+@njit(cache=True)
 def feed_kernel(m, data, rx_ns, I, F):
     """One frame of received message m: OK (values and state updated) or a rejection code."""
     mo = I[H_MSG] + _NM * m
@@ -68,22 +88,10 @@ def feed_kernel(m, data, rx_ns, I, F):
     nb = I[mo + M_CRCB]
     body = n - nb
     if nb == 1:
-        t8 = I[H_T8]
-        reg = 0xFF
-        for i in range(body):
-            reg = I[t8 + (reg ^ data[i])]
-        if I[I[H_TAIL8] + 256 * m + reg] != data[body]:
+        if I[I[H_TAIL8] + 256 * m + crc8_register(data, body, I, I[H_T8])] != data[body]:
             return R_CRC
-    else:
-        t16 = I[H_T16]
-        crc = 0xFFFF
-        for i in range(body):
-            crc = ((crc << 8) & 0xFFFF) ^ I[t16 + ((crc >> 8) ^ data[i])]
-        fid = I[mo + M_FID]
-        for i in range(4):
-            crc = ((crc << 8) & 0xFFFF) ^ I[t16 + ((crc >> 8) ^ ((fid >> (8 * i)) & 0xFF))]
-        if crc != np.int64(data[body]) | (np.int64(data[body + 1]) << 8):
-            return R_CRC
+    elif crc16_frame(data, body, I[mo + M_FID], I, I[H_T16]) != np.int64(data[body]) | (np.int64(data[body + 1]) << 8):
+        return R_CRC
     lo, hi = I[mo + M_SLO], I[mo + M_SHI]
     sig, tmp, nbits, aux = I[H_SIG], I[H_TMP], I[H_NBITS], I[H_AUX]
     for s in range(lo, hi):
