@@ -109,14 +109,8 @@ class ExcavatorCanHardware:
         self.poll()
         if self.compiled:
             seqs = self._seq_view.tolist()
-            last, missed = self.last_seq, self.missed
-            for n, m in self._req_idx:                   # _freshness, inlined: once per message per cycle
-                seq = seqs[m]
-                if seq != last[n]:
-                    last[n] = seq
-                    missed[n] = 0
-                elif missed[n] is not None:
-                    missed[n] += 1
+            for n, m in self._req_idx:
+                self._freshness(n, seqs[m])
             v = self.rx.values.take(self._in_idx).tolist()     # NaN where a message never arrived
             angles, rates, pressures = v[0:4], v[4:8], v[8:17]
         else:
