@@ -68,9 +68,6 @@ class ExcavatorController:
         # the hold after the task repeats the table's last entry (at rest, two periods past the
         # end, where the derivatives are exactly zero), so a long hold costs no memory
         self.table = self.line.piston_table(self.period_s, extra_s=min(self.hold_after_s, 2 * self.period_s))
-        self._last_row = len(self.table) - 1
-        self._end_s = self.line.duration_s + self.hold_after_s        # RUN ends (DONE) at this t_run
-        self._neutral_fn = getattr(self.line, "neutral", None)        # valves-neutral holds, if the task has them
         # TDE delay L: whole control periods, at least one (tde_delay_s = 0: one period)
         self.tde_cycles = max(1, int(round(c["tde_delay_s"] / self.period_s)))
         self.law = make_law(c["law"], self._law_gains(c), self.period_s, self.tde_cycles)
@@ -196,7 +193,7 @@ class ExcavatorController:
         return out
 
     def neutral(self, t_run: float) -> bool:
-        f = self._neutral_fn
+        f = getattr(self.line, "neutral", None)
         return bool(f and f(t_run))
 
     def chatter(self) -> list:
@@ -220,7 +217,7 @@ class ExcavatorController:
         """The compiled RUN step on copies of its state and last inputs: warms the kernel and its
         tables before the cycle, changes nothing (realtime.prewarm_us)."""
         if self.compiled and self.state == RUN:
-            _run_step(self._P, self._S.copy(), self._T, self._F, self._X.copy(), np.empty(_N_Y))
+            rs.run_step(self._P, self._S.copy(), self._T, self._F, self._X.copy(), np.empty(rs.N_Y))
 
     # ---- one control period -------------------------------------------------------------
     def step(self, inp: Inputs) -> Outputs:
@@ -360,27 +357,16 @@ class ExcavatorController:
     def _run_compiled(self, inp: Inputs) -> Outputs:
         """_run's twin on the compiled step: the same outputs to the last bit, the log's values
         made only when something reads them (after the cycle)."""
-        k_run = self.k_run
-        last = self._last_row
-        kk = k_run if k_run < last else last
-        t_run = k_run * self.period_s
-        kf = kk + self.ff_lead_cycles
-        if kf > last:
-            kf = last
+        T = self.period_s
+        last = len(self.table) - 1
+        kk = min(self.k_run, last)
+        t_run = self.k_run * T
+        kf = min(kk + self.ff_lead_cycles, last)
         neutral = self.neutral(t_run)
         X = self._X
         X[:] = inp.angle_rad[:3] + inp.rate_rad_s[:3] + inp.pressure_pa[:8] + [kk, kf, neutral]
-        Y = np.empty(_N_Y)
-        code = _run_step(self._P, self._S, self._T, self._F, X, Y)
-        if code == _OK:
-            currents = Y[_Y_CUR:_Y_CUR + 6].tolist()
-            diag = _RunDiag(Y, t_run, self.table[kk], self.ff_force[kf] if self.ff_force is not None else _ZERO3,
-                            self.line)
-            self.k_run = k_run + 1
-            if t_run >= self._end_s:
-                self._enter(DONE, "straight line finished")
-                return self._safe(False)
-            return Outputs(currents, True, self.state, self.fault_bits, diag)
+        Y = np.empty(rs.N_Y)
+        code = rs.run_step(self._P, self._S, self._T, self._F, X, Y)
         if code == rs.NEUTRAL:
             self.k_run += 1
             return Outputs([0.0] * 6, True, self.state, self.fault_bits, {"t_run_s": t_run, "neutral": True})
@@ -393,11 +379,13 @@ class ExcavatorController:
             return self._safe(False)
         if code == rs.NO_CLOSURE:
             raise ValueError(f"bucket linkage cannot close at q3 = {math.degrees(inp.angle_rad[2]):.1f} deg")
-        raise RuntimeError(f"run_step returned the unknown code {code}")
-
-
-# the compiled step's names, bound once (module attribute lookups cost in every cycle)
-_run_step, _OK, _N_Y, _Y_CUR = rs.run_step, rs.OK, rs.N_Y, rs.Y_CUR
+        currents = Y[rs.Y_CUR:rs.Y_CUR + 6].tolist()
+        diag = _RunDiag(Y, t_run, self.table[kk], self.ff_force[kf] if self.ff_force is not None else _ZERO3, self.line)
+        self.k_run += 1
+        if t_run >= self.line.duration_s + self.hold_after_s:
+            self._enter(DONE, "straight line finished")
+            return self._safe(False)
+        return Outputs(currents, True, self.state, self.fault_bits, diag)
 
 
 class _RunDiag(Mapping):
