@@ -25,16 +25,21 @@ class NavError:
         self.drift_p = [0.0, 0.0, 0.0]
         self.p = (0.0, 0.0, 0.0)       # this period's error, position and velocity
         self.v = (0.0, 0.0, 0.0)
+        self._dt = self._a = self._kick = None
 
     def step(self, dt: float) -> None:
         """Advance the errors by one period and draw this period's white noise."""
         g = self.rng.gauss
-        a = dt / self.tau_v
+        if dt != self._dt:                      # the period's constants, once (the same products)
+            self._dt, self._a = dt, dt / self.tau_v
+            self._kick = self.sigma_v * math.sqrt(2.0 * self._a)
+        a, kick, tau_p, dv, dp = self._a, self._kick, self.tau_p, self.drift_v, self.drift_p
         for k in range(3):
-            self.drift_v[k] += -a * self.drift_v[k] + self.sigma_v * math.sqrt(2.0 * a) * g(0.0, 1.0)
-            self.drift_p[k] += (self.drift_v[k] - self.drift_p[k] / self.tau_p) * dt
-        self.p = tuple(self.drift_p[k] + self.white_p * g(0.0, 1.0) for k in range(3))
-        self.v = tuple(self.drift_v[k] + self.white_v * g(0.0, 1.0) for k in range(3))
+            dv[k] += -a * dv[k] + kick * g(0.0, 1.0)
+            dp[k] += (dv[k] - dp[k] / tau_p) * dt
+        wp, wv = self.white_p, self.white_v
+        self.p = (dp[0] + wp * g(0.0, 1.0), dp[1] + wp * g(0.0, 1.0), dp[2] + wp * g(0.0, 1.0))
+        self.v = (dv[0] + wv * g(0.0, 1.0), dv[1] + wv * g(0.0, 1.0), dv[2] + wv * g(0.0, 1.0))
 
 
 class Estimate:
@@ -46,11 +51,13 @@ class Estimate:
 
     @property
     def p(self):
-        return tuple(self.state.p[k] + self.err.p[k] for k in range(3))
+        p, e = self.state.p, self.err.p
+        return (p[0] + e[0], p[1] + e[1], p[2] + e[2])
 
     @property
     def v(self):
-        return tuple(self.state.v[k] + self.err.v[k] for k in range(3))
+        v, e = self.state.v, self.err.v
+        return (v[0] + e[0], v[1] + e[1], v[2] + e[2])
 
     @property
     def q(self):

@@ -26,16 +26,19 @@ class RateController:
         """Torque (N m) from the rate error; gains are per unit inertia (PX4's normalised output
         times the airframe's authority folded into J)."""
         out = []
-        keys = (("MC_ROLLRATE_P", "MC_ROLLRATE_I", "MC_ROLLRATE_D"), ("MC_PITCHRATE_P", "MC_PITCHRATE_I", "MC_PITCHRATE_D"),
-                ("MC_YAWRATE_P", "MC_YAWRATE_I", "MC_YAWRATE_D"))
-        for i in range(3):
-            kp, ki, kd = (params[k] for k in keys[i])
+        integral, prev = self.integral, self.prev
+        for i, (kp_key, ki_key, kd_key) in enumerate(_RATE_KEYS):
+            kp, ki, kd = params[kp_key], params[ki_key], params[kd_key]
             e = rate_sp[i] - rate[i]
-            self.integral[i] = max(-0.3, min(0.3, self.integral[i] + ki * e * dt))
-            d = -(rate[i] - self.prev[i]) / dt
-            self.prev[i] = rate[i]
-            out.append(J[i] * 100.0 * (kp * e + self.integral[i] + kd * d))
+            integral[i] = max(-0.3, min(0.3, integral[i] + ki * e * dt))
+            d = -(rate[i] - prev[i]) / dt
+            prev[i] = rate[i]
+            out.append(J[i] * 100.0 * (kp * e + integral[i] + kd * d))
         return out
+
+
+_RATE_KEYS = (("MC_ROLLRATE_P", "MC_ROLLRATE_I", "MC_ROLLRATE_D"), ("MC_PITCHRATE_P", "MC_PITCHRATE_I", "MC_PITCHRATE_D"),
+              ("MC_YAWRATE_P", "MC_YAWRATE_I", "MC_YAWRATE_D"))
 
 
 def attitude_rate_sp(q, q_sp, params) -> list:

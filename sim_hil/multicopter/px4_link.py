@@ -319,7 +319,6 @@ class Px4Link:
         return self._stream(mid, t, state)
 
     def _stream(self, mid, t, state):
-        roll, pitch, yaw = euler_from_quat(state.q)
         # whole microseconds first (as PX4's hrt clock), then floored to ms: t = k * 0.004 in
         # floating point must not land a millisecond early
         tb = (int(round((t - self.boot_t) * 1e6)) // 1000) & 0xFFFFFFFF
@@ -329,6 +328,7 @@ class Px4Link:
             status = mav.MAV_STATE_CRITICAL if self.failsafe else (mav.MAV_STATE_ACTIVE if self.armed else mav.MAV_STATE_STANDBY)
             return self.mav.heartbeat_encode(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, base, self.custom_mode, status)
         if mid == mav.MAVLINK_MSG_ID_ATTITUDE:
+            roll, pitch, yaw = euler_from_quat(state.q)
             return self.mav.attitude_encode(tb, roll, pitch, yaw, w[0], w[1], w[2])
         if mid == mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
             return self.mav.attitude_quaternion_encode(tb, *state.q, w[0], w[1], w[2])
@@ -340,6 +340,7 @@ class Px4Link:
                                             p[0], p[1], p[2], list(state.q), v[0], v[1], v[2], w[0], w[1], w[2],
                                             nan_cov, nan_cov, 0, mav.MAV_ESTIMATOR_TYPE_VISION, 100)
         if mid == mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            yaw = euler_from_quat(state.q)[2]
             lat = ORIGIN_LAT_E7 + int(p[0] / 6371000.0 * 180 / math.pi * 1e7)
             lon = ORIGIN_LON_E7 + int(p[1] / (6371000.0 * math.cos(math.radians(47.397742))) * 180 / math.pi * 1e7)
             return self.mav.global_position_int_encode(tb, lat, lon, ORIGIN_ALT_MM - int(p[2] * 1000), -int(p[2] * 1000),
@@ -356,6 +357,7 @@ class Px4Link:
         if mid == mav.MAVLINK_MSG_ID_ALTITUDE:
             return self.mav.altitude_encode(int((t - self.boot_t) * 1e6), -p[2], 488.0 - p[2], -p[2], -p[2], -p[2], float("nan"))
         if mid == mav.MAVLINK_MSG_ID_VFR_HUD:
+            yaw = euler_from_quat(state.q)[2]
             return self.mav.vfr_hud_encode(math.hypot(v[0], v[1]), math.hypot(v[0], v[1]), int(math.degrees(yaw) % 360),
                                            50 if self.armed else 0, 488.0 - p[2], -v[2])
         if mid == mav.MAVLINK_MSG_ID_SYSTEM_TIME:

@@ -158,9 +158,11 @@ def fly(s: QuadState, motor_cmd_rad_s: list, par: QuadParams, dt: float, substep
 def mix(thrust_n: float, torque_nm: tuple, par: QuadParams) -> list:
     """Inverse of Eq. 3: motor speed commands (rad/s) for a collective thrust and body torques."""
     ct, cm, k = par.thrust_coeff, par.torque_coeff, par.arm_length_m * math.sqrt(0.5)
-    out = []
-    for i in range(4):
-        w2 = (thrust_n / (4 * ct) + MIX_X[i] * torque_nm[0] / (4 * k * ct) + MIX_Y[i] * torque_nm[1] / (4 * k * ct)
-              + MIX_Z[i] * torque_nm[2] / (4 * cm))
-        out.append(math.sqrt(max(w2, 0.0)))
-    return out
+    # each term once: the mixer's signs are +-1, and (+-a) / b is exactly +-(a / b)
+    f, tx, ty, tz = thrust_n / (4 * ct), torque_nm[0] / (4 * k * ct), torque_nm[1] / (4 * k * ct), torque_nm[2] / (4 * cm)
+    sq = math.sqrt
+    return [sq(max(f + (tx if sx > 0 else -tx) + (ty if sy > 0 else -ty) + (tz if sz > 0 else -tz), 0.0))
+            for sx, sy, sz in _MIX]
+
+
+_MIX = tuple(zip(MIX_X, MIX_Y, MIX_Z))

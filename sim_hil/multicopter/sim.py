@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 import random
 
+import numpy as np
+
 from drivers.mavlink_signing import key_from_hex, now_timestamp
 from sim_hil.multicopter.estimator import Estimate, NavError
 from sim_hil.multicopter.faults import LinkFaults
@@ -33,7 +35,7 @@ class Vehicle:
         self.arm = a["arm"]
         # the arm's motion for the compiled stepping: rest point, swing amplitude, angular frequency
         swing_w = 2 * math.pi / self.arm["swing_period_s"] if self.arm["swing"] else 0.0
-        self.arm_motion = (*self.arm["rest_body_m"], *self.arm["swing_amplitude_m"], swing_w)
+        self.arm_motion = np.array((*self.arm["rest_body_m"], *self.arm["swing_amplitude_m"], swing_w))
         self.rng = rng
         # the estimate's errors draw from their own stream, so the gusts stay what they were
         self.nav = NavError(random.Random(cfg["environment"]["seed"] + 1000 * index + 500), cfg["environment"]["nav_error"])
@@ -79,16 +81,18 @@ class MulticopterSim:
         env = self.cfg["environment"]
         t = self.t
         out = []
+        a = self.period_s / 1.0                       # the gusts' step over their 1 s correlation time
+        kick, mean = env["wind_gust_n"] * math.sqrt(2 * a), env["wind_mean_n"]
         for v in self.vehicles:
             for data in self.faults.injected(v.index, t):
                 self.receive(v.index, data)          # the vehicle answers an attacker into the void
             v.link.supervise(t, v.state)
             v.motor_cmd = v.link.control(t, v.state, v.par, self.period_s)
             # wind gusts: Ornstein-Uhlenbeck with a 1 s correlation time, seeded per vehicle
-            a = self.period_s / 1.0
+            g, gauss = v.gust, v.rng.gauss
             for i in range(3):
-                v.gust[i] += -a * v.gust[i] + env["wind_gust_n"] * math.sqrt(2 * a) * v.rng.gauss(0.0, 1.0)
-            wind = tuple(env["wind_mean_n"][i] + v.gust[i] for i in range(3))
+                g[i] += -a * g[i] + kick * gauss(0.0, 1.0)
+            wind = (mean[0] + g[0], mean[1] + g[1], mean[2] + g[2])
             fly(v.state, v.motor_cmd, v.par, self.dt, self.substeps, t, v.arm_motion, wind)
             # telemetry describes the state just integrated, so it carries that state's time
             # (time_boot_ms is when the estimate holds, as PX4 stamps its estimator output)
