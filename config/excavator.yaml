@@ -8,6 +8,7 @@ bus:
   port: 43113                     # udp_multicast only
   receive_buffer_bytes: 4194304   # SO_RCVBUF for udp_multicast (the default holds ~256 frames)
   kernel_filters: false           # socketcan: CAN_RAW_FILTER to our own ids (unknown ids then never reach us)
+  own_filter: true                # udp_multicast: the kernel drops our own looped-back datagrams (socket filter)
   fd: false                       # CAN FD: the 64-byte message set (SENSORS_FD, VALVE_CMD_FD) for 500 Hz-1 kHz
 
 machine:

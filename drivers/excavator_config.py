@@ -82,7 +82,7 @@ _GAINS = {"mbar_s2_m": Num(1e-5, 10.0), "omega_rad_s": Num(0.1, 100.0), "zeta": 
 SCHEMA = {
     "bus": {"interface": Choice(("socketcan", "udp_multicast", "virtual")), "channel": Text(),
             "port": Num(1, 65535, integer=True), "receive_buffer_bytes": Num(65536, 1 << 28, integer=True),
-            "kernel_filters": Bool(), "fd": Bool()},
+            "kernel_filters": Bool(), "own_filter": Bool(), "fd": Bool()},
     "machine": {
         "links": _per_joint(_LINK),
         "cylinders": _per_joint(_CYL),

@@ -7,12 +7,15 @@ udp_multicast is wire-compatible with python-can's interface of that name (same 
 datagrams, same group and port, so `cantools monitor -i udp_multicast` sees the traffic),
 but it hides two of its quirks:
   * a python-can udp_multicast bus receives its own frames; here sending uses a separate
-    socket with its own port and datagrams from that port are dropped on receive;
+    socket with its own port, and a socket filter (classic BPF on the UDP source port) drops
+    the datagrams from that port in the kernel, so they never wake the loop or cost a
+    recvfrom; where the filter cannot be attached they are dropped after recvfrom instead;
   * the default SO_RCVBUF holds ~256 frames; it is raised (SO_RCVBUFFORCE as root).
 Multicast TTL is 0: datagrams are looped back on this host and never put on a wire.
 """
 from __future__ import annotations
 
+import ctypes
 import socket
 import struct
 import time
@@ -38,10 +41,13 @@ class RawFrame:
 
 
 class BusStats:
-    __slots__ = ("tx", "tx_errors", "rx", "rx_own_dropped", "rx_undecodable")
+    # rx_own_dropped counts own datagrams dropped after recvfrom; own_filter says the kernel
+    # drops them first (then they are not counted: they never reach the socket)
+    __slots__ = ("tx", "tx_errors", "rx", "rx_own_dropped", "rx_undecodable", "own_filter")
 
     def __init__(self):
         self.tx = self.tx_errors = self.rx = self.rx_own_dropped = self.rx_undecodable = 0
+        self.own_filter = False
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__slots__}
@@ -58,8 +64,28 @@ def pack_frame(frame_id: int, data: bytes, timestamp: float) -> bytes:
                          use_bin_type=True)
 
 
+SO_ATTACH_FILTER = 26          # <asm-generic/socket.h>; Python's socket module does not name it
+
+
+def attach_source_port_drop(sock: socket.socket, port: int) -> bool:
+    """Attach a classic BPF program to UDP socket `sock` that drops datagrams from UDP source
+    `port`.  A UDP socket's filter sees the datagram from its UDP header, so the source port is
+    the half word at offset 0.  False where the kernel refuses socket filters."""
+    insns = ((0x28, 0, 0, 0),             # ldh [0]           A = source port
+             (0x15, 0, 1, port),          # jeq #port, 0, 1
+             (0x06, 0, 0, 0),             # ret #0            drop
+             (0x06, 0, 0, 0xFFFFFFFF))    # ret #-1           keep all of it
+    prog = ctypes.create_string_buffer(b"".join(struct.pack("HBBI", *i) for i in insns))
+    try:     # struct sock_fprog {len, filter*}; the kernel copies the program here
+        sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, struct.pack("HL", len(insns), ctypes.addressof(prog)))
+    except OSError:
+        return False
+    return True
+
+
 class UdpMulticastBus:
-    def __init__(self, group: str, port: int, receive_buffer_bytes: int):
+    def __init__(self, group: str, port: int, receive_buffer_bytes: int, own_filter: bool = True):
+        """own_filter: drop own datagrams in the kernel (False: after recvfrom, counted)."""
         if pack_message is None:
             raise BusInitError("udp_multicast needs python-can[multicast] (msgpack)")
         self.stats = BusStats()
@@ -94,6 +120,8 @@ class UdpMulticastBus:
         self._rx, self._tx = rx, tx
         self._sink = self._sink_addr = None        # rehearse()'s loopback socket, made on first use
         self._own_port = tx.getsockname()[1]
+        # where the filter cannot be attached, recv() drops them (and counts them)
+        self.stats.own_filter = own_filter and attach_source_port_drop(rx, self._own_port)
         self.receive_buffer_bytes = rx.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
 
     def fileno(self) -> int:
@@ -233,7 +261,8 @@ def open_bus(bus_cfg: dict, accept_ids=None):
     kind = bus_cfg["interface"]
     fd = bool(bus_cfg.get("fd", False))
     if kind == "udp_multicast":
-        return UdpMulticastBus(bus_cfg["channel"], bus_cfg["port"], bus_cfg["receive_buffer_bytes"])
+        return UdpMulticastBus(bus_cfg["channel"], bus_cfg["port"], bus_cfg["receive_buffer_bytes"],
+                               bus_cfg.get("own_filter", True))
     if kind in ("socketcan", "virtual"):
         use = accept_ids if (kind == "socketcan" and bus_cfg.get("kernel_filters")) else None
         return PythonCanBus(kind, bus_cfg["channel"], use, fd)

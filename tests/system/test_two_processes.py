@@ -68,10 +68,10 @@ def test_frames_accounted_and_nothing_rejected(demo):
     fw, sim = r["firmware"], r["sim"]
     assert fw["frames"]["rx_rejected"] == 0 and sim["frames"]["rx_rejected"] == 0
     assert fw["frames"]["rx_accepted"] > 6000 and sim["frames"]["rx_accepted"] > 1800
-    # every frame the controller sent came back to it over multicast and was dropped by source
-    # port (the last cycle's frames and the final safe commands are sent after its last read)
-    tx, own = fw["frames"]["bus"]["tx"], fw["frames"]["bus"]["rx_own_dropped"]
-    assert tx - 10 <= own <= tx
+    # every frame the controller sent came back over multicast and the kernel's socket filter
+    # dropped it by source port before the socket: none reached the loop, none was taken in
+    assert fw["frames"]["bus"]["own_filter"] and sim["frames"]["bus"]["own_filter"]
+    assert fw["frames"]["bus"]["tx"] > 1800 and fw["frames"]["bus"]["rx_own_dropped"] == 0
     assert fw["log_records"]["records_dropped"] == 0
     # the valve driver never timed out while the controller was talking to it (it does, by
     # design, once the controller has exited and the simulator is still up), unless the

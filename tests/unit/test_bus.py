@@ -1,27 +1,40 @@
 
+import time
+
 import can
+import pytest
 
 from drivers.can.bus import MemoryBus, UdpMulticastBus, open_bus
 
 GROUP, PORT = "239.74.163.2", 43117   # a port of its own: tests may run beside a live rig
 
 
-def test_udp_multicast_drops_own_frames_and_peers_receive_them():
-    a = UdpMulticastBus(GROUP, PORT, 1 << 21)
+@pytest.mark.parametrize("in_kernel", [True, False], ids=["socket-filter", "after-recvfrom"])
+def test_udp_multicast_drops_own_frames_and_peers_receive_them(in_kernel):
+    a = UdpMulticastBus(GROUP, PORT, 1 << 21, own_filter=in_kernel)
     b = UdpMulticastBus(GROUP, PORT, 1 << 21)
     try:
         assert a.receive_buffer_bytes >= 1 << 20       # raised from the ~212 kB default
         for i in range(50):
             assert a.send(0x0CFF1090, bytes([i] * 8))
         got = []
-        import time
         t0 = time.monotonic()
         while len(got) < 50 and time.monotonic() - t0 < 2.0:
             f = b.recv()
             if f:
                 got.append(f)
         assert [f.data[0] for f in got] == list(range(50))
-        assert a.recv() is None and a.stats.rx_own_dropped == 50 and a.stats.rx == 0
+        assert a.stats.own_filter is in_kernel          # Linux takes the filter
+        # with the filter the kernel never queues them; without, recv() drops and counts them
+        assert a.recv() is None and a.stats.rx_own_dropped == (0 if in_kernel else 50) and a.stats.rx == 0
+        # the filter drops only our own port: a peer's frames still reach a, and b's own are dropped
+        assert b.send(0x0CFF2098, bytes(8))
+        t0 = time.monotonic()
+        f = None
+        while f is None and time.monotonic() - t0 < 2.0:
+            f = a.recv()
+        assert f is not None and f.frame_id == 0x0CFF2098 and a.stats.rx == 1
+        assert b.stats.own_filter and b.recv() is None and b.stats.rx_own_dropped == 0
     finally:
         a.close()
         b.close()
