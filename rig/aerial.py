@@ -12,14 +12,15 @@ from sim_hil.multicopter.sim import MulticopterSim
 
 
 def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, duration_s: float = 40.0,
-        takeoff_s: float = 8.0, phase_ticks: int = 0, latency_ticks: int = 0) -> dict:
+        takeoff_s: float = 8.0, phase_ticks: int = 0, latency_ticks: int = 0, compiled_sim: bool = True) -> dict:
     """Simulator and controller in one process; every message is packed to bytes by its sender and
     parsed by its receiver, exactly as over UDP.  The controller's 20 ms cycle runs phase_ticks
     simulator ticks after the telemetry-aligned one (a real controller's timer is not in step
     with the vehicles'), and what it sends reaches the vehicles latency_ticks ticks later (0: in
-    time for the very next control step)."""
+    time for the very next control step).  compiled_sim: the vehicles' compiled period (False:
+    the plain Python twin)."""
     cfg = dict(sim_cfg, controller=ctl)
-    sim = MulticopterSim(sim_cfg, signing_timestamp=0)       # fixed signing clocks: runs repeat
+    sim = MulticopterSim(sim_cfg, signing_timestamp=0, compiled=compiled_sim)   # fixed signing clocks: runs repeat
     app = AerialApp(cfg, law_name, dcc, takeoff_s, signing_timestamp=0)
     n = len(sim.vehicles)
     parsers = [signed_link(245, 190, app.signing_key) for _ in range(n)]

@@ -80,6 +80,7 @@ class Px4Link:
                          "rejected_commands": 0, "setpoints": 0, "handler_errors": 0}
         self.events: list = []          # (t, text) mode/arming/failsafe changes, for logs and tests
         self.failsafe_log: list = []    # {t_s, last_setpoint_t_s, action} per offboard-loss failsafe
+        self.gains = ctl.Gains(self.params)
         self.pos_ctl = ctl.PositionController()
         self.rate_ctl = ctl.RateController()
         self.boot_t = 0.0
@@ -194,6 +195,7 @@ class Px4Link:
                 self.counters["rejected_commands"] += 1
                 return []
             self.params[name] = int(msg.param_value) if name in INT_PARAMS else float(msg.param_value)
+            self.gains = ctl.Gains(self.params)
             return [self._param_value(name, names.index(name), len(names))]
         if typ == "MISSION_REQUEST_LIST":
             return [self.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0, 0)]
@@ -381,30 +383,37 @@ class Px4Link:
         return out
 
     # ---- flight control ---------------------------------------------------------------------------
-    def control(self, t: float, state, par, dt: float) -> list:
-        """Motor speed commands (rad/s) for the active mode and setpoint."""
+    def attitude_target(self, t: float, state, dt: float):
+        """What the attitude controller tracks this period: (q_sp, collective thrust 0..1) for the
+        active mode and setpoint, or None when the motors are off (disarmed, or just landed)."""
         if not self.armed:
-            return [0.0] * 4
+            return None
         hover = self.params["MPC_THR_HOVER"]
         if self.mode == (OFFBOARD, 0) and self.setpoint is not None:
             if self.setpoint[0] == "attitude":
-                q_sp, thrust = self.setpoint[1], self.setpoint[2]
-            else:
-                _, p_sp, yaw_sp, v_ff = self.setpoint
-                acc = self.pos_ctl.update(p_sp, state.p, state.v, self.params, dt, v_ff)
-                q_sp, thrust = ctl.thrust_to_attitude(acc, yaw_sp, hover)
-        else:
-            hp, hyaw = self.hold_point or (tuple(state.p), 0.0)
-            if self.mode == (AUTO, AUTO_LAND):
-                hp = (hp[0], hp[1], min(state.p[2] + self.params["MPC_LAND_SPEED"], 0.5))
-                if state.p[2] > -0.05 and abs(state.v[2]) < 0.1:
-                    self.armed = False
-                    self._event(t, "landed and disarmed")
-                    return [0.0] * 4
-            acc = self.pos_ctl.update(hp, state.p, state.v, self.params, dt)
-            q_sp, thrust = ctl.thrust_to_attitude(acc, hyaw, hover)
-        rate_sp = ctl.attitude_rate_sp(state.q, q_sp, self.params)
-        torque = self.rate_ctl.update(rate_sp, state.w, self.params, dt, par.inertia_kg_m2)
+                return self.setpoint[1], self.setpoint[2]
+            _, p_sp, yaw_sp, v_ff = self.setpoint
+            acc = self.pos_ctl.update(p_sp, state.p, state.v, self.gains, dt, v_ff)
+            return ctl.thrust_to_attitude(acc, yaw_sp, hover)
+        hp, hyaw = self.hold_point or (tuple(state.p), 0.0)
+        if self.mode == (AUTO, AUTO_LAND):
+            hp = (hp[0], hp[1], min(state.p[2] + self.params["MPC_LAND_SPEED"], 0.5))
+            if state.p[2] > -0.05 and abs(state.v[2]) < 0.1:
+                self.armed = False
+                self._event(t, "landed and disarmed")
+                return None
+        acc = self.pos_ctl.update(hp, state.p, state.v, self.gains, dt)
+        return ctl.thrust_to_attitude(acc, hyaw, hover)
+
+    def control(self, t: float, state, par, dt: float) -> list:
+        """Motor speed commands (rad/s) for the active mode and setpoint (the plain Python form of
+        what vehicle_kernel.steer_and_fly does after attitude_target)."""
+        target = self.attitude_target(t, state, dt)
+        if target is None:
+            return [0.0] * 4
+        q_sp, thrust = target
+        rate_sp = ctl.attitude_rate_sp(state.q, q_sp, self.gains)
+        torque = self.rate_ctl.update(rate_sp, state.w, self.gains, dt, par.inertia_kg_m2)
         # collective thrust 0..1 of the motors' maximum (linear, PX4's THR_MDL_FAC = 0); the
         # vehicle's MPC_THR_HOVER is set to m g / T_max so PX4's hover convention holds
         return mix(thrust * par.max_thrust_n, torque, par)

@@ -13,6 +13,7 @@ import random
 import numpy as np
 
 from drivers.mavlink_signing import key_from_hex, now_timestamp
+from sim_hil.multicopter import vehicle_kernel as vk
 from sim_hil.multicopter.estimator import Estimate, NavError
 from sim_hil.multicopter.faults import LinkFaults
 from sim_hil.multicopter.px4_link import Px4Link
@@ -40,15 +41,23 @@ class Vehicle:
         # the estimate's errors draw from their own stream, so the gusts stay what they were
         self.nav = NavError(random.Random(cfg["environment"]["seed"] + 1000 * index + 500), cfg["environment"]["nav_error"])
         self.estimate = Estimate(self.state, self.nav)
-        self.gust = [0.0, 0.0, 0.0]
+        # one array per period for the compiled step (vehicle_kernel.py); the rate controller's
+        # state and the gust are views into it, so both steppings share one state
+        self.io = np.zeros(vk.N_IO)
+        self.link.rate_ctl.s = self.io[vk.IO_RATE_INT:vk.IO_RATE_INT + 6]
+        self.gust = self.io[vk.IO_GUST:vk.IO_GUST + 3]
         self.motor_cmd = [0.0] * 4
+        self.consts = self.consts_gains = None    # vehicle_kernel constants, for these gains
 
 
 class MulticopterSim:
-    def __init__(self, cfg: dict, signing_timestamp: int | None = None):
+    def __init__(self, cfg: dict, signing_timestamp: int | None = None, compiled: bool = True):
         """signing_timestamp: the vehicles' first signing timestamp (default: now, as a real
-        autopilot's clock; lockstep passes a fixed one so runs repeat)."""
+        autopilot's clock; lockstep passes a fixed one so runs repeat).  compiled: each vehicle's
+        attitude and rate control, mixer, gust and substeps in one compiled call
+        (vehicle_kernel.py); False: the plain Python they twin, bit for bit."""
         self.cfg = cfg
+        self.compiled = compiled
         ts = now_timestamp() if signing_timestamp is None else signing_timestamp
         s, env = cfg["simulation"], cfg["environment"]
         self.vehicles = [Vehicle(i, cfg, random.Random(env["seed"] + 1000 * i), ts) for i in range(len(cfg["vehicles"]))]
@@ -57,6 +66,19 @@ class MulticopterSim:
         self.period_s = self.substeps * self.dt
         self.k = 0
         self.faults = LinkFaults(cfg["faults"], len(self.vehicles), env["seed"])
+        if compiled and self.vehicles:
+            self._warm()
+
+    def _warm(self) -> None:
+        """Load (or compile) the vehicles' compiled period now, on scratch copies, so the first
+        real tick of a paced run is not late by it."""
+        v, a = self.vehicles[0], self.period_s / 1.0
+        env = self.cfg["environment"]
+        k = self._constants(v, a, env["wind_gust_n"] * math.sqrt(2 * a), env["wind_mean_n"])
+        st = v.state
+        io = v.io.copy()
+        io[vk.IO_QSP:] = (1.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0)
+        vk.steer_and_fly(np.array(st.p + st.v + list(st.q) + st.w + st.motors), io, k)
 
     @property
     def t(self) -> float:
@@ -87,13 +109,16 @@ class MulticopterSim:
             for data in self.faults.injected(v.index, t):
                 self.receive(v.index, data)          # the vehicle answers an attacker into the void
             v.link.supervise(t, v.state)
-            v.motor_cmd = v.link.control(t, v.state, v.par, self.period_s)
-            # wind gusts: Ornstein-Uhlenbeck with a 1 s correlation time, seeded per vehicle
-            g, gauss = v.gust, v.rng.gauss
-            for i in range(3):
-                g[i] += -a * g[i] + kick * gauss(0.0, 1.0)
-            wind = (mean[0] + g[0], mean[1] + g[1], mean[2] + g[2])
-            fly(v.state, v.motor_cmd, v.par, self.dt, self.substeps, t, v.arm_motion, wind)
+            if self.compiled:
+                self._steer_and_fly(v, t, a, kick, mean)
+            else:
+                v.motor_cmd = v.link.control(t, v.state, v.par, self.period_s)
+                # wind gusts: Ornstein-Uhlenbeck with a 1 s correlation time, seeded per vehicle
+                g, gauss = v.gust, v.rng.gauss
+                for i in range(3):
+                    g[i] += -a * g[i] + kick * gauss(0.0, 1.0)
+                wind = (mean[0] + g[0], mean[1] + g[1], mean[2] + g[2])
+                fly(v.state, v.motor_cmd, v.par, self.dt, self.substeps, t, v.arm_motion, wind)
             # telemetry describes the state just integrated, so it carries that state's time
             # (time_boot_ms is when the estimate holds, as PX4 stamps its estimator output)
             t_state = t + self.period_s
@@ -102,3 +127,24 @@ class MulticopterSim:
             out.append((v.index, self.faults.outgoing(v.index, t, v.link.telemetry(t_state, v.estimate))))
         self.k += 1
         return out
+
+    def _constants(self, v: Vehicle, gust_a: float, gust_kick: float, wind_mean):
+        return vk.vehicle_constants(v.link.gains, v.par.inertia_kg_m2, v.par.vector, v.arm_motion, self.period_s,
+                                    v.par.max_thrust_n, self.dt, self.substeps, gust_a, gust_kick, wind_mean)
+
+    def _steer_and_fly(self, v: Vehicle, t: float, gust_a: float, gust_kick: float, wind_mean) -> None:
+        target = v.link.attitude_target(t, v.state, self.period_s)
+        if v.consts_gains is not v.link.gains:            # first period, or a PARAM_SET since
+            v.consts, v.consts_gains = self._constants(v, gust_a, gust_kick, wind_mean), v.link.gains
+        gauss, st = v.rng.gauss, v.state
+        z0, z1, z2 = gauss(0.0, 1.0), gauss(0.0, 1.0), gauss(0.0, 1.0)     # the gust's draws, as before
+        if target is None:
+            v.io[vk.IO_QSP:] = (1.0, 0.0, 0.0, 0.0, 0.0, z0, z1, z2, t, 0.0)
+        else:
+            q, thrust = target
+            v.io[vk.IO_QSP:] = (q[0], q[1], q[2], q[3], thrust, z0, z1, z2, t, 1.0)
+        x = np.array(st.p + st.v + list(st.q) + st.w + st.motors)
+        vk.steer_and_fly(x, v.io, v.consts)
+        x = x.tolist()
+        st.p, st.v, st.q, st.w, st.motors = x[0:3], x[3:6], tuple(x[6:10]), x[10:13], x[13:17]
+        v.motor_cmd = v.io[vk.IO_CMD:vk.IO_CMD + 4].tolist()
