@@ -54,7 +54,8 @@ def bench_loop(a):
         row(b, f"loop wake p99 ({r['cycles']} cycles in {r['runs']} runs, {r['runs_done']} DONE)", r["wake_p99_us"], "us",
             f"p50 {r['wake_p50_us']:.0f}, p99.9 {r['wake_p999_us']:.0f}, max {r['wake_max_us']:.0f}; "
             f"{r['wake_p99_us'] / ct['p99_us']:.2f}x cyclictest p99"
-            + ("; target <= 1.5x" if (rate == 100 and hog and rt) else ""),
+            + ("; target <= 1.5x" if (rate == 100 and hog and rt) else "")
+            + "".join(f"; not DONE: {x}" for x in r["not_done"]),
             (r["wake_p99_us"] <= 1.5 * ct["p99_us"]) if (rate == 100 and hog and rt) else None)
         cp = r["compute_parts_us"]
         row(b, "loop compute p50 / p99 / max", r["compute_p99_us"], "us p99",

@@ -39,12 +39,13 @@ def loop_runs(rate_hz: int, duration_s: float, rt: bool, fw_only=(), sim_rt: boo
             _, r = run_demo(str(ROOT / "config" / config), sets, timeout_s=120.0, quiet=True, fw_extra=fw_only,
                             summarise=False)
             fw = r["firmware"]
-            runs.append({"state": fw["final_state"], "timing": fw["timing"]})
+            runs.append({"state": fw["final_state"], "reason": fw.get("reason", ""), "timing": fw["timing"]})
     t = [x["timing"] for x in runs]
     med = lambda f: statistics.median(f(x) for x in t)
     cycles = sum(x["cycles"] for x in t)
     overruns = sum(x["overruns"] for x in t)
     return {"rate_hz": rate_hz, "rt": rt, "sim_rt": sim_rt, "runs": len(runs), "runs_done": sum(x["state"] == "DONE" for x in runs),
+            "not_done": [f"{x['state']}: {x['reason']}" for x in runs if x["state"] != "DONE"],
             "cycles": cycles, "loop_s": cycles / rate_hz,
             "wake_p50_us": med(lambda x: x["wake_latency_us"]["p50"]),
             "wake_p99_us": med(lambda x: x["wake_latency_us"]["p99"]),
