@@ -65,6 +65,14 @@ class QuadState:
         self.w = [0.0, 0.0, 0.0]
         self.motors = [0.0, 0.0, 0.0, 0.0]
 
+    def vector(self) -> np.ndarray:
+        """The compiled stepping's state vector (layout below)."""
+        return np.array(self.p + self.v + list(self.q) + self.w + self.motors)
+
+    def set_vector(self, x: np.ndarray) -> None:
+        v = x.tolist()
+        self.p, self.v, self.q, self.w, self.motors = v[0:3], v[3:6], tuple(v[6:10]), v[10:13], v[13:17]
+
 
 # state vector of the compiled stepping: p[3], v[3], q[4], w[3], motors[4]
 _P, _V, _Q, _W, _M = 0, 3, 6, 10, 13
@@ -148,11 +156,10 @@ def fly(s: QuadState, motor_cmd_rad_s: list, par: QuadParams, dt: float, substep
     """Advance the state by substeps x dt (semi-implicit Euler; 1 kHz in the simulator) in one
     compiled call.  arm = (rest point in body (3), swing amplitude (3), swing angular frequency
     rad/s, 0 = still); the wind force acts while the vehicle is airborne."""
-    x = np.array(s.p + s.v + list(s.q) + s.w + s.motors)
+    x = s.vector()
     _fly(x, np.asarray(motor_cmd_rad_s, dtype=float), par.vector, dt, substeps, t0_s, np.asarray(arm, dtype=float),
          np.asarray(wind_force_ned, dtype=float))
-    v = x.tolist()
-    s.p, s.v, s.q, s.w, s.motors = v[0:3], v[3:6], tuple(v[6:10]), v[10:13], v[13:17]
+    s.set_vector(x)
 
 
 def mix(thrust_n: float, torque_nm: tuple, par: QuadParams) -> list:

@@ -78,7 +78,7 @@ class MulticopterSim:
         st = v.state
         io = v.io.copy()
         io[vk.IO_QSP:] = (1.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 1.0)
-        vk.steer_and_fly(np.array(st.p + st.v + list(st.q) + st.w + st.motors), io, k)
+        vk.steer_and_fly(st.vector(), io, k)
 
     @property
     def t(self) -> float:
@@ -143,8 +143,7 @@ class MulticopterSim:
         else:
             q, thrust = target
             v.io[vk.IO_QSP:] = (q[0], q[1], q[2], q[3], thrust, z0, z1, z2, t, 1.0)
-        x = np.array(st.p + st.v + list(st.q) + st.w + st.motors)
+        x = st.vector()
         vk.steer_and_fly(x, v.io, v.consts)
-        x = x.tolist()
-        st.p, st.v, st.q, st.w, st.motors = x[0:3], x[3:6], tuple(x[6:10]), x[10:13], x[13:17]
+        st.set_vector(x)
         v.motor_cmd = v.io[vk.IO_CMD:vk.IO_CMD + 4].tolist()
