@@ -54,14 +54,17 @@ class _TimedCore(ControllerCore):
         for n in self.floor:
             self.parts[f"floor {n}"] = []
         self._seen = []
-        recv = bus.recv
+        if not self.hw.compiled:
+            # the frames, to time the codec alone on them (decode); only the interpreted receiver
+            # reports that split, so a compiled run's receive does not carry the tap's cost
+            recv = bus.recv
 
-        def tapped():
-            f = recv()
-            if f is not None:
-                self._seen.append(f)
-            return f
-        bus.recv = tapped
+            def tapped():
+                f = recv()
+                if f is not None:
+                    self._seen.append(f)
+                return f
+            bus.recv = tapped
 
     def cycle(self, overrun: bool = False):
         hw, app = self.hw, self.app
