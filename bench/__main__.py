@@ -103,6 +103,22 @@ def bench_costs(a):
         cp["p99_us"], "us p99", f"compute p50 {cp['p50_us']:.0f} p99 {cp['p99_us']:.0f}; fixed work ({n} iterations) "
         f"p50 {fl['p50_us']:.0f} p99 {fl['p99_us']:.0f}: the p99 / p50 of work that never varies is "
         f"{fl['p99_us'] / fl['p50_us']:.2f} here, the compute's {cp['p99_us'] / cp['p50_us']:.2f}")
+    # the same cycle around almost no control law: READY cycles (a few checks instead of the RUN
+    # step) against RUN cycles, alternating runs: what the receive, inputs and send alone cost
+    from firmware_py.excavator import READY
+    pair = {READY: [], "run": []}
+    for _ in range(1 if a.quick else 3):
+        pair[READY].append(excavator_cycle_costs(overrides={"controller.ready_hold_s": 5.0}, state=READY))
+        pair["run"].append(excavator_cycle_costs())
+    med = {s: {k: (statistics.median(r[k]["p50_us"] for r in v), statistics.median(r[k]["p99_us"] for r in v))
+               for k in ("receive", "inputs", "control law", "encode + send", "compute")} for s, v in pair.items()}
+    row("cost excavator 100 Hz classic", f"compute of a READY cycle (no RUN step) -> a RUN cycle (p50 / p99, medians of "
+        f"{len(pair['run'])} alternating runs)", med[READY]["compute"][1], "us p99",
+        f"READY p50 {med[READY]['compute'][0]:.1f} p99 {med[READY]['compute'][1]:.1f} -> RUN p50 "
+        f"{med['run']['compute'][0]:.1f} p99 {med['run']['compute'][1]:.1f}; control law p50 "
+        f"{med[READY]['control law'][0]:.1f} -> {med['run']['control law'][0]:.1f}; receive + inputs + encode + send "
+        f"p50 {sum(med[READY][k][0] for k in ('receive', 'inputs', 'encode + send')):.1f} -> "
+        f"{sum(med['run'][k][0] for k in ('receive', 'inputs', 'encode + send')):.1f}")
     # live: the loop's rehearsal before each release (realtime.prewarm_us) off and on, alternating
     from bench.loop import loop_runs
     live = {0: [], 300: []}

@@ -41,8 +41,9 @@ def _pct(values, q):
 class _TimedCore(ControllerCore):
     """ControllerCore.cycle, with each part timed (same calls, same order)."""
 
-    def __init__(self, cfg, bus, codec, logger, floor=()):
+    def __init__(self, cfg, bus, codec, logger, floor=(), state=RUN):
         super().__init__(cfg, bus, codec)
+        self.state = state             # the controller state whose cycles are timed
         # floor: loop counts of fixed work timed in turn with the cycle (see excavator_cycle_costs)
         self.floor = tuple(floor)
         self.turn = 0
@@ -76,7 +77,7 @@ class _TimedCore(ControllerCore):
                 t0 = clock()
                 _busy(n)
                 dt = clock() - t0
-                if app.state == RUN:
+                if app.state == self.state:
                     self.parts[f"floor {n}"].append(dt)
                 self.last = ControllerCore.cycle(self, overrun)
                 self.logger.log_batch(cycle_records(app.k, *self.last, 1, t0, t0, clock(), False))
@@ -98,7 +99,7 @@ class _TimedCore(ControllerCore):
         for f in self._seen:                      # the codec alone on the same frames
             self.codec.decode(f.frame_id, f.data)
         decode = clock() - td0
-        if app.state == RUN:
+        if app.state == self.state:
             p = self.parts
             p["receive"].append(t1 - t0)
             if not hw.compiled:       # the compiled receiver decodes and checks in one call
@@ -119,8 +120,11 @@ class _TimedCore(ControllerCore):
         return self.last
 
 
-def excavator_cycle_costs(config="excavator.yaml", max_s=12.0, overrides: dict | None = None, floor=()) -> dict:
-    """Each part's p50 / p99 / max over the RUN cycles.  floor: loop counts of fixed interpreter
+def excavator_cycle_costs(config="excavator.yaml", max_s=12.0, overrides: dict | None = None, floor=(),
+                          state=RUN) -> dict:
+    """Each part's p50 / p99 / max over the RUN cycles (state=READY: over the cycles before the
+    run, whose state step is a few checks: what the receive, inputs and send cost around almost
+    no control law).  floor: loop counts of fixed interpreter
     work (_busy) to time in turn with the cycle in the same run ("floor <n>" parts): after the
     same plant tick and the same idle time, so their spread is the machine's alone (no variation
     in the work), side by side with the compute's."""
@@ -130,7 +134,7 @@ def excavator_cycle_costs(config="excavator.yaml", max_s=12.0, overrides: dict |
     with tempfile.TemporaryDirectory() as d:
         logger = McapLogger(f"{d}/costs.mcap", CHANNELS, {}, 0.1, 20000)
         try:
-            res = run_lockstep(cfg, str(DBC), lambda bus, codec: _TimedCore(cfg, bus, codec, logger, floor),
+            res = run_lockstep(cfg, str(DBC), lambda bus, codec: _TimedCore(cfg, bus, codec, logger, floor, state),
                                max_s=max_s)
         finally:
             gc.enable()                               # ScheduledGc turned it off

@@ -25,6 +25,14 @@ def test_the_cycle_cost_bench_times_every_part_of_the_excavator_cycle(compiled):
     assert parts["compute"]["p50_us"] <= parts["whole cycle"]["p50_us"] and parts["compute"]["p50_us"] <= 1.5 * first4
 
 
+def test_the_cycle_cost_bench_times_the_cycles_before_the_run():
+    from firmware_py.excavator import READY
+    parts = excavator_cycle_costs(max_s=4.0, overrides={"controller.ready_hold_s": 2.0}, state=READY)
+    # 2 s of READY at 100 Hz; the state step alone is far cheaper than the cycle's I/O around it
+    assert 150 <= parts["control law"]["n"] <= 201 and parts["compute"]["n"] == parts["control law"]["n"], parts
+    assert parts["control law"]["p50_us"] < parts["compute"]["p50_us"]
+
+
 def test_the_aerial_cost_bench_runs_two_vehicles():
     r = aerial_costs(2, duration_s=2.0)
     assert r["vehicles"] == 2 and r["cycles"] > 50 and r["cycle_p50_us"] > 0.0
