@@ -202,7 +202,8 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
             linger += 1
             if app.state == STOPPING or linger > 10:   # keep sending safe outputs for 10 cycles first
                 break
-    core.hw.safe()
+    # the last commands (every coil 0 mA, driver disabled) go into the log like every other frame
+    logger.log_batch([("/can/tx", time.monotonic_ns(), tx_record(f)) for f in core.hw.safe()])
     if not stopping_sent:
         sd.stopping()
     waiter.close()

@@ -201,10 +201,13 @@ class ExcavatorCanHardware:
         # tx_ns: monotonic time just after the send, for latency figures only (never read back)
         return fid, data, ok, time.monotonic_ns()
 
-    def safe(self, repeats: int = 3) -> None:
-        """Every coil to 0 mA, driver disabled; sent a few times so one lost frame can't matter."""
+    def safe(self, repeats: int = 3) -> list:
+        """Every coil to 0 mA, driver disabled; sent a few times so one lost frame can't matter.
+        Returns what write() returns for each frame, for the log."""
+        sent = []
         for _ in range(repeats):
-            self.write(Outputs([0.0] * 6, False, STOPPING, 0))
+            sent += self.write(Outputs([0.0] * 6, False, STOPPING, 0))
+        return sent
 
 
 def rx_record(frame: tuple) -> dict:

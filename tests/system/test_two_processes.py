@@ -73,6 +73,14 @@ def test_frames_accounted_and_nothing_rejected(demo):
     assert fw["frames"]["bus"]["own_filter"] and sim["frames"]["bus"]["own_filter"]
     assert fw["frames"]["bus"]["tx"] > 1800 and fw["frames"]["bus"]["rx_own_dropped"] == 0
     assert fw["log_records"]["records_dropped"] == 0
+    # every frame either process put on the bus is in its log, the last safe commands and the
+    # simulator's goodbye heartbeats included, and every frame it took in
+    for side in (fw, sim):
+        with open(side["log"], "rb") as f:
+            s = make_reader(f).get_summary()
+        counts = {s.channels[c].topic: n for c, n in s.statistics.channel_message_counts.items()}
+        assert counts["/can/tx"] == side["frames"]["bus"]["tx"], (side["log"], counts, side["frames"]["bus"])
+        assert counts["/can/rx"] == side["frames"]["rx_accepted"] + side["frames"]["rx_rejected"], (counts, side["frames"])
     # the valve driver never timed out while the controller was talking to it (it does, by
     # design, once the controller has exited and the simulator is still up), unless the
     # controller's own command log shows it stalled for about the timeout just before (this VM
