@@ -103,10 +103,11 @@ class ExcavatorSim:
             tx += self.ecu.feedback_frames(u)
         if self.k % self.heartbeat_ticks == 0:
             tx.append(self.ecu.heartbeat_frame(self.state, self.t_ns))
-        tx_log = []
-        tx = self.faults.apply(tx, t_ns)
-        for fid, data in tx:
-            ok = self.bus.send(fid, data)
-            # tx_ns: monotonic time just after the send, for latency figures only (never read back)
-            tx_log.append({"id": fid, "data": data.hex(), "ok": ok, "tx_ns": time.monotonic_ns()})
+        tx_log = [self.send(fid, data) for fid, data in self.faults.apply(tx, t_ns)]
         return rx_log, tx_log, gt
+
+    def send(self, fid: int, data: bytes) -> dict:
+        """One frame onto the bus; returns its /can/tx log record."""
+        ok = self.bus.send(fid, data)
+        # tx_ns: monotonic time just after the send, for latency figures only (never read back)
+        return {"id": fid, "data": data.hex(), "ok": ok, "tx_ns": time.monotonic_ns()}

@@ -128,13 +128,9 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
                                             "compute_us": (end - wake) / 1e3}))
         logger.log_batch(batch)
     sim.state = SIM_STOPPING
-    batch = []
-    for _ in range(2):   # tell the controller we are going (logged too: every frame sent is in the log)
-        fid, data = sim.ecu.heartbeat_frame(SIM_STOPPING, sim.t_ns)
-        ok = bus.send(fid, data)
-        now = time.monotonic_ns()
-        batch.append(("/can/tx", now, {"id": fid, "data": data.hex(), "ok": ok, "tx_ns": now}))
-    logger.log_batch(batch)
+    # tell the controller we are going (logged too: every frame sent is in the log)
+    logger.log_batch([("/can/tx", time.monotonic_ns(), sim.send(*sim.ecu.heartbeat_frame(SIM_STOPPING, sim.t_ns)))
+                      for _ in range(2)])
     waiter.close()
     if control is not None:
         control.close()
