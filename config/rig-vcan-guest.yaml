@@ -6,3 +6,9 @@
 base: rig-vcan.yaml
 realtime:
   time_scale: 8.0
+controller:
+  # the emulated guest's host can slow it down several-fold for seconds at a time (CI, 2026-12-15:
+  # READY cycles taking 10-50 ms plus 30-80 ms of wake latency against the 80 ms slow-motion
+  # period, five in a row, FAULT); the overrun guard is the host rig's (5) and not what these
+  # behaviour tests check
+  max_overruns_in_row: 25

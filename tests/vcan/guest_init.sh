@@ -1,11 +1,13 @@
 #!/bin/sh
 # Runs as root inside the virtme-ng guest (Debian's kernel, the host's filesystem read-only):
 # bring up vcan0 and run tests/vcan.  $1 = the host directory shared read-write for results,
-# $2 = the host's numba cache (sim_hil.jit.CACHE_DIR), copied to a writable place: numba refuses a
+# $2 = the host's numba cache (drivers.jit.CACHE_DIR), copied to a writable place: numba refuses a
 # cache directory it cannot write, and the checkout is read-only here.
 set -e
 out="$1"
-cache="$(mktemp -d /tmp/hil-numba-cache.XXXXXX)"
+# under the same name (the digest of the kernels' sources, drivers/jit.py), so it is used as it is
+cache="$(mktemp -d /tmp/hil-numba-cache.XXXXXX)/$(basename "$2")"
+mkdir -p "$cache"
 [ -d "$2" ] && cp -a "$2/." "$cache/"
 export NUMBA_CACHE_DIR="$cache"
 modprobe vcan
