@@ -61,7 +61,7 @@ def test_the_arm_swing_raises_ntsm_iae_by_at_most_the_papers_18_percent(runs):
 
 
 @pytest.mark.parametrize("label,law,dcc", [("TDE-PID", "pid", False), ("NTSM", "ntsm", True)])
-def test_hil_exp1_agrees_with_its_lockstep_twin(label, law, dcc):
+def test_hil_exp1_agrees_with_its_lockstep_twin(label, law, dcc, tmp_path):
     """Exp. 1 as the two real processes over loopback MAVLink (`--hil`), 40 s on the wall clock,
     against its lockstep twin: the same seed (the same gusts and sensor errors; the trajectory
     starts on the vehicle's clock), averaged over what the real loop's timing leaves open (every
@@ -72,8 +72,10 @@ def test_hil_exp1_agrees_with_its_lockstep_twin(label, law, dcc):
     total within 10 % (2026-12-15)."""
     from rig.aerial import lockstep_twin
     from rig.aerial_experiment import hil_run
-    hil = hil_run(str(ROOT / "config" / "aerial.yaml"), label, law, dcc, False, 40.0)
+    hil = hil_run(str(ROOT / "config" / "aerial.yaml"), label, law, dcc, False, 40.0,
+                  extra_sets=(f"logging.directory={tmp_path}",))     # not into the checkout's logs/
     assert hil["rc"] == 0, hil
+    assert sorted(p.name.split("_")[1] for p in tmp_path.glob("*.mcap")) == ["aerial", "multicopter"]
     lock = lockstep_twin(aerial_config.load(ROOT / "config" / "aerial.yaml"), law, dcc)["metrics"]
     total_hil, total_lock = (sum(m[k]["IAE"] for k in AXES) for m in (hil["metrics"], lock))
     assert abs(total_hil / total_lock - 1.0) <= 0.10, (total_hil, total_lock)
