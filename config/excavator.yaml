@@ -230,6 +230,26 @@ controller:
     # map, since the arm takes pump 2 away from boom-2 during arm-in; the arm's ~0.6 because arm-in
     # from the stretched start is partly gravity-fed
     gain: {boom: 1.938084, arm: 0.557044, bucket: 0.051313}
+    # the valve block's centre bypass (control/open_centre.py).  Off: the map above takes the
+    # pump's whole flow to reach the cylinder, as it does on this machine, whose bypass shuts
+    # just past the overlap.  On: the opening solves the split between bypass and meter-in at the
+    # planned load pressure (an open-centre block; the compensation experiment's --open-centre)
+    open_centre:
+      enabled: false
+      meter_in_max_m2: {boom: 3.0e-4, arm: 3.0e-4, bucket: 2.2e-4}
+      bypass_max_m2: 4.0e-4
+      bypass_closed_frac:
+        boom:   {extend: 0.32, retract: 0.70}
+        arm:    {extend: 0.32, retract: 0.32}
+        bucket: {extend: 0.32, retract: 0.32}
+      bypass_exponent: 1.0
+      negacon_area_m2: 1.0e-4
+      overlap_frac: 0.30
+      pump_q_min_m3_s: 5.0e-4
+      pump_power_limit_w: 1.0e5
+      pump_control: positive_flow                      # positive_flow | negative_flow
+      boom_confluence_frac: 1.0
+      relief_pa: 34.3e6
   pressure_damping_hz: 1.193863       # high-pass corner of the load-pressure feedback (compensators.PressureDamping)
   deadzone_band: 0.003813              # desired piston speed (m/s) over which the dead-zone step is blended in
   lag_comp_release_m_s: 0.005532       # piston speed at which the link counts as moving

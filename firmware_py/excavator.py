@@ -88,6 +88,11 @@ class ExcavatorController:
                                           extra_s=min(self.hold_after_s, 2 * self.period_s)):
                 jac = self.geo.piston_displacements(*q)[1]
                 self.ff_force.append(self.load_ff.forces(q, qd, qdd, jac))
+        # the feed-forward's valve openings for every planned row (they depend only on the row)
+        speeds = [[r[j][1] for j in range(3)] for r in self.table]
+        self.ff_open = self.load_ff.opening_table(speeds, self.ff_force if self.ff_force is not None
+                                                  else np.zeros((len(self.table), 3)))
+        self._ff_open_rows = self.ff_open.tolist()
         cyl = cfg["machine"]["cylinders"]
         self.dpf = PressureDamping(tuple(1.0 - (cyl[a]["rod_m"] / cyl[a]["bore_m"]) ** 2 for a in AXES), self.period_s)
         self.lag = tuple(LagCompensator(c[a]["lag_comp"], c["lag_comp_release_m_s"], c["lag_comp_decay_s"],
@@ -117,10 +122,9 @@ class ExcavatorController:
             self._S = np.zeros(rs.state_size(self.tde_cycles))
             self._S[rs.S_ALAST:rs.S_ALAST + 3] = math.nan      # angle_last: none yet
             self._T = np.array(self.table, dtype=float)
-            self._F = (np.array(self.ff_force, dtype=float) if self.ff_force is not None
-                       else np.zeros((len(self.table), 3)))
-            if self._F.shape != (len(self.table), 3):
-                raise ValueError(f"feed-forward force table {self._F.shape} does not match the reference ({len(self.table)} rows)")
+            self._O = np.ascontiguousarray(self.ff_open, dtype=float)
+            if self._O.shape != (len(self.table), 3):
+                raise ValueError(f"feed-forward opening table {self._O.shape} does not match the reference ({len(self.table)} rows)")
             self._X = np.zeros(rs.N_X)
             self._P = rs.pack_params(self)
             # load the compiled code now, not in the first RUN cycle (0.1-0.2 s: a string of overruns)
@@ -217,7 +221,7 @@ class ExcavatorController:
         """The compiled RUN step on copies of its state and last inputs: warms the kernel and its
         tables before the cycle, changes nothing (realtime.prewarm_us)."""
         if self.compiled and self.state == RUN:
-            rs.run_step(self._P, self._S.copy(), self._T, self._F, self._X.copy(), np.empty(rs.N_Y))
+            rs.run_step(self._P, self._S.copy(), self._T, self._O, self._X.copy(), np.empty(rs.N_Y))
 
     # ---- one control period -------------------------------------------------------------
     def step(self, inp: Inputs) -> Outputs:
@@ -313,7 +317,7 @@ class ExcavatorController:
         kf = min(kk + self.ff_lead_cycles, len(self.table) - 1)
         force = self.ff_force[kf] if self.ff_force is not None else (0.0, 0.0, 0.0)
         ff = _ZERO3 if self.load_ff.mode == "off" else \
-            self.load_ff.spools([r[1] for r in self.table[kf]], force, self.deadzone)
+            self.load_ff.spools([r[1] for r in self.table[kf]], self._ff_open_rows[kf], self.deadzone)
         dpf = self.dpf.update(inp.pressure_pa)
         u = []
         for j in range(3):
@@ -366,7 +370,7 @@ class ExcavatorController:
         X = self._X
         X[:] = inp.angle_rad[:3] + inp.rate_rad_s[:3] + inp.pressure_pa[:8] + [kk, kf, neutral]
         Y = np.empty(rs.N_Y)
-        code = rs.run_step(self._P, self._S, self._T, self._F, X, Y)
+        code = rs.run_step(self._P, self._S, self._T, self._O, X, Y)
         if code == rs.NEUTRAL:
             self.k_run += 1
             return Outputs([0.0] * 6, True, self.state, self.fault_bits, {"t_run_s": t_run, "neutral": True})

@@ -29,7 +29,7 @@ def main() -> None:
     q = app.geo.inverse(t["start_tip_m"][0], t["start_tip_m"][1], math.radians(t["bucket_attitude_deg"]))
     X = np.zeros(rs.N_X)
     X[rs.X_Q:rs.X_Q + 3] = q
-    rs.run_step(app._P, app._S.copy(), app._T, app._F, X, np.empty(rs.N_Y))
+    rs.run_step(app._P, app._S.copy(), app._T, app._O, X, np.empty(rs.N_Y))
     fast_receiver.load()
     fast_encoder.load()
     print(f"firmware_py.warm: the RUN step, the receiver and the encoder compiled into {CACHE_DIR} ({time.perf_counter() - t0:.1f} s)")

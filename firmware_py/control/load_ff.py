@@ -14,10 +14,17 @@ from the identified model; a load pressure under 1 MPa cannot drive the motion a
 pump branch).  The spool: u_ff = sign(v) (1 - overlap) opening^(1/n) for an area ~ travel^n.
 F = (M(q) q_dd + c(q, q_d) + G(q)) / E for the planned motion, E the force arm (dl/dq).  The
 valve and pump values are the controller's own copy of the datasheet.  Pure: no I/O.
+With `open_centre.enabled` the opening comes instead from the open-centre map
+(control/open_centre.py): part of the pump's flow escapes through the centre bypass, more the
+higher the load pressure, so the load sets the opening of a resisting motion too.
+The openings depend only on the planned row (speed and force), so they are computed for the whole
+plan when the controller is built (`opening_table`); the cycle only turns them into spools.
 """
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 JOINTS = ("boom", "arm", "bucket")
 
@@ -46,6 +53,9 @@ class LoadFeedForward:
         # pump 2 strokes for the arm's opening plus boom-2's (boom up); a lightly loaded arm takes
         # that flow first, so this share of boom-2's opening is credited to the arm
         self.share_pump2 = ff["share_pump2"]
+        oc = ff["open_centre"]
+        self.open_centre = oc["enabled"]
+        self.oc_params = open_centre_params(ff, oc, self.a_head, self.a_rod, self.min_drive_pa) if self.open_centre else None
 
     def forces(self, q, qd, qdd, jac) -> list:
         """Piston forces (N, + pushes the piston out) the planned motion needs."""
@@ -55,26 +65,57 @@ class LoadFeedForward:
         return [tau[j] / jac[j] for j in range(3)]
 
     def opening(self, j: int, v: float, force: float) -> float:
-        """Valve opening (0..1 of its area) for piston speed v under piston force `force`."""
+        """Valve opening (0..1 of its area) for piston speed v under piston force `force`, in the
+        map without a centre bypass."""
         return valve_opening(v, force, self.a_head[j], self.a_rod[j], self.out_head[j], self.out_rod[j], self.pumps[j],
                              self.q_max, self.k, self.p_tank, self.min_drive_pa, self.mode == "model")
 
-    def spools(self, v, force, overlap) -> list:
-        """The three spool commands past the overlap, with pump 2's sharing between boom-2 and
-        the arm (share_pump2)."""
-        out = [self.spool(j, v[j], force[j], overlap[j]) for j in range(3)]
-        if self.share_pump2 > 0.0 and out[0] > 0.0 and v[1] != 0.0:   # out[0] is 0 with mode off
+    def opening_table(self, speeds, forces) -> np.ndarray:
+        """Openings (rows x 3) of a plan: speeds and forces, rows x 3 (forces of mode model, else 0)."""
+        V = np.asarray(speeds, dtype=float).reshape(-1, 3)
+        F = np.asarray(forces, dtype=float).reshape(-1, 3)
+        if self.mode == "off":
+            return np.zeros_like(V)
+        if self.open_centre:
+            from firmware_py.control import open_centre as oc
+            prm = self.oc_params.copy()
+            prm[oc.MODEL] = 1.0 if self.mode == "model" else 0.0
+            return oc.solve_rows(V, F if self.mode == "model" else np.zeros_like(V), prm)
+        return np.array([[self.opening(j, V[r, j], F[r, j]) for j in range(3)] for r in range(V.shape[0])]).reshape(-1, 3)
+
+    def spools(self, v, opening, overlap) -> list:
+        """The three spool commands past the overlap for planned speeds v and the row's openings,
+        with pump 2's sharing between boom-2 and the arm (share_pump2)."""
+        if self.mode == "off":
+            return [0.0, 0.0, 0.0]
+        out = [spool_past_overlap(self.gain[j], overlap[j], opening[j], self.inv_n, v[j]) if v[j] != 0.0 else 0.0
+               for j in range(3)]
+        if self.share_pump2 > 0.0 and out[0] > 0.0 and v[1] != 0.0:
             n = 1.0 / self.inv_n
             boom_opening = (out[0] / (1.0 - overlap[0])) ** n          # what pump 2 strokes for
-            o = max(0.0, self.opening(1, v[1], force[1]) - self.share_pump2 * boom_opening)
+            o = max(0.0, opening[1] - self.share_pump2 * boom_opening)
             out[1] = spool_past_overlap(self.gain[1], overlap[1], o, self.inv_n, v[1])
         return out
 
-    def spool(self, j: int, v: float, force: float, overlap: float) -> float:
-        """The spool command past the overlap (the dead-zone step is added separately)."""
-        if self.mode == "off" or v == 0.0:
-            return 0.0
-        return spool_past_overlap(self.gain[j], overlap, self.opening(j, v, force), self.inv_n, v)
+
+def open_centre_params(ff: dict, oc: dict, a_head, a_rod, min_drive_pa: float) -> np.ndarray:
+    """The open-centre map's parameter vector (control/open_centre.py's layout)."""
+    from firmware_py.control import open_centre as m
+    P = np.zeros(m.N_PARAMS)
+    for j, name in enumerate(JOINTS):
+        P[m.A_HEAD + j], P[m.A_ROD + j] = a_head[j], a_rod[j]
+        P[m.A_IN + j] = oc["meter_in_max_m2"][name]
+        P[m.OUT_HEAD + j], P[m.OUT_ROD + j] = ff["meter_out_head_max_m2"][name], ff["meter_out_rod_max_m2"][name]
+        P[m.CLOSED_EXT + j] = oc["bypass_closed_frac"][name]["extend"]
+        P[m.CLOSED_RET + j] = oc["bypass_closed_frac"][name]["retract"]
+    P[m.BP_MAX], P[m.BP_EXP], P[m.A_NEG] = oc["bypass_max_m2"], oc["bypass_exponent"], oc["negacon_area_m2"]
+    P[m.Q_MAX], P[m.Q_MIN], P[m.P_LIMIT] = ff["pump_q_max_m3_s"], oc["pump_q_min_m3_s"], oc["pump_power_limit_w"]
+    P[m.NEG_FLOW] = 1.0 if oc["pump_control"] == "negative_flow" else 0.0
+    P[m.BOOM_CONF] = oc["boom_confluence_frac"] if ff["pumps_extending"]["boom"] == 2 else 0.0
+    P[m.K_OR], P[m.P_TANK] = ff["orifice_k"], ff["tank_pressure_pa"]
+    P[m.OVERLAP], P[m.INV_N] = oc["overlap_frac"], 1.0 / ff["area_exponent"]
+    P[m.P_RELIEF], P[m.MIN_DRIVE] = oc["relief_pa"], min_drive_pa
+    return P
 
 
 # ---- the valve map as plain scalar functions ------------------------------------------------

@@ -7,18 +7,19 @@ whole cycle is 100 us at p99.  Compiled it is a few microseconds.
 
 What it is: the same arithmetic, in the same order, as the pure classes it stands for (TDC /
 TDCSA-PDSS / TDCSA-ISS of control/tdcsa.py, the PID of control/pid.py, the compensators of
-control/compensators.py, the valve map of control/load_ff.py, the pin geometry of
+control/compensators.py, the spool of control/load_ff.py, the pin geometry of
 drivers/geometry.py), so its outputs are bit-identical to theirs; `controller.compiled_step:
 false` runs the classes instead, and tests/integration/test_run_step.py runs both side by side
 on whole straight-line, PID and identification runs and compares every output to the last bit.
-The valve map and the geometry are those modules' own scalar functions, compiled here, not
-copies.  The state machine, the reference and the fault decisions stay in Python: the kernel
+The spool and the geometry are those modules' own scalar functions, compiled here, not
+copies; the valve map's openings depend only on the planned row, so they come in a table built
+with the controller.  The state machine, the reference and the fault decisions stay in Python: the kernel
 returns a code and the controller acts on it.
 
 Layout: P (parameters, packed from the controller's configured objects by `pack_params`, again
 after a reload), S (state: the fixed part, then the u(t-L) and piston-speed histories, `L` rows
-of three each), T (the piston reference table, rows k x axis x (l, l_dot, l_ddot)), F (planned
-piston forces per row, zeros without the model feed-forward), X (this cycle's inputs), Y (this
+of three each), T (the piston reference table, rows k x axis x (l, l_dot, l_ddot)), O (the
+feed-forward's valve openings per row, load_ff.LoadFeedForward.opening_table), X (this cycle's inputs), Y (this
 cycle's outputs and the values the log shows).  Pure: no I/O, no clock.
 """
 from __future__ import annotations
@@ -52,9 +53,7 @@ P_FIELDS = (
     ("period", 1), ("tde_cycles", 1), ("accel_alpha", 1), ("deadzone", 3), ("dz_band", 1),
     ("lag_mag", 3), ("lag_release", 3), ("lag_decay", 3), ("lag_margin", 1), ("first_dir", 3),
     ("dpf_ratio", 3), ("dpf_gain", 3), ("dpf_a", 1),
-    ("ff_mode", 1), ("ff_a_head", 3), ("ff_a_rod", 3), ("ff_out_head", 3), ("ff_out_rod", 3), ("ff_pumps", 3),
-    ("ff_q_max", 1), ("ff_k", 1), ("ff_p_tank", 1), ("ff_inv_n", 1), ("ff_gain", 3), ("ff_min_drive", 1),
-    ("ff_share2", 1), ("crack_ma", 1), ("full_ma", 1), ("max_ma", 1), ("stuck_cycles", 1),
+    ("ff_mode", 1), ("ff_inv_n", 1), ("ff_gain", 3), ("ff_share2", 1), ("crack_ma", 1), ("full_ma", 1), ("max_ma", 1), ("stuck_cycles", 1),
     ("boom_base", 2), ("boom_rod_radius", 1), ("boom_rod_angle", 1), ("arm_c_radius", 1), ("arm_c_angle", 1),
     ("arm_d_radius", 1), ("arm_d_angle", 1), ("arm_length", 1), ("boom_length", 1), ("bucket_length", 1),
     ("bucket_n_radius", 1), ("bucket_n_angle", 1), ("guide_pivot", 2), ("guide_link", 1), ("connect_link", 1),
@@ -79,10 +78,7 @@ P_PKP, P_PKI, P_PKD, P_T, P_NL, P_ALPHA = PI["pid_kp"], PI["pid_ki"], PI["pid_kd
 P_DZ, P_DZB, P_LMAG, P_LREL, P_LDEC, P_LMARG, P_FDIR = (PI["deadzone"], PI["dz_band"], PI["lag_mag"], PI["lag_release"],
                                                       PI["lag_decay"], PI["lag_margin"], PI["first_dir"])
 P_DRAT, P_DGAIN, P_DA = PI["dpf_ratio"], PI["dpf_gain"], PI["dpf_a"]
-P_FFM, P_FAH, P_FAR, P_FOH, P_FOR, P_FPU = (PI["ff_mode"], PI["ff_a_head"], PI["ff_a_rod"], PI["ff_out_head"],
-                                           PI["ff_out_rod"], PI["ff_pumps"])
-P_FQ, P_FK, P_FPT, P_FINV, P_FG, P_FMIN, P_FSH = (PI["ff_q_max"], PI["ff_k"], PI["ff_p_tank"], PI["ff_inv_n"], PI["ff_gain"],
-                                                 PI["ff_min_drive"], PI["ff_share2"])
+P_FFM, P_FINV, P_FG, P_FSH = PI["ff_mode"], PI["ff_inv_n"], PI["ff_gain"], PI["ff_share2"]
 P_CRACK, P_FULL, P_MAXMA, P_STUCK = PI["crack_ma"], PI["full_ma"], PI["max_ma"], PI["stuck_cycles"]
 P_BBASE, P_BRR, P_BRA, P_ACR, P_ACA, P_ADR, P_ADA = (PI["boom_base"], PI["boom_rod_radius"], PI["boom_rod_angle"],
                                                     PI["arm_c_radius"], PI["arm_c_angle"], PI["arm_d_radius"], PI["arm_d_angle"])
@@ -105,7 +101,6 @@ _arm_cyl = njit(cache=True)(_geo.arm_cylinder)
 _bucket_cyl = njit(cache=True)(_geo.bucket_cylinder)
 _deadzone = njit(cache=True)(_comp.deadzone_comp)
 _sat = njit(cache=True)(_tdcsa.sat)
-_opening = njit(cache=True)(_ff.valve_opening)
 _spool = njit(cache=True)(_ff.spool_past_overlap)
 
 
@@ -146,12 +141,9 @@ def pack_params(app) -> np.ndarray:
     put("dpf_a", app.dpf.a)
     ff = app.load_ff
     put("ff_mode", FF_MODE[ff.mode])
-    for name, attr in (("ff_a_head", "a_head"), ("ff_a_rod", "a_rod"), ("ff_out_head", "out_head"),
-                       ("ff_out_rod", "out_rod"), ("ff_pumps", "pumps"), ("ff_gain", "gain")):
-        put(name, getattr(ff, attr))
-    for name, attr in (("ff_q_max", "q_max"), ("ff_k", "k"), ("ff_p_tank", "p_tank"), ("ff_inv_n", "inv_n"),
-                       ("ff_min_drive", "min_drive_pa"), ("ff_share2", "share_pump2")):
-        put(name, getattr(ff, attr))
+    put("ff_gain", ff.gain)
+    put("ff_inv_n", ff.inv_n)
+    put("ff_share2", ff.share_pump2)
     put("crack_ma", app.crack_ma)
     put("full_ma", app.full_ma)
     put("max_ma", app.max_ma)
@@ -210,7 +202,7 @@ def begin_run(P: np.ndarray, S: np.ndarray, ld: list, pressure_pa: list) -> None
 
 
 @njit(cache=True)
-def run_step(P, S, T, F, X, Y):
+def run_step(P, S, T, O, X, Y):
     """One RUN cycle; returns a code (OK, NEUTRAL, NON_FINITE, STUCK with Y[stuck_axis], or
     NO_CLOSURE when the bucket linkage cannot close at the measured angle)."""
     q0, q1, q2 = X[X_Q], X[X_Q + 1], X[X_Q + 2]
@@ -299,25 +291,20 @@ def run_step(P, S, T, F, X, Y):
         if S[S_LREL + j] > 0.5:
             S[S_LLEV + j] *= P[P_LDEC + j]
         Y[Y_C2 + j] = S[S_LDIR + j] * S[S_LLEV + j]
-    # ---- the flow / load feed-forward (load_ff.LoadFeedForward.spools) ----
+    # ---- the flow / load feed-forward (load_ff.LoadFeedForward.spools; O holds the openings) ----
     kf = int(X[X_KF])
-    mode = int(P[P_FFM])
-    model = mode == 2
     for j in range(3):
         Y[Y_FF + j] = 0.0
-    if mode != 0:
+    if int(P[P_FFM]) != 0:
         for j in range(3):
             v = T[kf, j, 1]
             if v != 0.0:
-                o = _opening(v, F[kf, j], P[P_FAH + j], P[P_FAR + j], P[P_FOH + j], P[P_FOR + j], P[P_FPU + j],
-                             P[P_FQ], P[P_FK], P[P_FPT], P[P_FMIN], model)
-                Y[Y_FF + j] = _spool(P[P_FG + j], P[P_DZ + j], o, P[P_FINV], v)
+                Y[Y_FF + j] = _spool(P[P_FG + j], P[P_DZ + j], O[kf, j], P[P_FINV], v)
         v1 = T[kf, 1, 1]
         if P[P_FSH] > 0.0 and Y[Y_FF] > 0.0 and v1 != 0.0:
             nexp = 1.0 / P[P_FINV]
             boom_opening = (Y[Y_FF] / (1.0 - P[P_DZ])) ** nexp
-            o = max(0.0, _opening(v1, F[kf, 1], P[P_FAH + 1], P[P_FAR + 1], P[P_FOH + 1], P[P_FOR + 1], P[P_FPU + 1],
-                                  P[P_FQ], P[P_FK], P[P_FPT], P[P_FMIN], model) - P[P_FSH] * boom_opening)
+            o = max(0.0, O[kf, 1] - P[P_FSH] * boom_opening)
             Y[Y_FF + 1] = _spool(P[P_FG + 1], P[P_DZ + 1], o, P[P_FINV], v1)
     # ---- pressure damping (compensators.PressureDamping.update) ----
     da = P[P_DA]

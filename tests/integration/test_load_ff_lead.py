@@ -41,7 +41,7 @@ def test_feed_forward_reads_the_plan_lead_s_ahead(cfg, lead_s):
     for k in range(len(rows) - lead):
         assert rows[k]["t_run_s"] == pytest.approx(k * c["period_s"])
         later = rows[k + lead]["l_dot_ref_m_s"]
-        want = [ff.spool(j, later[j], 0.0, deadzone[j]) for j in range(3)]
+        want = ff.spools(later, ff.opening_table([later], [[0.0] * 3])[0], deadzone)
         assert rows[k]["u_ff"] == pytest.approx(want, abs=1e-12)
         moving += any(abs(w) > 0.05 for w in want)
     assert moving > 100                      # the feed-forward really was driving the valves

@@ -14,7 +14,15 @@ FF = {"mode": "model", "meter_out_head_max_m2": {"boom": 0.3e-4, "arm": 3.0e-4, 
       "meter_out_rod_max_m2": {"boom": 1.6e-4, "arm": 1.5e-4, "bucket": 2.5e-4},
       "pumps_extending": {"boom": 2, "arm": 1, "bucket": 1}, "pump_q_max_m3_s": 3.83e-3, "orifice_k": 0.0313,
       "tank_pressure_pa": 0.3e6, "area_exponent": 1.5, "gain": {"boom": 1.0, "arm": 1.0, "bucket": 1.0},
-      "share_pump2": 0.0}
+      "share_pump2": 0.0,
+      "open_centre": {"enabled": False}}
+
+
+def spool(ff, j, v, force, overlap):
+    """One axis's spool through the table path the controller uses (opening_table, spools)."""
+    vv, ff_force = [0.0] * 3, [0.0] * 3
+    vv[j], ff_force[j] = v, force
+    return ff.spools(vv, ff.opening_table([vv], [ff_force])[0], (overlap,) * 3)[j]
 
 
 def test_pid_step_by_hand():
@@ -61,25 +69,25 @@ def test_overrunning_load_is_sized_by_the_meter_out_edge():
     assert ff.opening(2, -0.05, 30e3) == pytest.approx(out_k)
     # the spool: past the overlap, opening^(1/n), sign of v
     o = ff.opening(0, v, F)
-    assert ff.spool(0, v, F, 0.3) == pytest.approx(-(0.7 * o ** (1 / 1.5)))
+    assert spool(ff, 0, v, F, 0.3) == pytest.approx(-(0.7 * o ** (1 / 1.5)))
 
 
 def test_without_a_model_only_the_pump_branch_is_known():
     ff = LoadFeedForward(dict(FF, mode="velocity"), MACHINE)
     a_rod = 2 * math.pi / 4 * (0.12 ** 2 - 0.085 ** 2)
     assert ff.opening(0, -0.03, 120e3) == pytest.approx(a_rod * 0.03 / 3.83e-3)
-    assert LoadFeedForward(dict(FF, mode="off"), MACHINE).spool(0, -0.03, 120e3, 0.3) == 0.0
-    assert ff.spool(0, 0.0, 120e3, 0.3) == 0.0
+    assert spool(LoadFeedForward(dict(FF, mode="off"), MACHINE), 0, -0.03, 120e3, 0.3) == 0.0
+    assert spool(ff, 0, 0.0, 120e3, 0.3) == 0.0
 
 
 def test_per_axis_gain_scales_the_spool_past_the_overlap():
     ff = LoadFeedForward(dict(FF, mode="velocity", gain={"boom": 2.0, "arm": 0.5, "bucket": 0.0}), MACHINE)
     a_head_boom = 2 * math.pi / 4 * 0.12 ** 2
     o = a_head_boom * 0.05 / (2 * 3.83e-3)            # boom up on both pumps, by hand
-    assert ff.spool(0, 0.05, 0.0, 0.3) == pytest.approx(2.0 * 0.7 * o ** (1 / 1.5))
+    assert spool(ff, 0, 0.05, 0.0, 0.3) == pytest.approx(2.0 * 0.7 * o ** (1 / 1.5))
     a_head_arm = math.pi / 4 * 0.14 ** 2
-    assert ff.spool(1, 0.1, 0.0, 0.25) == pytest.approx(0.5 * 0.75 * (a_head_arm * 0.1 / 3.83e-3) ** (1 / 1.5))
-    assert ff.spool(2, -0.05, 0.0, 0.3) == 0.0
+    assert spool(ff, 1, 0.1, 0.0, 0.25) == pytest.approx(0.5 * 0.75 * (a_head_arm * 0.1 / 3.83e-3) ** (1 / 1.5))
+    assert spool(ff, 2, -0.05, 0.0, 0.3) == 0.0
 
 
 def test_pump2_sharing_credits_boom2_opening_to_the_arm():
@@ -91,16 +99,16 @@ def test_pump2_sharing_credits_boom2_opening_to_the_arm():
     o_boom = a_head_boom * 0.05 / (2 * 3.83e-3)
     o_arm = a_head_arm * 0.1 / 3.83e-3 - o_boom
     want_arm = 0.7 * o_arm ** (1 / 1.5)
-    got = ff.spools([0.05, 0.1, 0.0], [0.0, 0.0, 0.0], ov)
+    got = ff.spools([0.05, 0.1, 0.0], ff.opening_table([[0.05, 0.1, 0.0]], [[0.0] * 3])[0], ov)
     assert got[0] == pytest.approx(0.7 * o_boom ** (1 / 1.5))
     assert got[1] == pytest.approx(want_arm)
     assert got[2] == 0.0
     # boom down: no confluence, nothing is credited
-    got = ff.spools([-0.05, 0.1, 0.0], [0.0, 0.0, 0.0], ov)
+    got = ff.spools([-0.05, 0.1, 0.0], ff.opening_table([[-0.05, 0.1, 0.0]], [[0.0] * 3])[0], ov)
     assert got[1] == pytest.approx(0.7 * (a_head_arm * 0.1 / 3.83e-3) ** (1 / 1.5))
     # the arm's demand smaller than the boom's confluence opening: the arm's feed-forward is zero
-    got = ff.spools([0.2, 0.01, 0.0], [0.0, 0.0, 0.0], ov)
+    got = ff.spools([0.2, 0.01, 0.0], ff.opening_table([[0.2, 0.01, 0.0]], [[0.0] * 3])[0], ov)
     assert got[1] == 0.0
     # off (share 0): each axis alone
     plain = LoadFeedForward(dict(FF, mode="velocity"), MACHINE)
-    assert plain.spools([0.05, 0.1, 0.0], [0.0] * 3, ov) == [plain.spool(j, v, 0.0, 0.3) for j, v in enumerate((0.05, 0.1, 0.0))]
+    assert plain.spools([0.05, 0.1, 0.0], plain.opening_table([[0.05, 0.1, 0.0]], [[0.0] * 3])[0], ov) == [spool(plain, j, v, 0.0, 0.3) for j, v in enumerate((0.05, 0.1, 0.0))]
