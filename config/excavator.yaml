@@ -250,6 +250,7 @@ controller:
       pump_control: positive_flow                      # positive_flow | negative_flow
       boom_confluence_frac: 1.0
       relief_pa: 34.3e6
+      laminar_band_pa: 0.5e6                           # the orifices' turbulent-to-linear transition
   pressure_damping_hz: 1.193863       # high-pass corner of the load-pressure feedback (compensators.PressureDamping)
   deadzone_band: 0.003813              # desired piston speed (m/s) over which the dead-zone step is blended in
   lag_comp_release_m_s: 0.005532       # piston speed at which the link counts as moving

@@ -115,6 +115,7 @@ def open_centre_params(ff: dict, oc: dict, a_head, a_rod, min_drive_pa: float) -
     P[m.K_OR], P[m.P_TANK] = ff["orifice_k"], ff["tank_pressure_pa"]
     P[m.OVERLAP], P[m.INV_N] = oc["overlap_frac"], 1.0 / ff["area_exponent"]
     P[m.P_RELIEF], P[m.MIN_DRIVE] = oc["relief_pa"], min_drive_pa
+    P[m.P_LAM2] = oc["laminar_band_pa"] ** 2
     return P
 
 

@@ -36,13 +36,15 @@ import numpy as np
 from drivers.jit import njit
 
 # the parameter vector (OpenCentreMap.params)
-N_PARAMS = 36
+N_PARAMS = 37
 A_HEAD, A_ROD, A_IN, OUT_HEAD, OUT_ROD, CLOSED_EXT, CLOSED_RET = 0, 3, 6, 9, 12, 15, 18
 BP_MAX, BP_EXP, A_NEG, Q_MAX, Q_MIN, P_LIMIT, NEG_FLOW, BOOM_CONF = 21, 22, 23, 24, 25, 26, 27, 28
-K_OR, P_TANK, OVERLAP, INV_N, P_RELIEF, MIN_DRIVE, MODEL = 29, 30, 31, 32, 33, 34, 35
-_BISECT = 40            # halvings of [p_tank, relief]: ~3e-5 Pa
-_SWEEPS = 6             # Gauss-Seidel sweeps over the two pumps
+K_OR, P_TANK, OVERLAP, INV_N, P_RELIEF, MIN_DRIVE, MODEL, P_LAM2 = 29, 30, 31, 32, 33, 34, 35, 36
+_BISECT = 32            # halvings: 2e-10 of an opening, 8e-3 Pa of [p_tank, relief]
+_SWEEPS = 20            # Gauss-Seidel sweeps over the two pumps
 _O_MIN = 1e-4           # smallest opening the solver considers
+_RELAX = 0.5            # damping of pump 2's pressure between sweeps
+_O_TOL = 1e-6           # sweeps stop when no opening moves more than this
 _V_MIN = 1e-5           # planned piston speed (m/s) below which a section counts as at rest
 
 
@@ -54,10 +56,25 @@ def bypass_area(o: float, closed: float, prm) -> float:
 
 
 @njit(cache=True)
-def _load_pressure(j: int, o: float, p_static, back) -> float:
+def orifice(dp: float, prm) -> float:
+    """Flow per unit k*area at pressure drop dp: turbulent, sqrt(dp), above the laminar band,
+    linear through zero inside it: dp / (dp^2 + p_lam^2)^(1/4)."""
+    return dp / (dp * dp + prm[P_LAM2]) ** 0.25
+
+
+@njit(cache=True)
+def orifice_drop(y: float, prm) -> float:
+    """The pressure drop at which orifice() gives y >= 0: dp^4 = y^4 (dp^2 + p_lam^2), a quadratic
+    in dp^2."""
+    y4 = y * y * y * y
+    return math.sqrt(0.5 * (y4 + math.sqrt(y4 * y4 + 4.0 * y4 * prm[P_LAM2])))
+
+
+@njit(cache=True)
+def _load_pressure(j: int, o: float, p_static, back, prm) -> float:
     """Section j's inlet chamber pressure at opening o: the load plus the meter-out edge's back
-    pressure, never below zero (make-up from tank)."""
-    return max(0.0, p_static[j] + back[j] / (o * o))
+    pressure (back[j] is the outlet flow per k*area), never below zero (make-up from tank)."""
+    return max(0.0, p_static[j] + back[j] * orifice_drop(back[j + 3] / o, prm))
 
 
 @njit(cache=True)
@@ -69,21 +86,16 @@ def _conf(j: int, ext, prm) -> float:
 @njit(cache=True)
 def _opening_at(j: int, pp_main: float, pp_conf: float, conf: float, q_need, p_static, back, prm) -> float:
     """The opening that passes section j's flow from its pump(s) (1 if it cannot):
-    k a o (sqrt(pp - p_in(o)) + conf sqrt(pp_conf - p_in(o))) = q, which rises with o."""
+    k a o (g(pp - p_in(o)) + conf g(pp_conf - p_in(o))) = q, which rises with o."""
     kq = q_need[j] / (prm[K_OR] * prm[A_IN + j])
-    if conf <= 0.0:
-        # one feed: pp - p_static - back / o^2 = kq^2 / o^2, unless the chamber sits at zero
-        o = kq / math.sqrt(pp_main) if pp_main > 0.0 else 2.0
-        if p_static[j] + back[j] / (o * o) > 0.0:
-            dp = pp_main - p_static[j]
-            o = math.sqrt((kq * kq + back[j]) / dp) if dp > 0.0 else 2.0
-        return min(1.0, o)
     lo, hi = _O_MIN, 1.0
     for _ in range(_BISECT):
         mid = 0.5 * (lo + hi)
-        p_in = _load_pressure(j, mid, p_static, back)
-        root = math.sqrt(max(pp_main - p_in, 0.0)) + conf * math.sqrt(max(pp_conf - p_in, 0.0))
-        if mid * root < kq:
+        p_in = _load_pressure(j, mid, p_static, back, prm)
+        g = orifice(max(pp_main - p_in, 0.0), prm)
+        if conf > 0.0:
+            g += conf * orifice(max(pp_conf - p_in, 0.0), prm)
+        if mid * g < kq:
             lo = mid
         else:
             hi = mid
@@ -113,13 +125,13 @@ def _balance(pump: int, x: float, o, p_static, back, ext, moving, prm) -> float:
         closed = prm[CLOSED_EXT + j] if ext[j] else prm[CLOSED_RET + j]
         oj = o[j] if moving[j] else 0.0
         if oj > 0.0:
-            p_in = _load_pressure(j, oj, p_static, back)
+            p_in = _load_pressure(j, oj, p_static, back, prm)
             if x > p_in:
-                flow_in += k * prm[A_IN + j] * oj * scale * math.sqrt(x - p_in)
+                flow_in += k * prm[A_IN + j] * oj * scale * orifice(x - p_in, prm)
         demand += oj * scale
         bp = bypass_area(oj, closed, prm)
         inv_bp += 1.0 / (bp * bp)
-    q_bp = k / math.sqrt(inv_bp) * math.sqrt(x - pt) if x > pt else 0.0
+    q_bp = k / math.sqrt(inv_bp) * orifice(x - pt, prm) if x > pt else 0.0
     q_max, q_min = prm[Q_MAX], prm[Q_MIN]
     if prm[NEG_FLOW] > 0.5:
         r = q_bp / q_min
@@ -150,12 +162,12 @@ def _set_pressure(pump: int, x: float, pp, o, q_need, p_static, back, ext, movin
 def _set_lead(pump: int, lead: int, ol: float, pp, o, q_need, p_static, back, ext, moving, prm) -> float:
     """Give `pump`'s lead section opening ol; the pump's pressure follows from the lead's meter-in,
     the other owned sections' openings from that pressure.  Returns the balance."""
-    p_in = _load_pressure(lead, ol, p_static, back)
-    root = q_need[lead] / (prm[K_OR] * prm[A_IN + lead] * ol)
+    p_in = _load_pressure(lead, ol, p_static, back, prm)
+    y = q_need[lead] / (prm[K_OR] * prm[A_IN + lead] * ol)
     conf = _conf(lead, ext, prm)
     if conf > 0.0:                    # boom-2 brings pump 2's share at its pressure
-        root -= conf * math.sqrt(max(pp[1] - p_in, 0.0))
-    x = p_in + root * root if root > 0.0 else p_in
+        y -= conf * orifice(max(pp[1] - p_in, 0.0), prm)
+    x = p_in + orifice_drop(y, prm) if y > 0.0 else p_in
     x = min(x, prm[P_RELIEF])
     pp[pump] = x
     for j in range(3):
@@ -171,7 +183,7 @@ def _solve_pump(pump: int, pp, o, q_need, p_static, back, ext, moving, prm) -> N
     lead, p_lead = -1, 0.0
     for j in range(3):
         if moving[j] and _owned(pump, j):
-            p_j = _load_pressure(j, max(o[j], _O_MIN), p_static, back)
+            p_j = _load_pressure(j, max(o[j], _O_MIN), p_static, back, prm)
             if lead < 0 or p_j > p_lead:
                 lead, p_lead = j, p_j
     lo = prm[P_TANK]
@@ -210,7 +222,7 @@ def solve_row(v, f, prm, o) -> None:
     k, pt = prm[K_OR], prm[P_TANK]
     q_need = np.zeros(3)
     p_static = np.zeros(3)       # the load over the inlet area, with tank pressure at the outlet
-    back = np.zeros(3)           # the meter-out edge's back pressure at the inlet times o^2
+    back = np.zeros(6)           # outlet/inlet area ratio; outlet flow per k * meter-out area
     f_res = np.zeros(3)          # the force the inlet chamber works against
     a_out_side = np.zeros(3)
     out_max = np.zeros(3)
@@ -229,15 +241,25 @@ def solve_row(v, f, prm, o) -> None:
             a_in, a_out_side[j], out_max[j], f_res[j] = prm[A_ROD + j], prm[A_HEAD + j], prm[OUT_HEAD + j], -f[j]
         q_need[j] = a_in * abs(v[j])
         p_static[j] = (f_res[j] + pt * a_out_side[j]) / a_in
-        back[j] = a_out_side[j] / a_in * (a_out_side[j] * abs(v[j]) / (k * out_max[j])) ** 2
+        back[j] = a_out_side[j] / a_in
+        back[j + 3] = a_out_side[j] * abs(v[j]) / (k * out_max[j])
         o[j] = min(1.0, q_need[j] / prm[Q_MAX])          # first guess: the whole pump reaches it
     if not (moving[0] or moving[1] or moving[2]):
         return
-    for _ in range(_SWEEPS):
+    last = np.empty(3)
+    for sweep in range(_SWEEPS):
+        last[:] = o
         if moving[0] or moving[2]:
             _solve_pump(0, pp, o, q_need, p_static, back, ext, moving, prm)
         if moving[1] or (moving[0] and ext[0] and prm[BOOM_CONF] > 0.0):
+            p1 = pp[1]
             _solve_pump(1, pp, o, q_need, p_static, back, ext, moving, prm)
+            if sweep > 0:
+                # the boom and pump 2's pressure pull against each other through boom-2: a
+                # damped step converges where the plain one overshoots back and forth
+                pp[1] = p1 + _RELAX * (pp[1] - p1)
+        if sweep > 0 and max(abs(o[0] - last[0]), abs(o[1] - last[1]), abs(o[2] - last[2])) < _O_TOL:
+            break
     if prm[MODEL] > 0.5:
         # an overrunning load drives the piston through the meter-out edge by itself: the link
         # moves at the faster of the two, so the smaller opening sets the speed
@@ -245,7 +267,7 @@ def solve_row(v, f, prm, o) -> None:
             if moving[j] and f_res[j] < 0.0:
                 dp = -f_res[j] / a_out_side[j] - pt
                 if dp >= prm[MIN_DRIVE]:
-                    o[j] = min(o[j], a_out_side[j] * abs(v[j]) / (k * out_max[j] * math.sqrt(dp)))
+                    o[j] = min(o[j], back[j + 3] / orifice(dp, prm))
 
 
 @njit(cache=True)
