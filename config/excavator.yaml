@@ -156,6 +156,24 @@ plant_variants:
     hydraulics.pump.q_max_m3_s: 3.064e-3          # 0.8 x 230 L/min
     hydraulics.pump.power_limit_w: 8.0e4
 
+# Machines for paper 003's experiment (firmware-py experiment excavator-compensation --machine NAME).
+# Unlike a plant variant, a machine changes the plant and the controller's copy of its datasheet
+# together: the controller is told what valve block it drives; its gains stay as they are.
+machines:
+  open_centre:         # every section's centre bypass open to 0.9 of the stroke (open-centre metering)
+    hydraulics.valve.bypass_closed_frac: &oc_bypass
+      boom:   {extend: 0.9, retract: 0.9}
+      arm:    {extend: 0.9, retract: 0.9}
+      bucket: {extend: 0.9, retract: 0.9}
+    controller.load_ff.open_centre.bypass_closed_frac: *oc_bypass
+    controller.load_ff.open_centre.enabled: true
+  open_centre_negative_flow:    # the same block with negative-flow (negacon) pump control
+    hydraulics.valve.bypass_closed_frac: *oc_bypass
+    hydraulics.pump.control: negative_flow
+    controller.load_ff.open_centre.bypass_closed_frac: *oc_bypass
+    controller.load_ff.open_centre.pump_control: negative_flow
+    controller.load_ff.open_centre.enabled: true
+
 sensors:
   seed: 20021
   resolver_resolution_deg: 0.0055      # 16-bit resolver (360/65536)

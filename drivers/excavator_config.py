@@ -124,6 +124,7 @@ SCHEMA = {
     "ground": {"contact": Bool(), "stiffness_n_m": NZ, "damping_n_s_m": POS, "friction_coeff": Num(0.0, 2.0),
                "friction_velocity_m_s": NZ, "surface_offset_m": Num(-1.0, 1.0)},
     "plant_variants": Overrides(),
+    "machines": Overrides(),
     "digging": {"waypoints": WaypointList()},
     "faults": FaultList(),
     "identification": {"poses_deg": PoseList(), "move_s": Num(0.2, 60.0), "settle_s": Num(0.0, 60.0), "hold_s": Num(0.2, 60.0),
@@ -227,9 +228,22 @@ def check(cfg: dict) -> dict:
         try:
             for key, value in ov.items():
                 varied = set_path(varied, key, value)
-            validate({**varied, "plant_variants": {}}, SCHEMA)
+            validate({**varied, "plant_variants": {}, "machines": {}}, SCHEMA)
         except ConfigError as exc:
             raise ConfigError(f"plant_variants.{name}: {exc.key}", exc.value, exc.allowed) from None
+    for name, ov in cfg["machines"].items():
+        for key in ov:
+            top = key.split(".")[0]
+            if top in ("plant_variants", "machines", "trajectory") or (top == "controller" and not key.startswith("controller.load_ff.")):
+                raise ConfigError(f"machines.{name}", key, "keys of the plant and of the controller's valve datasheet "
+                                  "(controller.load_ff.*), not of the gains or the task")
+        varied = cfg
+        try:
+            for key, value in ov.items():
+                varied = set_path(varied, key, value)
+            validate({**varied, "plant_variants": {}, "machines": {}}, SCHEMA)
+        except ConfigError as exc:
+            raise ConfigError(f"machines.{name}: {exc.key}", exc.value, exc.allowed) from None
     if cfg["realtime"]["prewarm_us"] * 1e-6 >= c["period_s"] / 2:
         raise ConfigError("realtime.prewarm_us", cfg["realtime"]["prewarm_us"],
                           f"less than half the control period ({c['period_s'] / 2 * 1e6:.0f} us)")

@@ -77,7 +77,19 @@ def metrics(r: dict) -> dict:
             "tip_mean_error": sum(r["tip_error_m"]) / len(r["tip_error_m"])}
 
 
-def run_experiment(cfg: dict, inclines=(-30.0, 0.0, 30.0)) -> dict:
+def machine_config(cfg: dict, machine: str) -> dict:
+    """cfg as the named machine (the config's `machines`: the plant and the controller's valve
+    datasheet changed together); "" is the configured machine."""
+    if not machine:
+        return cfg
+    from drivers.errors import ConfigError
+    if machine not in cfg["machines"]:
+        raise ConfigError("--machine", machine, "a name under machines in the config: " + (", ".join(cfg["machines"]) or "none"))
+    return with_overrides(cfg, cfg["machines"][machine])
+
+
+def run_experiment(cfg: dict, inclines=(-30.0, 0.0, 30.0), machine: str = "") -> dict:
+    cfg = machine_config(cfg, machine)
     ident = identify_groups(cfg)
     groups = {n: ident["identified"][n]["value"] for n in NAMES}
     # the digging baseline is the plain pump map (share 1 on every axis), whatever share the
@@ -89,6 +101,13 @@ def run_experiment(cfg: dict, inclines=(-30.0, 0.0, 30.0)) -> dict:
                                          "controller.load_ff.gravity_groups": groups}))
     mb, ma = metrics(before), metrics(after)
     reduction = {k: (mb[k] - ma[k]) / mb[k] if mb[k] else float("nan") for k in mb}
+    extra = {}
+    if cfg["controller"]["load_ff"]["open_centre"]["enabled"]:
+        # the same machine with the conventional pump map, which knows neither the bypass nor the
+        # load: how much of the change is the valve map's and how much the load's
+        pm = metrics(dig_run(with_overrides(cfg, {**base, "controller.load_ff.open_centre.enabled": False})))
+        extra = {"before_pump_map": pm,
+                 "reduction_vs_pump_map": {k: (pm[k] - ma[k]) / pm[k] if pm[k] else float("nan") for k in PAPER}}
     line = []
     for inc in inclines:
         row = {"incline_deg": inc}
@@ -97,8 +116,9 @@ def run_experiment(cfg: dict, inclines=(-30.0, 0.0, 30.0)) -> dict:
             r = run_cell(with_overrides(cfg, {"trajectory.incline_deg": inc, **ov}))
             row[tag] = {"max_abs_cm": r["max_abs_m"] * 100, "mean_cm": r["mean_m"] * 100, "final_state": r["final_state"]}
         line.append(row)
-    return {"identified": ident["identified"], "condition_number": ident["condition_number"],
-            "baseline": "PID on piston errors + dead-zone step + pump-map velocity feed-forward",
+    valve_map = "open-centre valve map at zero load" if cfg["controller"]["load_ff"]["open_centre"]["enabled"] else "pump-map"
+    return {"machine": machine or "configured", "identified": ident["identified"], "condition_number": ident["condition_number"],
+            "baseline": f"PID on piston errors + dead-zone step + {valve_map} velocity feed-forward", **extra,
             "before": mb, "after": ma, "reduction": {k: reduction[k] for k in PAPER},
             "reduction_all": reduction, "paper_reduction": PAPER, "series": {"before": before, "after": after},
             "straight_line": line}
@@ -140,6 +160,7 @@ def write_report(out: str, r: dict) -> list:
     save(fig, "joint_errors.png")
     units = {"boom_mean_error": "deg", "arm_max_error": "deg", "bucket_max_error": "deg", "tip_max_error": "m"}
     lines = ["# Online identification and compensation (paper 003) on the HIL rig, lockstep", "",
+             f"Machine: {r['machine']}.", "",
              f"Baseline (same before and after): {r['baseline']}.  After: plus the load feed-forward from the",
              "identified gravity groups with the inertia and centripetal terms (Eqs. 5, 7-9).", "",
              "## Identified gravity groups", "", "| group | identified | std err | true | error |", "|---|---:|---:|---:|---:|"]
@@ -153,10 +174,17 @@ def write_report(out: str, r: dict) -> list:
         lines.append(f"| {k.replace('_', ' ')} | {r['before'][k] * scale:.3f} {u} | {r['after'][k] * scale:.3f} {u} | "
                      f"{r['reduction'][k] * 100:+.2f} % | {PAPER[k] * 100:.2f} % |")
     met = [k for k in units if r["reduction"][k] >= PAPER[k]]
-    lines += ["", f"**Paper's reductions reached: {len(met)} of 4** ({', '.join(met) or 'none'})."
-              + ("" if len(met) == 4 else "  On this plant the speed of a resisting load is set by the positive-flow "
-                 "pumps, whatever the load; only an overrunning load changes the opening the speed needs, and the "
-                 "baseline's largest errors are not of that kind (README, Compensation).")]
+    why = ("  With the bypass shut past the overlap, the speed of a resisting load is set by the positive-flow "
+           "pumps whatever the load; only an overrunning load changes the opening the speed needs, and the "
+           "baseline's largest errors are not of that kind (README, Compensation).") if "before_pump_map" not in r else ""
+    lines += ["", f"**Paper's reductions reached: {len(met)} of 4** ({', '.join(met) or 'none'})." + ("" if len(met) == 4 else why)]
+    if "before_pump_map" in r:
+        lines += ["", "Against the conventional pump map (which knows neither the bypass nor the load) as the before:", "",
+                  "| figure | pump map | after | reduction | paper |", "|---|---:|---:|---:|---:|"]
+        for k, unit in units.items():
+            scale, u = (1000, "mm") if unit == "m" else (1, unit)
+            lines.append(f"| {k.replace('_', ' ')} | {r['before_pump_map'][k] * scale:.3f} {u} | {r['after'][k] * scale:.3f} {u} | "
+                         f"{r['reduction_vs_pump_map'][k] * 100:+.2f} % | {PAPER[k] * 100:.2f} % |")
     lines += ["", "## Straight line (paper 000), TDCSA-ISS with and without the identified feed-forward", "",
               "| incline | TDCSA-ISS max (cm) | + feed-forward max (cm) |", "|---:|---:|---:|"]
     for row in r["straight_line"]:
@@ -176,12 +204,13 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--out", default=None, help="report folder (default logs/experiments/compensation-<time>)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--machine", default="", help="a name under machines in the config (default: the configured machine)")
     a = ap.parse_args(argv)
     from drivers.errors import ConfigError
     try:
         cfg = excavator_config.load(a.config)
         t0 = time.monotonic()
-        r = run_experiment(cfg)
+        r = run_experiment(cfg, machine=a.machine)
     except (ConfigError, IdentificationError, RuntimeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -194,8 +223,9 @@ def main(argv: list[str]) -> int:
     with open(os.path.join(out, "results.json"), "w") as fh:
         json.dump({**r, "series": series}, fh)
     if a.json:
-        print(json.dumps({k: r[k] for k in ("identified", "reduction", "before", "after", "baseline", "straight_line",
-                                            "paper_reduction", "wall_s")}, indent=1))
+        print(json.dumps({k: r[k] for k in ("machine", "identified", "reduction", "before", "after", "baseline", "straight_line",
+                                            "paper_reduction", "wall_s", "before_pump_map", "reduction_vs_pump_map") if k in r},
+                         indent=1))
     else:
         print(open(os.path.join(out, "report.md")).read() if not a.no_plots else json.dumps(r["reduction"]))
         print(f"report: {out} ({r['wall_s']:.0f} s)")

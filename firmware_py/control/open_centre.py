@@ -168,7 +168,13 @@ def _set_lead(pump: int, lead: int, ol: float, pp, o, q_need, p_static, back, ex
     if conf > 0.0:                    # boom-2 brings pump 2's share at its pressure
         y -= conf * orifice(max(pp[1] - p_in, 0.0), prm)
     x = p_in + orifice_drop(y, prm) if y > 0.0 else p_in
-    x = min(x, prm[P_RELIEF])
+    if x > prm[P_RELIEF]:
+        # this narrow an edge would need more than the relief setting: the relief takes the
+        # rest of the flow, so the opening is too small whatever else the pump does
+        x = prm[P_RELIEF]
+        pp[pump] = x
+        o[lead] = ol
+        return -1.0
     pp[pump] = x
     for j in range(3):
         if moving[j] and _owned(pump, j) and j != lead:
