@@ -45,3 +45,37 @@ def test_the_large_gravity_groups_within_three_percent(result):
 def test_reductions_at_least_the_papers(result):
     r, _ = result
     assert all(r["reduction"][k] >= PAPER[k] for k in PAPER), r["reduction"]
+
+
+@pytest.fixture(scope="module")
+def open_centre(tmp_path_factory):
+    out = tmp_path_factory.mktemp("comp_oc")
+    r = subprocess.run([os.path.join(BIN, "firmware-py"), "experiment", "excavator-compensation", "--json",
+                        "--machine", "open_centre", "--no-plots", "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout)
+
+
+def test_open_centre_machine_reports_both_baselines(open_centre):
+    r = open_centre
+    assert r["machine"] == "open_centre" and "open-centre valve map at zero load" in r["baseline"]
+    for k in PAPER:
+        assert r["reduction"][k] == pytest.approx((r["before"][k] - r["after"][k]) / r["before"][k])
+        assert r["reduction_vs_pump_map"][k] == pytest.approx((r["before_pump_map"][k] - r["after"][k]) / r["before_pump_map"][k])
+    for n in ("P1", "P2", "P3"):
+        assert r["identified"][n]["rel_error"] < 0.03, (n, r["identified"][n])
+
+
+def test_open_centre_reductions_reached(open_centre):
+    # with the bypass open, the identified load sets the spool: the bucket's maximum and the
+    # tooth tip's maximum errors fall by at least the paper's figures (README, Compensation)
+    red = open_centre["reduction"]
+    assert red["bucket_max_error"] >= PAPER["bucket_max_error"], red
+    assert red["tip_max_error"] >= PAPER["tip_max_error"], red
+
+
+@pytest.mark.xfail(strict=True, reason="open-centre machine: the boom's mean falls 67.6 % (paper 69.72 %) and the "
+                                       "arm's maximum 15.5 % (paper 58.44 %): README, Compensation")
+def test_open_centre_all_four_reductions(open_centre):
+    red = open_centre["reduction"]
+    assert all(red[k] >= PAPER[k] for k in PAPER), red

@@ -52,10 +52,11 @@ def test_a_shut_bypass_gives_the_pumps_own_share():
     v = 0.1
     q = A_HEAD_ARM * v
     want = (q - Q_MIN) / (Q_MAX - Q_MIN)
-    # what is left through the shut passage (1e-3 of its area, in series with the negacon
-    # orifice) is a fraction of a percent
-    assert arm_alone(v, 20e3, closed=0.3001) == pytest.approx(want, rel=0.01)
-    assert arm_alone(v, 5e3, closed=0.3001) == pytest.approx(want, rel=0.01)
+    # what still leaks through the shut passage (1e-3 of its area) takes 1-2 % more; the map
+    # without a bypass (A v / q_max = 0.40) would be far off
+    for force in (20e3, 5e3):
+        o = arm_alone(v, force, closed=0.3001)
+        assert want < o < 1.03 * want
 
 
 @pytest.mark.parametrize("control", ["positive_flow", "negative_flow"])
