@@ -167,12 +167,19 @@ machines:
       bucket: {extend: 0.9, retract: 0.9}
     controller.load_ff.open_centre.bypass_closed_frac: *oc_bypass
     controller.load_ff.open_centre.enabled: true
+    # the conventional baseline commissioned on this machine before any compensation: of 36 gain
+    # sets, the smallest tooth-tip error without the load feed-forward (python -m rig.commission_pid)
+    controller.pid: &oc_pid
+      boom:   {kp: 9.0, ki: 8.0, kd: 0.6}
+      arm:    {kp: 9.0, ki: 8.0, kd: 0.6}
+      bucket: {kp: 9.0, ki: 8.0, kd: 0.6}
   open_centre_negative_flow:    # the same block with negative-flow (negacon) pump control
     hydraulics.valve.bypass_closed_frac: *oc_bypass
     hydraulics.pump.control: negative_flow
     controller.load_ff.open_centre.bypass_closed_frac: *oc_bypass
     controller.load_ff.open_centre.pump_control: negative_flow
     controller.load_ff.open_centre.enabled: true
+    controller.pid: *oc_pid       # its own commissioning chose the same gains
 
 sensors:
   seed: 20021

@@ -234,9 +234,11 @@ def check(cfg: dict) -> dict:
     for name, ov in cfg["machines"].items():
         for key in ov:
             top = key.split(".")[0]
-            if top in ("plant_variants", "machines", "trajectory") or (top == "controller" and not key.startswith("controller.load_ff.")):
-                raise ConfigError(f"machines.{name}", key, "keys of the plant and of the controller's valve datasheet "
-                                  "(controller.load_ff.*), not of the gains or the task")
+            if top in ("plant_variants", "machines", "trajectory") or (
+                    top == "controller" and not key.startswith(("controller.load_ff.", "controller.pid"))):
+                raise ConfigError(f"machines.{name}", key, "keys of the plant, of the controller's valve datasheet "
+                                  "(controller.load_ff.*) and of the conventional baseline commissioned on it "
+                                  "(controller.pid*), not of the paper laws' gains or the task")
         varied = cfg
         try:
             for key, value in ov.items():

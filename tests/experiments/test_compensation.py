@@ -67,15 +67,15 @@ def test_open_centre_machine_reports_both_baselines(open_centre):
 
 
 def test_open_centre_reductions_reached(open_centre):
-    # with the bypass open, the identified load sets the spool: the bucket's maximum and the
-    # tooth tip's maximum errors fall by at least the paper's figures (README, Compensation)
+    # with the bypass open, the identified load sets the spool: the boom's mean, the bucket's
+    # maximum and the tooth tip's maximum errors fall by at least the paper's figures
     red = open_centre["reduction"]
-    assert red["bucket_max_error"] >= PAPER["bucket_max_error"], red
-    assert red["tip_max_error"] >= PAPER["tip_max_error"], red
+    for k in ("boom_mean_error", "bucket_max_error", "tip_max_error"):
+        assert red[k] >= PAPER[k], (k, red)
 
 
-@pytest.mark.xfail(strict=True, reason="open-centre machine: the boom's mean falls 67.6 % (paper 69.72 %) and the "
-                                       "arm's maximum 15.5 % (paper 58.44 %): README, Compensation")
+@pytest.mark.xfail(strict=True, reason="open-centre machine: the arm's maximum falls 36 % (paper 58.44 %); no "
+                                       "baseline of the commissioning grid reaches it: README, Compensation")
 def test_open_centre_all_four_reductions(open_centre):
     red = open_centre["reduction"]
     assert all(red[k] >= PAPER[k] for k in PAPER), red

@@ -46,3 +46,15 @@ def test_bad_file(tmp_path):
 
 def test_yaml_floats():
     assert parse_yaml("a: 2.5e-4")["a"] == 2.5e-4 and parse_yaml("a: 1e6")["a"] == 1e6
+
+
+def test_machines_change_plant_and_valve_datasheet_only(base_cfg):
+    # a machine may not retune the paper laws: the key and what is allowed are named
+    bad = set_path(base_cfg, "machines.open_centre", {"controller.boom.zeta": 0.5})
+    with pytest.raises(ConfigError, match=r"machines.open_centre.*controller.boom.zeta.*controller.load_ff"):
+        excavator_config.check(bad)
+    # a value out of range inside a machine names the machine and the key
+    bad = set_path(base_cfg, "machines.open_centre", {"controller.load_ff.open_centre.bypass_closed_frac.arm.extend": 1.5})
+    with pytest.raises(ConfigError, match=r"machines.open_centre: controller.load_ff.open_centre.bypass_closed_frac.arm.extend"):
+        excavator_config.check(bad)
+    assert base_cfg["machines"]["open_centre"]["controller.load_ff.open_centre.enabled"] is True
