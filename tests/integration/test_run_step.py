@@ -16,6 +16,7 @@ from firmware_py.excavator import F_NON_FINITE, F_STUCK, FAULT, RUN
 from firmware_py.ident.gravity import true_parameters
 from firmware_py.trajectory.digging import DiggingPass
 from rig.cells import with_overrides
+from rig.compensation import machine_config
 from rig.identify import pose_sequence
 from sim_hil.lockstep import run_lockstep
 from tests.conftest import CONFIG, DBC, ROOT
@@ -94,9 +95,11 @@ def test_straight_line_is_bit_identical(cfg, law, incline, contact):
     assert app_b.chatter() == app_a.chatter()
 
 
-def test_model_feed_forward_on_the_digging_pass_is_bit_identical(cfg):
-    c = with_overrides(cfg, {"controller.law": "pid", "controller.load_ff.mode": "model",
-                             "controller.load_ff.gravity_groups": true_parameters(cfg["machine"])})
+@pytest.mark.parametrize("machine", ["", "open_centre"])
+def test_model_feed_forward_on_the_digging_pass_is_bit_identical(cfg, machine):
+    # open_centre: the open-centre valve map's table and the commissioned PID's derivative term
+    c = with_overrides(machine_config(cfg, machine), {"controller.law": "pid", "controller.load_ff.mode": "model",
+                                                      "controller.load_ff.gravity_groups": true_parameters(cfg["machine"])})
     dig = DiggingPass(FrontGeometry.from_config(c["machine"]), c["digging"]["waypoints"])
     a, b, _, _ = _both(c, reference=dig)
     _assert_identical(a, b)
