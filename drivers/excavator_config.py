@@ -194,6 +194,19 @@ def _groups_from_file(path: str) -> dict:
     return GravityGroups().check("controller.load_ff.groups_file", {n: gp.get(n) for n in GravityGroups.NAMES})
 
 
+def _check_overlay(cfg: dict, where: str, overrides: dict) -> None:
+    """The config with a named set of dotted-key overrides applied must itself be valid; the
+    error names the set and the key."""
+    from drivers.errors import ConfigError
+    varied = cfg
+    try:
+        for key, value in overrides.items():
+            varied = set_path(varied, key, value)
+        validate({**varied, "plant_variants": {}, "machines": {}}, SCHEMA)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc.key}", exc.value, exc.allowed) from None
+
+
 def load(path: str | Path) -> dict:
     cfg = load_yaml(path, SCHEMA)
     return check(cfg)
@@ -221,16 +234,10 @@ def check(cfg: dict) -> dict:
         raise ConfigError("trajectory.ramp_s", t["ramp_s"], f"less than duration_s/2 ({t['duration_s'] / 2})")
     for name, ov in cfg["plant_variants"].items():
         for key in ov:
-            if key.split(".")[0] in ("plant_variants", "controller", "trajectory"):
+            if key.split(".")[0] in ("plant_variants", "machines", "controller", "trajectory"):
                 raise ConfigError(f"plant_variants.{name}", key, "keys of the plant (machine, hydraulics, friction, ground, ...), "
                                   "not of the controller or the task: a variant must leave the gains alone")
-        varied = cfg
-        try:
-            for key, value in ov.items():
-                varied = set_path(varied, key, value)
-            validate({**varied, "plant_variants": {}, "machines": {}}, SCHEMA)
-        except ConfigError as exc:
-            raise ConfigError(f"plant_variants.{name}: {exc.key}", exc.value, exc.allowed) from None
+        _check_overlay(cfg, f"plant_variants.{name}", ov)
     for name, ov in cfg["machines"].items():
         for key in ov:
             top = key.split(".")[0]
@@ -239,13 +246,7 @@ def check(cfg: dict) -> dict:
                 raise ConfigError(f"machines.{name}", key, "keys of the plant, of the controller's valve datasheet "
                                   "(controller.load_ff.*) and of the conventional baseline commissioned on it "
                                   "(controller.pid*), not of the paper laws' gains or the task")
-        varied = cfg
-        try:
-            for key, value in ov.items():
-                varied = set_path(varied, key, value)
-            validate({**varied, "plant_variants": {}, "machines": {}}, SCHEMA)
-        except ConfigError as exc:
-            raise ConfigError(f"machines.{name}: {exc.key}", exc.value, exc.allowed) from None
+        _check_overlay(cfg, f"machines.{name}", ov)
     if cfg["realtime"]["prewarm_us"] * 1e-6 >= c["period_s"] / 2:
         raise ConfigError("realtime.prewarm_us", cfg["realtime"]["prewarm_us"],
                           f"less than half the control period ({c['period_s'] / 2 * 1e6:.0f} us)")
