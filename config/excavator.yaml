@@ -258,7 +258,7 @@ controller:
     # the valve block's centre bypass (control/open_centre.py).  Off: the map above takes the
     # pump's whole flow to reach the cylinder, as it does on this machine, whose bypass shuts
     # just past the overlap.  On: the opening solves the split between bypass and meter-in at the
-    # planned load pressure (an open-centre block; the compensation experiment's --open-centre)
+    # planned load pressure (an open-centre block: `machines` above)
     open_centre:
       enabled: false
       meter_in_max_m2: {boom: 3.0e-4, arm: 3.0e-4, bucket: 2.2e-4}
