@@ -19,8 +19,11 @@ its meter-in, the other sections' openings from the pressure; the balance rises 
 bypass area, a lower pump pressure).  When the pump has flow to spare (another section's demand
 strokes it), pp rises above every load and is itself the unknown (the balance falls as it
 rises).  Either way one bisection.  The boom's confluence section couples the pumps, so the two
-are solved in turn a few times (Gauss-Seidel).  No compressibility, no laminar band:
-a steady-state map, the controller's own copy of the datasheet, not the simulator's model.
+are solved in turn a few times (damped Gauss-Seidel).  Every orifice follows the datasheet's law
+(turbulent, linear inside the laminar band); an opening so narrow that its section would need more
+than the relief setting counts as too small.  No compressibility, no leakage, no friction, no
+pump regulator lag: a steady-state map, the controller's own copy of the datasheet, not the
+simulator's model (tests/integration/test_open_centre_plant.py holds one against the other).
 Pump 1 feeds boom and bucket, pump 2 the arm and, when the boom rises, the boom-2 section; no
 arm-2 section (the configured machine has none).
 
@@ -35,7 +38,7 @@ import numpy as np
 
 from drivers.jit import njit
 
-# the parameter vector (OpenCentreMap.params)
+# the parameter vector (load_ff.open_centre_params)
 N_PARAMS = 37
 A_HEAD, A_ROD, A_IN, OUT_HEAD, OUT_ROD, CLOSED_EXT, CLOSED_RET = 0, 3, 6, 9, 12, 15, 18
 BP_MAX, BP_EXP, A_NEG, Q_MAX, Q_MIN, P_LIMIT, NEG_FLOW, BOOM_CONF = 21, 22, 23, 24, 25, 26, 27, 28
