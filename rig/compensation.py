@@ -111,8 +111,11 @@ def run_experiment(cfg: dict, inclines=(-30.0, 0.0, 30.0), machine: str = "") ->
     line = []
     for inc in inclines:
         row = {"incline_deg": inc}
-        for tag, ov in (("tdcsa_iss", {}), ("tdcsa_iss_plus_ff", {"controller.load_ff.mode": "model",
-                                                                  "controller.load_ff.gravity_groups": groups})):
+        model = {"controller.load_ff.mode": "model", "controller.load_ff.gravity_groups": groups}
+        # the straight line's feed-forward shares were found with the pump map; the model's map is
+        # also flown fed forward whole (share 1 on every axis), as the digging baseline is
+        for tag, ov in (("tdcsa_iss", {}), ("tdcsa_iss_plus_ff", model),
+                        ("tdcsa_iss_plus_ff_share1", {**model, "controller.load_ff.gain": {"boom": 1.0, "arm": 1.0, "bucket": 1.0}})):
             r = run_cell(with_overrides(cfg, {"trajectory.incline_deg": inc, **ov}))
             row[tag] = {"max_abs_cm": r["max_abs_m"] * 100, "mean_cm": r["mean_m"] * 100, "final_state": r["final_state"]}
         line.append(row)
@@ -186,10 +189,12 @@ def write_report(out: str, r: dict) -> list:
             lines.append(f"| {k.replace('_', ' ')} | {r['before_pump_map'][k] * scale:.3f} {u} | {r['after'][k] * scale:.3f} {u} | "
                          f"{r['reduction_vs_pump_map'][k] * 100:+.2f} % | {PAPER[k] * 100:.2f} % |")
     lines += ["", "## Straight line (paper 000), TDCSA-ISS with and without the identified feed-forward", "",
-              "| incline | TDCSA-ISS max (cm) | + feed-forward max (cm) |", "|---:|---:|---:|"]
+              "Maximum vertical error (cm). The straight line's feed-forward shares were found with the pump map;",
+              "the identified model's map is flown with them and fed forward whole (share 1).", "",
+              "| incline | TDCSA-ISS | + feed-forward, the line's shares | + feed-forward, share 1 |", "|---:|---:|---:|---:|"]
     for row in r["straight_line"]:
         lines.append(f"| {row['incline_deg']:+.0f}° | {row['tdcsa_iss']['max_abs_cm']:.2f} | "
-                     f"{row['tdcsa_iss_plus_ff']['max_abs_cm']:.2f} |")
+                     f"{row['tdcsa_iss_plus_ff']['max_abs_cm']:.2f} | {row['tdcsa_iss_plus_ff_share1']['max_abs_cm']:.2f} |")
     lines += ["", *[f"![{f}]({f})" for f in sink.written]]
     with open(os.path.join(out, "report.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
