@@ -79,3 +79,10 @@ def test_open_centre_reductions_reached(open_centre):
 def test_open_centre_all_four_reductions(open_centre):
     red = open_centre["reduction"]
     assert all(red[k] >= PAPER[k] for k in PAPER), red
+
+
+def test_open_centre_identified_feed_forward_tightens_the_straight_line(open_centre):
+    # on the open-centre machine the identified load, fed forward whole, halves TDCSA-ISS's
+    # straight-line error on every incline (measured 0.46-0.51 of it; README, Compensation)
+    for row in open_centre["straight_line"]:
+        assert row["tdcsa_iss_plus_ff_share1"]["max_abs_cm"] < 0.6 * row["tdcsa_iss"]["max_abs_cm"], row
