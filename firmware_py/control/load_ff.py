@@ -120,8 +120,9 @@ def open_centre_params(ff: dict, oc: dict, a_head, a_rod, min_drive_pa: float) -
 
 
 # ---- the valve map as plain scalar functions ------------------------------------------------
-# Written in the subset numba compiles: the controller's compiled RUN step
-# (firmware_py/control/run_step.py) compiles these same functions, so the map is written once.
+# valve_opening fills the opening table when the controller is built; spool_past_overlap runs
+# every cycle, in the subset numba compiles: the compiled RUN step (firmware_py/control/run_step.py)
+# compiles this same function, so the spool shaping is written once.
 
 def valve_opening(v: float, force: float, a_head: float, a_rod: float, out_head_max: float, out_rod_max: float,
                   pumps: float, q_max: float, k: float, p_tank: float, min_drive_pa: float, model: bool) -> float:
