@@ -13,14 +13,14 @@ false` runs the classes instead, and tests/integration/test_run_step.py runs bot
 on whole straight-line, PID and identification runs and compares every output to the last bit.
 The spool and the geometry are those modules' own scalar functions, compiled here, not
 copies; the valve map's openings depend only on the planned row, so they come in a table built
-with the controller.  The state machine, the reference and the fault decisions stay in Python: the kernel
-returns a code and the controller acts on it.
+with the controller.  The state machine, the reference and the fault decisions stay in Python:
+the kernel returns a code and the controller acts on it.
 
 Layout: P (parameters, packed from the controller's configured objects by `pack_params`, again
 after a reload), S (state: the fixed part, then the u(t-L) and piston-speed histories, `L` rows
 of three each), T (the piston reference table, rows k x axis x (l, l_dot, l_ddot)), O (the
-feed-forward's valve openings per row, load_ff.LoadFeedForward.opening_table), X (this cycle's inputs), Y (this
-cycle's outputs and the values the log shows).  Pure: no I/O, no clock.
+feed-forward's valve openings per row, load_ff.LoadFeedForward.opening_table), X (this cycle's
+inputs), Y (this cycle's outputs and the values the log shows).  Pure: no I/O, no clock.
 """
 from __future__ import annotations
 
@@ -53,7 +53,8 @@ P_FIELDS = (
     ("period", 1), ("tde_cycles", 1), ("accel_alpha", 1), ("deadzone", 3), ("dz_band", 1),
     ("lag_mag", 3), ("lag_release", 3), ("lag_decay", 3), ("lag_margin", 1), ("first_dir", 3),
     ("dpf_ratio", 3), ("dpf_gain", 3), ("dpf_a", 1),
-    ("ff_mode", 1), ("ff_inv_n", 1), ("ff_gain", 3), ("ff_share2", 1), ("crack_ma", 1), ("full_ma", 1), ("max_ma", 1), ("stuck_cycles", 1),
+    ("ff_mode", 1), ("ff_inv_n", 1), ("ff_gain", 3), ("ff_share2", 1),
+    ("crack_ma", 1), ("full_ma", 1), ("max_ma", 1), ("stuck_cycles", 1),
     ("boom_base", 2), ("boom_rod_radius", 1), ("boom_rod_angle", 1), ("arm_c_radius", 1), ("arm_c_angle", 1),
     ("arm_d_radius", 1), ("arm_d_angle", 1), ("arm_length", 1), ("boom_length", 1), ("bucket_length", 1),
     ("bucket_n_radius", 1), ("bucket_n_angle", 1), ("guide_pivot", 2), ("guide_link", 1), ("connect_link", 1),
