@@ -20,12 +20,10 @@ from concurrent.futures import ProcessPoolExecutor
 from drivers import excavator_config
 from firmware_py.ident.gravity import true_parameters
 from rig.cells import ROOT, with_overrides
-from rig.compensation import PAPER, dig_run, machine_config, metrics
+from rig.compensation import BASELINE as BASE, PAPER, dig_run, machine_config, metrics
 
 AXES = ("boom", "arm", "bucket")
 KP, KI, KD = (4.0, 6.0, 9.0), (2.0, 4.0, 8.0), (0.0, 0.15, 0.3, 0.6)
-BASE = {"controller.law": "pid", "controller.load_ff.mode": "velocity",
-        "controller.load_ff.gain": {"boom": 1.0, "arm": 1.0, "bucket": 1.0}}
 
 
 def _point(args) -> dict:

@@ -34,6 +34,10 @@ from sim_hil.lockstep import run_lockstep
 
 PAPER = {"boom_mean_error": 0.6972, "arm_max_error": 0.5844, "bucket_max_error": 0.5105, "tip_max_error": 0.5742}
 JOINTS = ("boom", "arm", "bucket")
+# the digging baseline: PID with the plain valve map (share 1 on every axis), whatever share the
+# straight line's gains use; "after" adds mode model and the identified groups
+BASELINE = {"controller.law": "pid", "controller.load_ff.mode": "velocity",
+            "controller.load_ff.gain": {"boom": 1.0, "arm": 1.0, "bucket": 1.0}}
 
 
 def identify_groups(cfg: dict) -> dict:
@@ -92,10 +96,7 @@ def run_experiment(cfg: dict, inclines=(-30.0, 0.0, 30.0), machine: str = "") ->
     cfg = machine_config(cfg, machine)
     ident = identify_groups(cfg)
     groups = {n: ident["identified"][n]["value"] for n in NAMES}
-    # the digging baseline is the plain pump map (share 1 on every axis), whatever share the
-    # straight line's gains use
-    base = {"controller.law": "pid", "controller.load_ff.mode": "velocity",
-            "controller.load_ff.gain": {"boom": 1.0, "arm": 1.0, "bucket": 1.0}}
+    base = BASELINE
     before = dig_run(with_overrides(cfg, base))
     after = dig_run(with_overrides(cfg, {**base, "controller.load_ff.mode": "model",
                                          "controller.load_ff.gravity_groups": groups}))

@@ -152,12 +152,18 @@ def _owned(pump: int, j: int) -> bool:
 
 
 @njit(cache=True)
-def _set_pressure(pump: int, x: float, pp, o, q_need, p_static, back, ext, moving, prm) -> float:
-    """Put `pump` at pressure x; the openings of the sections it owns follow.  Returns the balance."""
+def _follow(pump: int, x: float, skip: int, pp, o, q_need, p_static, back, ext, moving, prm) -> None:
+    """Put `pump` at pressure x; the openings of the moving sections it owns (but `skip`) follow."""
     pp[pump] = x
     for j in range(3):
-        if moving[j] and _owned(pump, j):
+        if moving[j] and _owned(pump, j) and j != skip:
             o[j] = _opening_at(j, pp[0], pp[1], _conf(j, ext, prm), q_need, p_static, back, prm)
+
+
+@njit(cache=True)
+def _set_pressure(pump: int, x: float, pp, o, q_need, p_static, back, ext, moving, prm) -> float:
+    """Put `pump` at pressure x; the openings of the sections it owns follow.  Returns the balance."""
+    _follow(pump, x, -1, pp, o, q_need, p_static, back, ext, moving, prm)
     return _balance(pump, x, o, p_static, back, ext, moving, prm)
 
 
@@ -171,18 +177,13 @@ def _set_lead(pump: int, lead: int, ol: float, pp, o, q_need, p_static, back, ex
     if conf > 0.0:                    # boom-2 brings pump 2's share at its pressure
         y -= conf * orifice(max(pp[1] - p_in, 0.0), prm)
     x = p_in + orifice_drop(y, prm) if y > 0.0 else p_in
+    o[lead] = ol
     if x > prm[P_RELIEF]:
         # this narrow an edge would need more than the relief setting: the relief takes the
         # rest of the flow, so the opening is too small whatever else the pump does
-        x = prm[P_RELIEF]
-        pp[pump] = x
-        o[lead] = ol
+        pp[pump] = prm[P_RELIEF]
         return -1.0
-    pp[pump] = x
-    for j in range(3):
-        if moving[j] and _owned(pump, j) and j != lead:
-            o[j] = _opening_at(j, pp[0], pp[1], _conf(j, ext, prm), q_need, p_static, back, prm)
-    o[lead] = ol
+    _follow(pump, x, lead, pp, o, q_need, p_static, back, ext, moving, prm)
     return _balance(pump, x, o, p_static, back, ext, moving, prm)
 
 
