@@ -12,6 +12,7 @@ import time
 
 from drivers.mcap_read import read_mcap
 from rig.cells import ROOT
+from drivers.children import popen_child
 
 PORT = 43151
 
@@ -107,7 +108,7 @@ def sustainable_rate(group: str = "239.74.163.2", rates=(5_000, 10_000, 20_000, 
     from drivers.can.bus import UdpMulticastBus
     out = {}
     for rate in rates:
-        rx = subprocess.Popen([sys.executable, "-c", _RECEIVER, group, str(PORT + 1)], stdout=subprocess.PIPE, text=True,
+        rx = popen_child([sys.executable, "-c", _RECEIVER, group, str(PORT + 1)], stdout=subprocess.PIPE, text=True,
                               cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
         assert rx.stdout.readline().strip() == "READY"
         tx = UdpMulticastBus(group, PORT + 1, 1 << 20)

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 from contextlib import contextmanager
+from drivers.children import popen_child
 
 
 def ensure_rt_tests() -> str:
@@ -76,7 +77,7 @@ def cpu_hog(cpu: int | None, enabled: bool = True):
     if not enabled:
         yield None
         return
-    p = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    p = popen_child([sys.executable, "-c", "while True: pass"])
     if cpu is not None:
         os.sched_setaffinity(p.pid, {cpu})
     time.sleep(0.2)

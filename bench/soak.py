@@ -24,6 +24,7 @@ from pathlib import Path
 from bench.loop import RT_OPTIONS, SIM_RT
 from firmware_py.demo import _bin, _last_json
 from rig.cells import ROOT
+from drivers.children import popen_child
 
 PORT = 43151
 
@@ -57,11 +58,11 @@ def soak(duration_s: float, sample_s: float = 10.0, warm_s: float = 60.0, timeou
     with tempfile.TemporaryDirectory(prefix="soak-") as logs:
         common = [f"logging.directory={logs}", f"bus.port={PORT}"]
         sets = lambda extra: [a for kv in common + extra for a in ("--set", kv)]   # noqa: E731
-        sim = subprocess.Popen([_bin("sim-hil"), "excavator", "--config", config, *sets(SIM_RT)],
+        sim = popen_child([_bin("sim-hil"), "excavator", "--config", config, *sets(SIM_RT)],
                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         assert sim.stdout.readline().strip() == "READY"
         hold = max(0.0, duration_s - 8.0)
-        fw = subprocess.Popen([_bin("firmware-py"), "run", "--config", config,
+        fw = popen_child([_bin("firmware-py"), "run", "--config", config,
                                *sets(RT_OPTIONS + [f"trajectory.hold_after_s={hold}"]
                                      + ([f"controller.sensor_timeout_cycles={timeout_cycles}"] if timeout_cycles else []))],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -15,6 +15,7 @@ import sys
 import time
 
 from firmware_py.analysis import hil_summary
+from drivers.children import popen_child
 
 
 def _last_json(text: str) -> dict:
@@ -38,7 +39,7 @@ def run_demo(config: str, extra: list[str], timeout_s: float = 90.0, quiet: bool
     for kv in extra:
         sets += ["--set", kv]
     fw_sets = [a for kv in fw_extra for a in ("--set", kv)]
-    sim = subprocess.Popen([_bin("sim-hil"), "excavator", "--config", config, *sets],
+    sim = popen_child([_bin("sim-hil"), "excavator", "--config", config, *sets],
                            stdout=subprocess.PIPE, stderr=None if not quiet else subprocess.DEVNULL, text=True)
     line = sim.stdout.readline()
     if line.strip() != "READY":

@@ -12,6 +12,7 @@ from drivers import aerial_config
 from drivers.errors import ConfigError
 from rig.aerial import EXPERIMENTS, PAPER, change, run_experiments
 from rig.cells import ROOT
+from drivers.children import popen_child
 
 AXES = ("Xe1", "Ye1", "Xe2", "Ye2")
 SYNC = ("Xs1", "Ys1", "Xs2", "Ys2")
@@ -143,7 +144,7 @@ def hil_run(config: str, label: str, law: str, dcc: bool, swing: bool, duration_
     sets = []
     for kv in (f"airframe.arm.swing={'true' if swing else 'false'}", *extra_sets):
         sets += ["--set", kv]
-    sim = subprocess.Popen([os.path.join(bindir, "sim-hil"), "multicopter", "--config", config, *sets],
+    sim = popen_child([os.path.join(bindir, "sim-hil"), "multicopter", "--config", config, *sets],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         if sim.stdout.readline().strip() != "READY":

@@ -30,6 +30,7 @@ from pathlib import Path
 
 from rig.provision import ProvisionError
 from rig.provision import ensure_packages as ensure_packages_for
+from drivers.children import popen_child
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"qemu-system-x86": "qemu-system-x86_64", "linux-image-amd64": None, "busybox-static": "busybox",
@@ -115,7 +116,7 @@ def run_guest(out: Path, memory: str, cpus: int) -> tuple[int, str]:
            "--rwdir", str(out), "--cwd", str(ROOT), "--exec", f"sh tests/vcan/guest_init.sh {out} {CACHE_DIR}"]
     # the guest console goes through a pipe and is copied here: qemu reopens its stdout, which
     # would truncate a log file that `make test > log` points it at
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+    proc = popen_child(cmd, cwd=ROOT, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT)
     deadline = time.monotonic() + GUEST_TIMEOUT_S
     os.set_blocking(proc.stdout.fileno(), False)

@@ -3,6 +3,7 @@ import signal
 import subprocess
 import sys
 from contextlib import contextmanager
+from drivers.children import popen_child
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BIN = os.path.dirname(sys.executable)
@@ -11,7 +12,7 @@ BIN = os.path.dirname(sys.executable)
 @contextmanager
 def vehicles(tmp_path, vport: int, cport: int, duration_s: float):
     """`sim-hil multicopter` as its own process on the tests' own ports; SIGTERM at the end."""
-    p = subprocess.Popen([os.path.join(BIN, "sim-hil"), "multicopter", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
+    p = popen_child([os.path.join(BIN, "sim-hil"), "multicopter", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
                           "--set", f"link.vehicle_base_port={vport}", "--set", f"link.client_base_port={cport}",
                           "--set", f"logging.directory={tmp_path}", "--duration", str(duration_s)],
                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)

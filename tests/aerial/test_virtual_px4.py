@@ -16,6 +16,7 @@ from pymavlink import mavutil
 from drivers.mcap_read import read_mcap
 
 from tests.aerial.conftest import vehicles
+from drivers.children import popen_child
 
 pytestmark = pytest.mark.system
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -260,7 +261,7 @@ def test_playback_sends_the_recorded_setpoints_with_their_timing(aerial_hil):
         s.bind(("127.0.0.1", base + i))
         s.settimeout(0.2)
         socks.append(s)
-    p = subprocess.Popen([os.path.join(BIN, "sim-hil"), "play", log, "--rate", "8",
+    p = popen_child([os.path.join(BIN, "sim-hil"), "play", log, "--rate", "8",
                           "--set", f"link.vehicle_base_port={base}", "--set", f"link.client_base_port={base + 10}"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     got = [[], []]
@@ -343,7 +344,7 @@ def test_mavproxy_sees_the_vehicle_and_its_mode_changes(sim, tmp_path):
     if not os.path.exists(exe):
         pytest.skip("MAVProxy is not installed (a test extra: pip install -e '.[test]')")
     out = open(tmp_path / "mavproxy.out", "w")
-    gcs = subprocess.Popen([sys.executable, exe, f"--master=udpin:127.0.0.1:{CPORT}", f"--out=udpout:127.0.0.1:{CPORT + 60}",
+    gcs = popen_child([sys.executable, exe, f"--master=udpin:127.0.0.1:{CPORT}", f"--out=udpout:127.0.0.1:{CPORT + 60}",
                             "--source-system=255", "--non-interactive", f"--state-basedir={tmp_path}"],
                            cwd=tmp_path, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT)
     try:

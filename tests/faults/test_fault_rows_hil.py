@@ -21,6 +21,7 @@ from drivers.mcap_read import read_mcap
 from firmware_py.excavator import FAULT
 from tests.conftest import CONFIG, wait_until_started
 from tests.faults.test_fault_rows import ROWS, T
+from drivers.children import popen_child
 
 pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
@@ -42,13 +43,13 @@ def hil_fault_run(tmp_path, spec: dict, extra_requests=()):
     """Both processes, one fault mid-line; returns (controller summary, simulator summary,
     controller log, simulator log, replies to extra_requests)."""
     sets = ["--set", f"logging.directory={tmp_path}", "--set", f"bus.port={BUS_PORT}"]
-    sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG), *sets,
+    sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG), *sets,
                             "--set", f"simulation.fault_control_port={CONTROL_PORT}"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     fw = None
     try:
         assert sim.stdout.readline().strip() == "READY"
-        fw = subprocess.Popen([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG), *sets],
+        fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG), *sets],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         wait_until_started(fw)
         time.sleep(LINE_UNDER_WAY_S)

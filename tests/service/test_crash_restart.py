@@ -12,6 +12,7 @@ import pytest
 
 from drivers.mcap_read import read_mcap
 from tests.conftest import CONFIG, wait_until_started
+from drivers.children import popen_child
 
 pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
@@ -50,7 +51,7 @@ def _kill_9(proc, directory, pattern):
 def _start_fw(tmp_path, env):
     sets = ["--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}",
             "--set", "controller.exit_on_done=false"]
-    return subprocess.Popen([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG), *sets],
+    return popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG), *sets],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
 
 
@@ -58,7 +59,7 @@ def test_kill_9_loses_at_most_a_flush_period_and_the_restart_holds_safe(tmp_path
     run_dir = tmp_path / "run"
     run_dir.mkdir()
     env = dict(os.environ, RUNTIME_DIRECTORY=str(run_dir))
-    sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG),
+    sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG),
                             "--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:

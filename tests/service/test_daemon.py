@@ -17,6 +17,7 @@ import pytest
 from drivers.mcap_read import read_mcap
 from drivers.sdnotify import Notifier
 from tests.conftest import CONFIG
+from drivers.children import popen_child
 
 BIN = os.path.dirname(sys.executable)
 PORT = 43131          # the tests' own multicast port
@@ -70,11 +71,11 @@ def test_ready_watchdog_reload_and_stop_as_systemd_sees_them(tmp_path):
     cfg = tmp_path / "rig.yaml"
     cfg.write_text(f"base: {CONFIG}\ncontroller: {{exit_on_done: false}}\n")
     sets = ["--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}"]
-    sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG), *sets],
+    sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG), *sets],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     assert sim.stdout.readline().strip() == "READY"
     env = dict(os.environ, NOTIFY_SOCKET=notify, WATCHDOG_USEC="200000")
-    fw = subprocess.Popen([os.path.join(BIN, "firmware-py"), "run", "--config", str(cfg), *sets],
+    fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", str(cfg), *sets],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     got = []
     try:

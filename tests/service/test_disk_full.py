@@ -9,6 +9,7 @@ import sys
 import pytest
 
 from tests.conftest import CONFIG
+from drivers.children import popen_child
 
 pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
@@ -34,7 +35,7 @@ def test_disk_full_degrades_logging_and_control_goes_on(tmp_path, small_disk):
     rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     rx.bind(notify)
     rx.settimeout(0.2)
-    sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG),
+    sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG),
                             "--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:

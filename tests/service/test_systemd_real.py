@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from drivers.children import popen_child
 from drivers.mcap_read import read_mcap
 from tests.conftest import CONFIG
 
@@ -33,7 +34,7 @@ def _children(pid):
 class Container:
     def __init__(self, unit: Path, console: Path):
         self.console = console.open("w")
-        self.p = subprocess.Popen(["systemd-nspawn", "-D", "/", "--volatile=yes", "-b", "--register=no", "--keep-unit",
+        self.p = popen_child(["systemd-nspawn", "-D", "/", "--volatile=yes", "-b", "--register=no", "--keep-unit",
                                    "-M", f"hiltest{os.getpid()}", f"--bind-ro={PREFIX}",
                                    f"--bind-ro={unit}:/etc/systemd/system/firmware-py.service",
                                    "--", "systemd.firstboot=off"],
@@ -100,7 +101,7 @@ def container(tmp_path):
                   "--no-install-section", "--no-reload", "--set", f"bus.port={PORT}",
                   "--set", "controller.exit_on_done=false"])
     assert rc == 0
-    sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG),
+    sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG),
                             "--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     c = None

@@ -24,6 +24,7 @@ from drivers.can.records import ValveCmd1
 from firmware_py.demo import run_demo
 from tests.conftest import CONFIG, DBC, lockstep_line
 from tests.injections import bad_frames, expected_counts
+from drivers.children import popen_child
 
 pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
@@ -107,10 +108,10 @@ def _start(tmp_path, extra=()):
     sets = ["--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}"]
     for kv in extra:
         sets += ["--set", kv]
-    sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG), *sets],
+    sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG), *sets],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     assert sim.stdout.readline().strip() == "READY"
-    fw = subprocess.Popen([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG), *sets],
+    fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG), *sets],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     return sim, fw
 
@@ -207,7 +208,7 @@ def test_python_can_and_cantools_read_the_simulator_frames(tmp_path, base_cfg):
     import cantools
 
     db = cantools.database.load_file(str(DBC))
-    sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG),
+    sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG),
                             "--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}"],
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
@@ -277,7 +278,7 @@ def test_export_to_candump_and_blf_read_back_by_python_can_and_cantools(demo, tm
     listener = UdpMulticastBus("239.74.163.2", PORT + 5, 8 << 20)
     got = 0
     try:
-        p = subprocess.Popen([sys.executable, "-m", "can.player", "-i", "udp_multicast", "-c", "239.74.163.2",
+        p = popen_child([sys.executable, "-m", "can.player", "-i", "udp_multicast", "-c", "239.74.163.2",
                               "--bus-kwargs", f"port={PORT + 5}", "-g", "0.0001", str(tmp_path / "run.blf")],
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         deadline = time.monotonic() + 240

@@ -24,6 +24,7 @@ from firmware_py.analysis import hil_summary
 from tests.conftest import DBC
 from tests.crc_reference import crc8_sae_j1850, crc16_ccitt_false, frame_crc_ok
 from tests.injections import bad_frames, expected_counts
+from drivers.children import popen_child
 
 BIN = os.path.dirname(sys.executable)
 IFACE = "vcan0"
@@ -47,14 +48,14 @@ class Rig:
         for kv in extra:
             sets += ["--set", kv]
         self.dump_path = self.dir / "candump.log"
-        self.dump = subprocess.Popen(["candump", "-L", f"{IFACE},0:0,#FFFFFFFF"], stdout=open(self.dump_path, "w"),
+        self.dump = popen_child(["candump", "-L", f"{IFACE},0:0,#FFFFFFFF"], stdout=open(self.dump_path, "w"),
                                      stderr=subprocess.DEVNULL)
         time.sleep(0.5)
-        self.sim = subprocess.Popen([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(config), *sets],
+        self.sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(config), *sets],
                                     stdout=subprocess.PIPE, stderr=open(self.dir / "sim.stderr", "w"), text=True)
         ready = self.sim.stdout.readline().strip()
         assert ready == "READY", f"sim-hil did not start; its stderr:\n{(self.dir / 'sim.stderr').read_text()[-3000:]}"
-        self.fw = subprocess.Popen([os.path.join(BIN, "firmware-py"), "run", "--config", str(config), *sets],
+        self.fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", str(config), *sets],
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.events = []
 
