@@ -116,6 +116,9 @@ identification:
   sample_s: 3.5
   cond_limit: 1000.0
   pressure_full_scale_pa: 6.0e7    # transducer range: a reading at or above it is saturated
+  # identify each cylinder's seal drag on the leakage creep of the hold with the groups (without
+  # it the drag biases the arm's torque by 100-300 N m: Q2 10 % off; firmware_py/ident/gravity.py)
+  creep_drag: true
 
 # Digging pass for the compensation experiment (paper 003, Fig. 5): teeth waypoints
 # [t_s, x_m, y_m, bucket attitude_deg, swing_deg]: lower into the soil, drag towards the machine,

@@ -129,7 +129,7 @@ SCHEMA = {
     "faults": FaultList(),
     "identification": {"poses_deg": PoseList(), "move_s": Num(0.2, 60.0), "settle_s": Num(0.0, 60.0), "hold_s": Num(0.2, 60.0),
                        "sample_s": Num(0.05, 60.0), "cond_limit": Num(1.0, 1e12),
-                       "pressure_full_scale_pa": Num(1e6, 1e9)},
+                       "pressure_full_scale_pa": Num(1e6, 1e9), "creep_drag": Bool()},
     "sensors": {"seed": Num(0, 2**32 - 1, integer=True), "resolver_resolution_deg": POS,
                 "resolver_noise_deg": POS, "rate_noise_deg_s": POS, "rate_filter_tau_s": POS,
                 "pressure_noise_pa": POS},

@@ -26,10 +26,10 @@ from drivers import excavator_config
 from drivers.geometry import FrontGeometry
 from firmware_py.core import ControllerCore
 from firmware_py.excavator import RUN
-from firmware_py.ident.gravity import NAMES, IdentificationError, identify
+from firmware_py.ident.gravity import NAMES, IdentificationError
 from firmware_py.trajectory.digging import DiggingPass
 from rig.cells import DBC, ROOT, run_cell, with_overrides
-from rig.identify import collect_lockstep, pose_sequence, report, samples_from_rows
+from rig.identify import collect_lockstep, estimate, pose_sequence, report
 from sim_hil.lockstep import run_lockstep
 
 PAPER = {"boom_mean_error": 0.6972, "arm_max_error": 0.5844, "bucket_max_error": 0.5105, "tip_max_error": 0.5742}
@@ -42,7 +42,7 @@ BASELINE = {"controller.law": "pid", "controller.load_ff.mode": "velocity",
 
 def identify_groups(cfg: dict) -> dict:
     rows = collect_lockstep(cfg, pose_sequence(cfg))
-    est = identify(samples_from_rows(cfg, rows), cond_limit=cfg["identification"]["cond_limit"])
+    est = estimate(cfg, rows)
     return report(cfg, est, cfg)
 
 

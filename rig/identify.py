@@ -67,8 +67,11 @@ def collect_lockstep(cfg: dict, seq: PoseSequence, phase_s: float = 0.005) -> li
 
 
 def samples_from_rows(cfg: dict, rows: list) -> list:
-    """Average each window's readings; torques through the force arms (Eq. 6)."""
+    """Average each window's readings; torques through the force arms (Eq. 6); and each
+    cylinder's creep over the window (force arm times piston speed, the slope of a straight
+    line through the window's angles), which the identification's creep drag needs."""
     geo = FrontGeometry.from_config(cfg["machine"])
+    period_s = cfg["controller"]["period_s"]
     areas = CylinderAreas.from_config(cfg["machine"])
     limits = PressureLimits(max_pa=cfg["identification"]["pressure_full_scale_pa"])
     out = []
@@ -78,8 +81,28 @@ def samples_from_rows(cfg: dict, rows: list) -> list:
         for r in sel:   # any single bad reading spoils the pose: refuse it, naming it
             joint_torques(geo, areas, r[1], r[2], limits)
         p = tuple(sum(r[2][i] for r in sel) / len(sel) for i in range(6))
-        out.append((q, joint_torques(geo, areas, q, p, limits)))
+        _, arm = geo.piston_displacements(*q)
+        creep = tuple(arm[j] ** 2 * _slope([r[1][j] for r in sel], period_s) for j in range(3))
+        out.append((q, joint_torques(geo, areas, q, p, limits), creep))
     return out
+
+
+def estimate(cfg: dict, rows: list):
+    """The batch identification over collected rows, as configured (identification.cond_limit,
+    identification.creep_drag)."""
+    idc = cfg["identification"]
+    return identify(samples_from_rows(cfg, rows), cond_limit=idc["cond_limit"], creep_drag=idc["creep_drag"])
+
+
+def _slope(values: list, period_s: float) -> float:
+    """Least-squares slope of evenly spaced samples (per second); 0 for fewer than two."""
+    n = len(values)
+    if n < 2:
+        return 0.0
+    t_mid = (n - 1) / 2.0
+    num = sum((k - t_mid) * v for k, v in enumerate(values))
+    den = sum((k - t_mid) ** 2 for k in range(n))
+    return num / den / period_s
 
 
 def report(cfg: dict, est, true_cfg: dict | None) -> dict:
@@ -91,8 +114,11 @@ def report(cfg: dict, est, true_cfg: dict | None) -> dict:
             row["true_value"] = truth[n]
             row["rel_error"] = abs(est.theta[n] - truth[n]) / abs(truth[n]) if truth[n] else None
         identified[n] = row
-    return {"identified": identified, "condition_number": est.condition_number,
-            "residual_rms_nm": est.residual_rms_nm, "poses": est.poses, "links": est.recover(cfg["machine"])}
+    out = {"identified": identified, "condition_number": est.condition_number,
+           "residual_rms_nm": est.residual_rms_nm, "poses": est.poses, "links": est.recover(cfg["machine"])}
+    if est.drag_n_s_m is not None:
+        out["creep_drag_n_s_m"] = {c: {"value": v, "std_error": est.drag_std_error[c]} for c, v in est.drag_n_s_m.items()}
+    return out
 
 
 def write_yaml(path: str, rep: dict, cfg: dict) -> None:
@@ -127,7 +153,7 @@ def main(argv: list[str]) -> int:
         # the plant runs the variant; the controller is built from the same file (its gains
         # and geometry do not change with a payload)
         rows = collect_lockstep(plant_cfg, seq)
-        est = identify(samples_from_rows(cfg, rows), cond_limit=cfg["identification"]["cond_limit"])
+        est = estimate(cfg, rows)
     except (ConfigError, IdentificationError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -149,5 +175,7 @@ def main(argv: list[str]) -> int:
         print(f"{link:6s}: m l = {v['m_l_kg_m']:.1f} kg m, phi = {v['phi_deg']:.2f} deg, "
               f"l = {v['l_m_given_mass']:.3f} m given m = {v['mass_kg_assumed']:.0f} kg "
               f"(masses are not identifiable from static poses)")
+    for cyl, v in rep.get("creep_drag_n_s_m", {}).items():
+        print(f"{cyl:6s}: seal drag on the hold's creep {v['value']:.3g} +- {v['std_error']:.2g} N s/m")
     print(f"written: {a.out}")
     return 0

@@ -14,6 +14,11 @@ its proximal pin along the link), is linear in six parameter groups (Eq. 5):
 
 Measured side (Eq. 6): cylinder force f = p_head A_head - p_rod A_rod, joint torque
 tau = f E with E = d(cylinder length)/d(joint angle), the force arm of the pin geometry.
+Creep: with the valves in neutral a loaded piston still creeps (cross-piston leakage lets oil
+from the loaded chamber past the seal), and the seal drags on it, so part of the load is carried
+by friction and the static torque is biased (0.1 mm/s of creep is 100-300 N m at the arm, 10 %
+of Q2).  Given each pose's measured piston creep speed v_j, the drag is identified with the
+groups: tau_j = Y_j theta + c_j E_j v_j, one drag coefficient c_j (N s/m) per cylinder.
 Static gravity data identify exactly these six groups; the masses themselves are not
 identifiable from them (a mass change at a fixed first moment leaves every torque unchanged),
 so m_i, l_i, phi_i are recovered link by link from the outermost in, given the masses.
@@ -30,6 +35,7 @@ from drivers.errors import HilError
 
 G = 9.81
 NAMES = ("P1", "Q1", "P2", "Q2", "P3", "Q3")
+DRAG_NAMES = ("boom", "arm", "bucket")
 MEANING = {"P1": "m1 l1 cos(phi1) + (m2 + m3) a1", "Q1": "m1 l1 sin(phi1)", "P2": "m2 l2 cos(phi2) + m3 a2",
            "Q2": "m2 l2 sin(phi2)", "P3": "m3 l3 cos(phi3)", "Q3": "m3 l3 sin(phi3)"}
 
@@ -102,6 +108,8 @@ class Estimate:
     condition_number: float
     residual_rms_nm: float
     poses: int
+    drag_n_s_m: dict | None = None       # cylinder -> creep drag coefficient, when identified
+    drag_std_error: dict | None = None
 
     def recover(self, machine: dict) -> dict:
         """m_i l_i and phi_i per link, outermost first, using the configured masses for the
@@ -120,16 +128,19 @@ class Estimate:
         return out
 
 
-def identify(samples: list, cond_limit: float = 1e3, min_poses: int = 4) -> Estimate:
-    """Batch least squares over static poses.  samples: [(q (3), tau (3))] with tau in N m.
+def identify(samples: list, cond_limit: float = 1e3, min_poses: int = 4, creep_drag: bool = False) -> Estimate:
+    """Batch least squares over static poses.  samples: [(q (3), tau (3))] with tau in N m, or
+    [(q, tau, creep (3))] with creep_j = E_j v_j (m^2/s: force arm times piston creep speed).
 
-    Refuses, naming the problem, when there are too few poses or the poses do not excite
-    every parameter group (condition number of the scaled regressor above cond_limit)."""
+    creep_drag: identify a drag coefficient per cylinder with the groups (module docstring);
+    a cylinder that never creeps in the data gets none.  Refuses, naming the problem, when there
+    are too few poses or the poses do not excite every parameter group (condition number of the
+    scaled gravity regressor above cond_limit)."""
     if len(samples) < min_poses:
         raise IdentificationError(f"{len(samples)} poses: at least {min_poses} distinct static poses are needed "
                                   f"for the 6 gravity groups (each pose gives 3 equations)")
-    Y = np.vstack([regressor(*q) for q, _ in samples])
-    tau = np.concatenate([np.asarray(t, dtype=float) for _, t in samples])
+    Y = np.vstack([regressor(*s[0]) for s in samples])
+    tau = np.concatenate([np.asarray(s[1], dtype=float) for s in samples])
     # scale rows per joint so the boom's large torques do not swamp the bucket's
     w = np.tile(1.0 / np.maximum(np.abs(tau).reshape(-1, 3).mean(axis=0), 1.0), len(samples))
     Yw, tw = Y * w[:, None], tau * w
@@ -142,14 +153,34 @@ def identify(samples: list, cond_limit: float = 1e3, min_poses: int = 4) -> Esti
         raise IdentificationError(f"poses do not identify the gravity groups: condition number {cond:.3g} "
                                   f"(limit {cond_limit:.3g}); unidentifiable direction: {combo}. "
                                   "Use poses that spread each link's absolute angle over a wide range")
-    theta, *_ = np.linalg.lstsq(Yw, tw, rcond=None)
-    r = tw - Yw @ theta
+    drag = []                     # the cylinders whose drag is identified
+    if creep_drag:
+        if any(len(s) < 3 for s in samples):
+            raise IdentificationError("creep_drag needs each pose's piston creep (q, tau, creep); a sample has none")
+        creep = np.array([np.asarray(s[2], dtype=float) for s in samples])      # poses x 3
+        drag = [j for j in range(3) if np.any(np.abs(creep[:, j]) > 0.0)]
+        D = np.zeros((Y.shape[0], len(drag)))
+        for c, j in enumerate(drag):
+            D[j::3, c] = creep[:, j]
+        Y = np.hstack([Y, D])
+        Yw = Y * w[:, None]
+    # columns scaled to unit norm for the solve (creep columns are ~1e-4 of the gravity ones)
+    col = np.linalg.norm(Yw, axis=0)
+    col[col == 0.0] = 1.0
+    Ys = Yw / col
+    theta_s, *_ = np.linalg.lstsq(Ys, tw, rcond=None)
+    theta = theta_s / col
+    r = tw - Ys @ theta_s
     dof = max(len(tw) - len(theta), 1)
     sigma2 = float(r @ r) / dof
-    cov = sigma2 * np.linalg.inv(Yw.T @ Yw)
+    std = np.sqrt(np.diag(sigma2 * np.linalg.inv(Ys.T @ Ys))) / col
     res_nm = tau - Y @ theta
-    return Estimate(dict(zip(NAMES, map(float, theta))), dict(zip(NAMES, map(float, np.sqrt(np.diag(cov))))),
-                    cond, float(np.sqrt(np.mean(res_nm ** 2))), len(samples))
+    est = Estimate(dict(zip(NAMES, map(float, theta[:6]))), dict(zip(NAMES, map(float, std[:6]))),
+                   cond, float(np.sqrt(np.mean(res_nm ** 2))), len(samples))
+    if creep_drag:
+        est.drag_n_s_m = {DRAG_NAMES[j]: float(theta[6 + c]) for c, j in enumerate(drag)}
+        est.drag_std_error = {DRAG_NAMES[j]: float(std[6 + c]) for c, j in enumerate(drag)}
+    return est
 
 
 class RecursiveGravity:

@@ -7,19 +7,35 @@ import math
 import pytest
 
 from firmware_py.ident.gravity import NAMES, IdentificationError, identify, true_parameters
-from rig.identify import collect_lockstep, pose_sequence, samples_from_rows
+from rig.identify import collect_lockstep, estimate as configured_estimate, pose_sequence, samples_from_rows
 
 
 @pytest.fixture(scope="module")
-def estimate(base_cfg):
-    rows = collect_lockstep(base_cfg, pose_sequence(base_cfg))
-    return identify(samples_from_rows(base_cfg, rows), cond_limit=base_cfg["identification"]["cond_limit"])
+def rows(base_cfg):
+    return collect_lockstep(base_cfg, pose_sequence(base_cfg))
+
+
+@pytest.fixture(scope="module")
+def estimate(base_cfg, rows):
+    assert base_cfg["identification"]["creep_drag"]
+    return configured_estimate(base_cfg, rows)
 
 
 def test_large_groups_within_three_percent(base_cfg, estimate):
     truth = true_parameters(base_cfg["machine"])
     for n in ("P1", "P2", "P3"):
         assert abs(estimate.theta[n] - truth[n]) <= 0.03 * abs(truth[n]), (n, estimate.theta[n], truth[n])
+
+
+def test_creep_drag_brings_the_arm_and_bucket_groups_within_three_percent(base_cfg, rows, estimate):
+    """The seal's drag on the hold's leakage creep biases the arm's and bucket's torques; with
+    the drag identified alongside, Q2 and Q3 land within 3 % as well, where without it Q2 does not."""
+    truth = true_parameters(base_cfg["machine"])
+    plain = identify(samples_from_rows(base_cfg, rows), cond_limit=base_cfg["identification"]["cond_limit"])
+    assert abs(plain.theta["Q2"] - truth["Q2"]) > 0.03 * truth["Q2"]
+    for n in ("P1", "P2", "Q2", "P3", "Q3"):
+        assert abs(estimate.theta[n] - truth[n]) <= 0.03 * abs(truth[n]), (n, estimate.theta[n], truth[n])
+    assert set(estimate.drag_n_s_m) == {"boom", "arm", "bucket"}
 
 
 def test_every_group_within_its_error_bars(base_cfg, estimate):

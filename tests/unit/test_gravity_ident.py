@@ -131,3 +131,42 @@ def test_recursive_estimate_follows_a_payload_change(base_cfg):
         est = rls.update(q, gravity_torque_fd(q, m1))
     for n in NAMES:
         assert est[n] == pytest.approx(after[n], rel=0.03), n
+
+
+def _creeping_samples(machine, drag_n_s_m):
+    """Torques the cylinders show while each piston creeps at a known speed under a seal drag
+    c v (N): the oil carries gravity's share plus the drag, tau = tau_g + c v E.  Force arms
+    from the pin geometry, creep speeds varied by pose (0.02-0.2 mm/s, either sign)."""
+    from drivers.geometry import FrontGeometry
+    geo = FrontGeometry.from_config(machine)
+    rng = np.random.default_rng(11)
+    out = []
+    for q in poses():
+        _, arm = geo.piston_displacements(*q)
+        v = rng.uniform(0.2e-4, 2e-4, 3) * rng.choice((-1.0, 1.0), 3)
+        tau = [g + drag_n_s_m[j] * v[j] * arm[j] for j, g in enumerate(gravity_torque_fd(q, machine))]
+        out.append((q, tau, tuple(arm[j] * v[j] for j in range(3))))
+    return out
+
+
+def test_creep_drag_is_identified_with_the_groups(base_cfg):
+    m = base_cfg["machine"]
+    drag = (2.0e6, 2.5e6, 1.5e6)
+    samples = _creeping_samples(m, drag)
+    th = true_parameters(m)
+    plain = identify([(q, t) for q, t, _ in samples])
+    assert max(abs(plain.theta[n] - th[n]) / th[n] for n in NAMES) > 0.03     # the drag biases the plain fit
+    est = identify(samples, creep_drag=True)
+    for n in NAMES:
+        assert est.theta[n] == pytest.approx(th[n], rel=1e-6)
+    assert [est.drag_n_s_m[c] for c in ("boom", "arm", "bucket")] == pytest.approx(drag, rel=1e-6)
+
+
+def test_creep_drag_needs_the_creep_and_skips_a_cylinder_that_never_creeps(base_cfg):
+    m = base_cfg["machine"]
+    with pytest.raises(IdentificationError, match="creep"):
+        identify([(q, gravity_torque_fd(q, m)) for q in poses()], creep_drag=True)
+    still = [(q, gravity_torque_fd(q, m), (0.0, 0.0, 0.0)) for q in poses()]
+    est = identify(still, creep_drag=True)
+    assert est.drag_n_s_m == {}
+    assert est.theta["P1"] == pytest.approx(true_parameters(m)["P1"], rel=1e-6)
