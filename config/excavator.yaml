@@ -110,10 +110,16 @@ identification:
     - [15.0, -85.0, -110.0]
     - [38.0, -75.0, -15.0]
     - [28.0, -130.0, -100.0]
+    # the boom low and the front folded (teeth ~0.5 m above the line's ground): boom angles of
+    # -5..40 deg tell Q1's sine from P1's cosine, which 15..40 deg barely does
+    - [-5.0, -125.0, -115.0]
+    - [0.0, -120.0, -110.0]
+    - [5.0, -110.0, -115.0]
+    - [10.0, -95.0, -115.0]
   move_s: 3.0
   settle_s: 1.5                    # closed-loop hold before the valves go neutral
-  hold_s: 4.0                      # valves neutral
-  sample_s: 3.5
+  hold_s: 8.0                      # valves neutral
+  sample_s: 5.0                    # the last 5 s: the boom bounces on its oil columns for 1-3 s first
   cond_limit: 1000.0
   pressure_full_scale_pa: 6.0e7    # transducer range: a reading at or above it is saturated
   # identify each cylinder's seal drag on the leakage creep of the hold with the groups (without

@@ -27,13 +27,13 @@ def test_large_groups_within_three_percent(base_cfg, estimate):
         assert abs(estimate.theta[n] - truth[n]) <= 0.03 * abs(truth[n]), (n, estimate.theta[n], truth[n])
 
 
-def test_creep_drag_brings_the_arm_and_bucket_groups_within_three_percent(base_cfg, rows, estimate):
-    """The seal's drag on the hold's leakage creep biases the arm's and bucket's torques; with
-    the drag identified alongside, Q2 and Q3 land within 3 % as well, where without it Q2 does not."""
+def test_every_group_within_three_percent_with_the_creep_drag(base_cfg, rows, estimate):
+    """The seal's drag on the hold's leakage creep biases the arm's torque; with the drag
+    identified alongside, all six groups land within 3 %, where without it Q2 does not."""
     truth = true_parameters(base_cfg["machine"])
     plain = identify(samples_from_rows(base_cfg, rows), cond_limit=base_cfg["identification"]["cond_limit"])
     assert abs(plain.theta["Q2"] - truth["Q2"]) > 0.03 * truth["Q2"]
-    for n in ("P1", "P2", "Q2", "P3", "Q3"):
+    for n in NAMES:
         assert abs(estimate.theta[n] - truth[n]) <= 0.03 * abs(truth[n]), (n, estimate.theta[n], truth[n])
     assert set(estimate.drag_n_s_m) == {"boom", "arm", "bucket"}
 
