@@ -59,3 +59,16 @@ def test_saturated_pressure_in_a_window_is_refused(base_cfg):
     with pytest.raises(IdentificationError, match="bucket head.*saturated"):
         samples_from_rows(base_cfg, rows)
     assert math.isfinite(base_cfg["identification"]["pressure_full_scale_pa"])
+
+
+def test_doubled_seal_friction_doubles_the_identified_creep_drag(base_cfg, estimate):
+    """friction_x2 doubles the plant's static friction (which, over its tanh speed, is the drag a
+    creeping piston meets): the bucket's identified drag, the best determined (std error ~4 %),
+    doubles too; the arm's (std error ~17 %) grows within three of its standard errors."""
+    from rig.cells import with_overrides
+    cfg = with_overrides(base_cfg, base_cfg["plant_variants"]["friction_x2"])
+    doubled = configured_estimate(base_cfg, collect_lockstep(cfg, pose_sequence(base_cfg)))
+    ratio = {c: cfg["friction"]["static_n"][c] / base_cfg["friction"]["static_n"][c] for c in ("arm", "bucket")}
+    assert doubled.drag_n_s_m["bucket"] / estimate.drag_n_s_m["bucket"] == pytest.approx(ratio["bucket"], rel=0.1)
+    expected_arm = ratio["arm"] * estimate.drag_n_s_m["arm"]
+    assert abs(doubled.drag_n_s_m["arm"] - expected_arm) < 3 * doubled.drag_std_error["arm"]
