@@ -35,3 +35,10 @@ def popen_child(args, *, death_signal: int = signal.SIGTERM, **kwargs) -> subpro
     if "preexec_fn" in kwargs:
         raise TypeError("popen_child sets preexec_fn itself")
     return subprocess.Popen(args, preexec_fn=_death_signal_hook(os.getpid(), death_signal), **kwargs)
+
+
+def run_child(args, *, death_signal: int = signal.SIGTERM, **kwargs) -> subprocess.CompletedProcess:
+    """subprocess.run with popen_child's guarantee, for a child that holds ports while it runs."""
+    if "preexec_fn" in kwargs:
+        raise TypeError("run_child sets preexec_fn itself")
+    return subprocess.run(args, preexec_fn=_death_signal_hook(os.getpid(), death_signal), **kwargs)

@@ -15,7 +15,7 @@ import sys
 import time
 
 from firmware_py.analysis import hil_summary
-from drivers.children import popen_child
+from drivers.children import popen_child, run_child
 
 
 def _last_json(text: str) -> dict:
@@ -46,7 +46,7 @@ def run_demo(config: str, extra: list[str], timeout_s: float = 90.0, quiet: bool
         sim.kill()
         raise RuntimeError(f"simulator did not start (said {line!r})")
     try:
-        fw = subprocess.run([_bin("firmware-py"), "run", "--config", config, *sets, *fw_sets], capture_output=True,
+        fw = run_child([_bin("firmware-py"), "run", "--config", config, *sets, *fw_sets], capture_output=True,
                             text=True, timeout=timeout_s)
     finally:
         sim.send_signal(signal.SIGTERM)

@@ -12,7 +12,7 @@ from drivers import aerial_config
 from drivers.errors import ConfigError
 from rig.aerial import EXPERIMENTS, PAPER, change, run_experiments
 from rig.cells import ROOT
-from drivers.children import popen_child
+from drivers.children import popen_child, run_child
 
 AXES = ("Xe1", "Ye1", "Xe2", "Ye2")
 SYNC = ("Xs1", "Ys1", "Xs2", "Ys2")
@@ -153,7 +153,7 @@ def hil_run(config: str, label: str, law: str, dcc: bool, swing: bool, duration_
                *[x for kv in extra_sets for x in ("--set", kv)]]
         if not dcc:
             cmd.append("--no-dcc")
-        fw = subprocess.run(cmd, capture_output=True, text=True, timeout=duration_s + 90)
+        fw = run_child(cmd, capture_output=True, text=True, timeout=duration_s + 90)
     finally:
         sim.send_signal(signal.SIGTERM)
         sim.communicate(timeout=30)

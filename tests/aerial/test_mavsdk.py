@@ -2,12 +2,12 @@
 connects to each of two vehicles, sees health OK, arms, starts offboard and flies a setpoint."""
 import json
 import os
-import subprocess
 import sys
 
 import pytest
 
 from tests.aerial.conftest import vehicles
+from drivers.children import run_child
 
 pytestmark = pytest.mark.system
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -26,7 +26,7 @@ def sim(tmp_path):
 
 @pytest.mark.parametrize("i", [0, 1])
 def test_mavsdk_flies_each_vehicle_in_offboard(sim, i):
-    r = subprocess.run([sys.executable, os.path.join(HERE, "mavsdk_fly.py"), str(CPORT + i), "-1.5"],
+    r = run_child([sys.executable, os.path.join(HERE, "mavsdk_fly.py"), str(CPORT + i), "-1.5"],
                        capture_output=True, text=True, timeout=60)
     line = next((ln for ln in r.stdout.splitlines() if ln.startswith("RESULT ")), None)
     assert line, r.stdout[-2000:] + r.stderr[-2000:]

@@ -16,7 +16,7 @@ from pymavlink import mavutil
 from drivers.mcap_read import read_mcap
 
 from tests.aerial.conftest import vehicles
-from drivers.children import popen_child
+from drivers.children import popen_child, run_child
 
 pytestmark = pytest.mark.system
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -383,7 +383,7 @@ def test_after_an_unclean_stop_the_aerial_controller_does_not_arm(tmp_path):
     run_dir.mkdir()
     (run_dir / "running").write_text("pid 1 running since 2026-12-14T00:00:00Z\n")
     with vehicles(tmp_path, VPORT + 70, CPORT + 70, 20) as sim_p:
-        fw = subprocess.run([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
+        fw = run_child([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
                              "--set", f"link.vehicle_base_port={VPORT + 70}", "--set", f"link.client_base_port={CPORT + 70}",
                              "--set", f"logging.directory={tmp_path}", "--duration", "5"],
                             capture_output=True, text=True, timeout=60, env=dict(os.environ, RUNTIME_DIRECTORY=str(run_dir)))

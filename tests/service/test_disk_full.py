@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from tests.conftest import CONFIG
-from drivers.children import popen_child
+from drivers.children import popen_child, run_child
 
 pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
@@ -40,7 +40,7 @@ def test_disk_full_degrades_logging_and_control_goes_on(tmp_path, small_disk):
                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         assert sim.stdout.readline().strip() == "READY"
-        fw = subprocess.run([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG),
+        fw = run_child([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG),
                              "--set", f"logging.directory={small_disk}", "--set", f"bus.port={PORT}",
                              # a stall of the simulator on this VM (tens of ms, bench/soak.py) must not
                              # end the run before the disk-full handling is seen: that is another test

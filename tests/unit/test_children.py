@@ -1,5 +1,5 @@
-"""popen_child: a child started by a process that is SIGKILLed is gone soon after, where a plain
-Popen child lives on (the control case shows the test can tell them apart)."""
+"""popen_child / run_child: a child started by a process that is SIGKILLed is gone soon after,
+where a plain Popen child lives on (the control case shows the test can tell them apart)."""
 import os
 import signal
 import subprocess
@@ -8,18 +8,21 @@ import time
 
 import pytest
 
-from drivers.children import popen_child
+from drivers.children import popen_child, run_child
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 # the middle process: starts a 60 s sleeper, prints its pid, then waits to be killed
 _PARENT = """
 import subprocess, sys, time
-from drivers.children import popen_child
-start = popen_child if sys.argv[1] == "child" else subprocess.Popen
-p = start([sys.executable, "-c", "import time; time.sleep(60)"])
-print(p.pid, flush=True)
-time.sleep(60)
+from drivers.children import popen_child, run_child
+sleeper = [sys.executable, "-c", "import os, time; print(os.getpid(), flush=True); time.sleep(60)"]
+if sys.argv[1] == "run":          # blocks in run_child; the sleeper prints its own pid
+    run_child(sleeper)
+else:
+    start = popen_child if sys.argv[1] == "child" else subprocess.Popen
+    start(sleeper)
+    time.sleep(60)
 """
 
 
@@ -49,6 +52,11 @@ def test_child_dies_with_its_killed_parent():
     assert not alive
 
 
+def test_run_child_dies_with_its_killed_parent():
+    _pid, alive = _orphan_after_parent_killed("run")
+    assert not alive
+
+
 def test_plain_popen_child_outlives_its_killed_parent():
     pid, alive = _orphan_after_parent_killed("plain")
     try:
@@ -59,5 +67,6 @@ def test_plain_popen_child_outlives_its_killed_parent():
 
 
 def test_preexec_fn_is_refused():
-    with pytest.raises(TypeError, match="preexec_fn"):
-        popen_child([sys.executable, "-c", "pass"], preexec_fn=lambda: None)
+    for start in (popen_child, run_child):
+        with pytest.raises(TypeError, match="preexec_fn"):
+            start([sys.executable, "-c", "pass"], preexec_fn=lambda: None)
