@@ -26,19 +26,21 @@ def _death_signal_hook(parent_pid: int, sig: int):
     return hook
 
 
+def _hooked(who: str, death_signal: int, kwargs: dict) -> dict:
+    if "preexec_fn" in kwargs:
+        raise TypeError(f"{who} sets preexec_fn itself")
+    return {**kwargs, "preexec_fn": _death_signal_hook(os.getpid(), death_signal)}
+
+
 def popen_child(args, *, death_signal: int = signal.SIGTERM, **kwargs) -> subprocess.Popen:
     """subprocess.Popen whose child gets `death_signal` when this thread exits.
 
     SIGTERM by default: every process of ours treats it as "stop cleanly", so an orphaned
     node still closes its MCAP file.  Start it from the thread that will outlive it (the kernel
     watches the forking thread, not the whole process)."""
-    if "preexec_fn" in kwargs:
-        raise TypeError("popen_child sets preexec_fn itself")
-    return subprocess.Popen(args, preexec_fn=_death_signal_hook(os.getpid(), death_signal), **kwargs)
+    return subprocess.Popen(args, **_hooked("popen_child", death_signal, kwargs))
 
 
 def run_child(args, *, death_signal: int = signal.SIGTERM, **kwargs) -> subprocess.CompletedProcess:
     """subprocess.run with popen_child's guarantee, for a child that holds ports while it runs."""
-    if "preexec_fn" in kwargs:
-        raise TypeError("run_child sets preexec_fn itself")
-    return subprocess.run(args, preexec_fn=_death_signal_hook(os.getpid(), death_signal), **kwargs)
+    return subprocess.run(args, **_hooked("run_child", death_signal, kwargs))

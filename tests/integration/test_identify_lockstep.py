@@ -39,8 +39,8 @@ def test_every_group_within_three_percent_with_the_creep_drag(base_cfg, rows, es
 
 
 def test_every_group_within_its_error_bars(base_cfg, estimate):
-    """The small perpendicular groups (Q) are poorly excited by poses a real front can reach;
-    their estimates must still agree with the truth within 4 standard errors."""
+    """Every group, the small perpendicular ones (Q) included, agrees with the truth within 4 of
+    its standard errors: the error bars the fit reports are honest."""
     truth = true_parameters(base_cfg["machine"])
     for n in NAMES:
         assert abs(estimate.theta[n] - truth[n]) <= 4 * estimate.std_error[n] + 1e-6, \

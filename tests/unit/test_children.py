@@ -12,7 +12,7 @@ from drivers.children import popen_child, run_child
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-# the middle process: starts a 60 s sleeper, prints its pid, then waits to be killed
+# the middle process: starts a 60 s sleeper (which prints its own pid), then waits to be killed
 _PARENT = """
 import subprocess, sys, time
 from drivers.children import popen_child, run_child
