@@ -125,6 +125,36 @@ identification:
   # identify each cylinder's seal drag on the leakage creep of the hold with the groups (without
   # it the drag biases the arm's torque by 100-300 N m: Q2 10 % off; firmware_py/ident/gravity.py)
   creep_drag: true
+  # Payload tracking in slow motion (firmware-py identify --recursive; firmware_py/ident/payload.py):
+  # RLS with forgetting on the torques in motion, for the payload's mass and centre in the bucket
+  # and each seal's friction, on top of the groups identified above
+  recursive:
+    memory_s: 1.5                  # forgetting factor 1 - period / memory, per sample
+    filter_hz: 0.4                 # both sides low-passed: the oil columns ring at a few hertz
+    friction_speed_m_s: 0.005      # tanh width of the Coulomb friction column
+    torque_noise_nm: [200.0, 200.0, 60.0]   # expected residual per joint: the equations' weights
+    warmup_s: 1.0                  # after a (re)start, before the filtered values are used
+    model_refresh_s: 0.1           # front model rebuilt with the payload estimate this often
+    prior_mass_std_kg: 3000.0
+    prior_moment_std_kg_m: 3000.0
+    prior_coulomb_std_n: 1.0e4
+    prior_viscous_std_n_s_m: 1.0e5
+    # a payload step shows as a priori errors far above torque_noise_nm: after reset_after_s of
+    # them the payload's covariance returns to the prior, again while they last, at most once per
+    # reset_holdoff_s
+    reset_sigma: 10.0
+    reset_after_s: 0.2
+    reset_holdoff_s: 2.0
+    tolerance: 0.03                # converged: every group within 3 % of the plant's and staying
+    change_at_s: 12.0              # --recursive: the bucket is loaded this far into the motion
+    change_variant: payload_1500kg # with this plant variant's payload
+    motion:                        # firmware_py/trajectory/excitation.py; within 10-90 % of each stroke
+      shift_deg: [6.0, -23.0, 11.0]        # centre pose, from the line's start pose
+      amplitude_deg: [7.0, 14.0, 34.0]
+      period_s: [12.0, 10.0, 8.0]
+      move_s: 4.0
+      ramp_s: 2.0
+      duration_s: 30.0
 
 # Digging pass for the compensation experiment (paper 003, Fig. 5): teeth waypoints
 # [t_s, x_m, y_m, bucket attitude_deg, swing_deg]: lower into the soil, drag towards the machine,

@@ -94,6 +94,156 @@ def estimate(cfg: dict, rows: list):
     return identify(samples_from_rows(cfg, rows), cond_limit=idc["cond_limit"], creep_drag=idc["creep_drag"])
 
 
+def slow_motion(cfg: dict):
+    """The configured slow motion for the recursive estimate (identification.recursive.motion)."""
+    from firmware_py.trajectory.excitation import SlowWaves
+    geo = FrontGeometry.from_config(cfg["machine"])
+    t = cfg["trajectory"]
+    start = geo.inverse(t["start_tip_m"][0], t["start_tip_m"][1], math.radians(t["bucket_attitude_deg"]))
+    m = cfg["identification"]["recursive"]["motion"]
+    try:
+        return SlowWaves(geo, start, [math.radians(a) for a in m["shift_deg"]],
+                         [math.radians(a) for a in m["amplitude_deg"]], m["period_s"], m["move_s"], m["ramp_s"],
+                         m["duration_s"])
+    except ValueError as exc:
+        raise IdentificationError(f"identification.recursive.motion: {exc}") from None
+
+
+def track_payload(cfg: dict, plant_cfg: dict, groups0: dict, change: dict, change_at_s: float,
+                  record_every_s: float = 0.1) -> dict:
+    """Lockstep: the controller (cfg) flies the slow motion on the plant (plant_cfg) and feeds every RUN
+    cycle's bus readings (angles, rates, chamber pressures) to a PayloadTracker that starts from
+    the empty machine's groups0.  change_at_s into the motion the plant takes the overrides
+    `change` (say, a plant variant's payload in the bucket); the tracker is not told.
+    Returns the estimate's history [(t_s into the motion, groups, payload mass kg)]."""
+    from firmware_py.ident.payload import PayloadTracker
+    from sim_hil.excavator_sim import ExcavatorSim
+    motion = slow_motion(cfg)
+    if not 0.0 <= change_at_s < motion.duration_s:
+        raise IdentificationError(f"identification.recursive.change_at_s = {change_at_s}: must lie within the "
+                                  f"slow motion's {motion.duration_s} s")
+    idc = cfg["identification"]
+    period_s = cfg["controller"]["period_s"]
+    tracker = PayloadTracker(cfg["machine"], groups0, period_s, idc["recursive"], idc["pressure_full_scale_pa"])
+    every = max(1, round(record_every_s / period_s))
+    history = []
+    box = {}
+
+    def make_sim(c, bus, codec):
+        box["sim"] = ExcavatorSim(c, bus, codec)
+        return box["sim"]
+
+    class Feeder(ControllerCore):
+        def cycle(self, overrun=False):
+            k = self.app.k_run if self.app.state == RUN else None
+            if k is not None and "changed" not in box and k * period_s >= change_at_s:
+                box["sim"].change_plant(change)
+                box["changed"] = k * period_s
+            out = super().cycle(overrun)
+            if k is not None and k * period_s <= motion.duration_s:
+                inp = self.last[0]
+                tracker.update(tuple(inp.angle_rad[:3]), tuple(inp.rate_rad_s[:3]), tuple(inp.pressure_pa[:6]))
+                if k % every == 0:
+                    history.append((k * period_s, tracker.groups(), tracker.payload()["mass_kg"]))
+            return out
+
+    res = run_lockstep(plant_cfg, str(DBC), lambda bus, codec: Feeder(cfg, bus, codec, reference=motion),
+                       max_s=motion.duration_s + cfg["trajectory"]["hold_after_s"] + 5.0, make_sim=make_sim)
+    app = res["node"].app
+    if app.state != DONE:
+        raise IdentificationError(f"the slow motion did not finish: controller in state {app.state} ({app.reason})")
+    return {"history": history, "tracker": tracker, "duration_s": motion.duration_s, "changed_at_s": box.get("changed")}
+
+
+def converged_at(history: list, truth: dict, tolerance: float, after_s: float = 0.0,
+                 until_s: float = float("inf")) -> float | None:
+    """The first time from after_s on after which every group stays within tolerance of truth
+    up to until_s; None if it never settles."""
+    t_in = None
+    for t, groups, _ in history:
+        if t < after_s or t > until_s:
+            continue
+        ok = all(abs(groups[n] - truth[n]) <= tolerance * abs(truth[n]) for n in NAMES)
+        if not ok:
+            t_in = None
+        elif t_in is None:
+            t_in = t
+    return t_in
+
+
+def payload_truth(plant_cfg: dict, change: dict) -> dict:
+    """The payload a change puts in the bucket, from the configurations (never read by the
+    tracker): mass and centre in the bucket's frame."""
+    before = plant_cfg["machine"]["links"]["bucket"]
+    after = with_overrides(plant_cfg, change)["machine"]["links"]["bucket"]
+    m = after["mass_kg"] - before["mass_kg"]
+    if abs(m) < 1e-9:
+        return {"mass_kg": 0.0, "com_m": None}
+    return {"mass_kg": m, "com_m": [(after["mass_kg"] * after["com_m"][i] - before["mass_kg"] * before["com_m"][i]) / m
+                                    for i in range(2)]}
+
+
+def recursive_report(cfg: dict, plant_cfg: dict, groups0: dict) -> dict:
+    """The payload-tracking run as configured (identification.recursive), scored against the
+    plant's configuration before and after the change."""
+    rc = cfg["identification"]["recursive"]
+    variant = rc["change_variant"]
+    if variant not in cfg["plant_variants"]:
+        from drivers.errors import ConfigError
+        raise ConfigError("identification.recursive.change_variant", variant, "one of " + ", ".join(cfg["plant_variants"]))
+    change = cfg["plant_variants"][variant]
+    run = track_payload(cfg, plant_cfg, groups0, change, rc["change_at_s"])
+    t_ch, end, tol = run["changed_at_s"], run["duration_s"], rc["tolerance"]
+    before, after = true_parameters(plant_cfg["machine"]), true_parameters(with_overrides(plant_cfg, change)["machine"])
+
+    def worst(groups, truth):
+        return max(abs(groups[n] - truth[n]) / abs(truth[n]) for n in NAMES)
+
+    at_change = max((h for h in run["history"] if h[0] < t_ch), key=lambda h: h[0])
+    conv = converged_at(run["history"], after, tol, t_ch, end)
+    timeline = [{"t_s": t, "after_change_s": t - t_ch, "mass_kg": m, "worst_rel_error": worst(g, before if t < t_ch else after)}
+                for t, g, m in run["history"]]
+    final = run["history"][-1][1]
+    tr = run["tracker"]
+    fr = plant_cfg["friction"]
+    return {
+        "change_variant": variant, "changed_at_s": t_ch, "motion_s": end, "tolerance": tol,
+        "converged_after_change_s": None if conv is None else conv - t_ch,
+        "before_change_worst_rel_error": worst(at_change[1], before),
+        "payload": {**tr.payload(), "true": payload_truth(plant_cfg, change)},
+        "groups": {n: {"value": final[n], "true_value": after[n], "rel_error": abs(final[n] - after[n]) / abs(after[n])}
+                   for n in NAMES},
+        "friction": {j: {**v, "plant_coulomb_n": fr["coulomb_n"][j], "plant_viscous_n_s_m": fr["viscous_n_s_m"][j]}
+                     for j, v in tr.friction().items()},
+        "samples_used": tr.used, "samples_rejected": tr.rejected, "covariance_resets": tr.resets,
+        "timeline": timeline}
+
+
+def plot_recursive(rep: dict, path: str) -> None:
+    import os
+    from firmware_py.plotting import FigureSink
+    sink = FigureSink(os.path.dirname(path) or ".")
+    plt = sink.plt
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    t = [r["t_s"] for r in rep["timeline"]]
+    a1.plot(t, [r["mass_kg"] for r in rep["timeline"]], label="estimate")
+    a1.axhline(rep["payload"]["true"]["mass_kg"], color="k", ls="--", lw=0.8, label="loaded (plant config)")
+    a1.set_ylabel("payload mass (kg)")
+    a2.semilogy(t, [max(r["worst_rel_error"], 1e-4) * 100 for r in rep["timeline"]])
+    a2.axhline(rep["tolerance"] * 100, color="r", ls="--", lw=0.8, label=f"{rep['tolerance'] * 100:.0f} %")
+    a2.set_ylabel("worst group error (%)")
+    a2.set_xlabel("time into the slow motion (s)")
+    for ax in (a1, a2):
+        ax.axvline(rep["changed_at_s"], color="C3", lw=0.8)
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    conv = rep["converged_after_change_s"]
+    a1.set_title(f"payload tracking: bucket loaded at {rep['changed_at_s']:.1f} s ({rep['change_variant']}); "
+                 + (f"all groups within {rep['tolerance'] * 100:.0f} % {conv:.1f} s later" if conv is not None else "not converged"),
+                 fontsize=9)
+    sink.save(fig, os.path.basename(path))
+
+
 def _slope(values: list, period_s: float) -> float:
     """Least-squares slope of evenly spaced samples (per second); 0 for fewer than two."""
     n = len(values)
@@ -142,6 +292,10 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--plant-variant", default="", help="identify on a varied plant (e.g. payload_1500kg)")
     ap.add_argument("--out", default=str(ROOT / "logs" / "gravity_identified.yaml"))
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--recursive", action="store_true",
+                    help="then track a payload in slow motion: the bucket is loaded with identification.recursive."
+                         "change_variant partway through and the recursive estimate has to follow it")
+    ap.add_argument("--plot", default=str(ROOT / "logs" / "payload_tracking.png"), help="with --recursive: the figure")
     a = ap.parse_args(argv)
     from drivers.errors import ConfigError
     try:
@@ -154,12 +308,17 @@ def main(argv: list[str]) -> int:
         # and geometry do not change with a payload)
         rows = collect_lockstep(plant_cfg, seq)
         est = estimate(cfg, rows)
+        rec = recursive_report(cfg, plant_cfg, est.theta) if a.recursive else None
     except (ConfigError, IdentificationError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     rep = report(cfg, est, plant_cfg)
     write_yaml(a.out, rep, cfg)
     rep["written"] = a.out
+    if rec is not None:
+        plot_recursive(rec, a.plot)
+        rep["recursive"] = rec
+        rep["recursive"]["plot"] = a.plot
     if a.json:
         print(json.dumps(rep, indent=1))
         return 0
@@ -178,4 +337,32 @@ def main(argv: list[str]) -> int:
     for cyl, v in rep.get("creep_drag_n_s_m", {}).items():
         print(f"{cyl:6s}: seal drag on the hold's creep {v['value']:.3g} +- {v['std_error']:.2g} N s/m")
     print(f"written: {a.out}")
+    if rec is not None:
+        _print_recursive(rec)
     return 0
+
+
+def _print_recursive(rec: dict) -> None:
+    pl, true = rec["payload"], rec["payload"]["true"]
+    print(f"\npayload tracking ({rec['motion_s']:.0f} s of slow motion, lockstep): the bucket takes "
+          f"{rec['change_variant']} ({true['mass_kg']:.0f} kg) at {rec['changed_at_s']:.1f} s; the estimate starts "
+          f"from the groups above")
+    print(f"  before the change: worst group {rec['before_change_worst_rel_error'] * 100:.2f} % off the empty machine")
+    conv = rec["converged_after_change_s"]
+    print("  after the change: " + (f"every group within {rec['tolerance'] * 100:.0f} % from {conv:.1f} s on"
+                                    if conv is not None else f"NOT within {rec['tolerance'] * 100:.0f} % by the end"))
+    marks = (0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0)
+    for m in marks:
+        r = min(rec["timeline"], key=lambda r: abs(r["after_change_s"] - m))
+        print(f"    +{m:4.1f} s: mass {r['mass_kg']:7.0f} kg, worst group {r['worst_rel_error'] * 100:7.2f} %")
+    com = pl["com_m"]
+    print(f"  payload: {pl['mass_kg']:.0f} kg (loaded {true['mass_kg']:.0f}), centre "
+          + (f"[{com[0]:.3f}, {com[1]:.3f}] m" if com else "-")
+          + (f" (loaded [{true['com_m'][0]:.3f}, {true['com_m'][1]:.3f}])" if true["com_m"] else ""))
+    for n, g in rec["groups"].items():
+        print(f"  {n}: {g['value']:10.2f}  true {g['true_value']:10.2f}  {g['rel_error'] * 100:6.2f} %")
+    for j, f in rec["friction"].items():
+        print(f"  {j:6s} friction: Coulomb {f['coulomb_n']:7.0f} N (plant {f['plant_coulomb_n']:.0f}), "
+              f"viscous {f['viscous_n_s_m']:8.0f} N s/m (plant {f['plant_viscous_n_s_m']:.0f})")
+    print(f"  samples used {rec['samples_used']}, refused {rec['samples_rejected']}, "
+          f"covariance resets {rec['covariance_resets']}; figure: {rec['plot']}")

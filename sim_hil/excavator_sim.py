@@ -72,6 +72,19 @@ class ExcavatorSim:
     def t_ns(self) -> int:
         return self.k * self.tick_ns
 
+    def change_plant(self, overrides: dict) -> None:
+        """Change the plant's parameters from now on, the state carried over: e.g. material
+        dropped into the bucket (a plant variant's overrides: bucket mass, centre, inertia).  The
+        test rig's hand on the machine, not a bus message, so the controller learns of it only
+        through its sensors."""
+        from drivers.config import set_path
+        from drivers.excavator_config import check
+        cfg = self.cfg
+        for key, value in overrides.items():
+            cfg = set_path(cfg, key, value)
+        self.cfg = check(cfg)
+        self.p = plant.Params.from_config(self.cfg)
+
     def tick(self):
         """Advance one ECU tick.  Returns (rx log, tx log, ground truth or None)."""
         t_ns = self.t_ns

@@ -14,11 +14,11 @@ from sim_hil.excavator_sim import ExcavatorSim
 
 
 def run_lockstep(cfg: dict, dbc_path: str, make_node, max_s: float, phase_s: float = 0.005,
-                 stop_after_finished_s: float = 0.0) -> dict:
+                 stop_after_finished_s: float = 0.0, make_sim=None) -> dict:
     clock = {"t_ns": 0}
     sim_end, ctrl_end = MemoryBus.pair(lambda: clock["t_ns"])
     codec = Codec(dbc_path)
-    sim = ExcavatorSim(cfg, sim_end, codec)
+    sim = (make_sim or ExcavatorSim)(cfg, sim_end, codec)
     node = make_node(ctrl_end, codec)
     period_ns = int(round(node.period_s * 1e9))
     next_ctrl = int(round(phase_s * 1e9))

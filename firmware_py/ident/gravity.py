@@ -185,25 +185,23 @@ def identify(samples: list, cond_limit: float = 1e3, min_poses: int = 4, creep_d
 
 class RecursiveGravity:
     """Recursive least squares with exponential forgetting over the same regressor, one pose
-    sample (3 equations) at a time, so the estimate follows a payload change while the machine
-    moves slowly.  forgetting = 1 - T/T_memory (e.g. 0.995 at 100 Hz remembers ~2 s)."""
+    sample (3 equations) at a time, on static torques (gravity alone).  The forgetting factor
+    applies per equation, three times a sample: 0.99 at 100 Hz remembers ~0.3 s.  In motion the torques carry
+    inertia and friction too: payload.PayloadTracker handles those."""
 
     def __init__(self, theta0: dict | None = None, forgetting: float = 0.995, p0: float = 1e8):
-        self.theta = np.array([theta0[n] for n in NAMES], dtype=float) if theta0 else np.zeros(6)
-        self.P = np.eye(6) * p0
-        self.lam = forgetting
+        from firmware_py.ident.rls import Rls
+        theta = [theta0[n] for n in NAMES] if theta0 else [0.0] * 6
+        self.rls = Rls(theta, [p0] * 6, forgetting, p_max=[1e12] * 6)
         self.updates = 0
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.rls.theta
 
     def update(self, q: tuple, tau: tuple) -> dict:
         Y = regressor(*q)
         for k in range(3):
-            phi = Y[k]
-            Pphi = self.P @ phi
-            gain = Pphi / (self.lam + phi @ Pphi)
-            self.theta = self.theta + gain * (tau[k] - phi @ self.theta)
-            self.P = (self.P - np.outer(gain, Pphi)) / self.lam
-        # keep P symmetric and bounded (a slow pose does not excite every direction)
-        self.P = 0.5 * (self.P + self.P.T)
-        np.clip(self.P, -1e12, 1e12, out=self.P)
+            self.rls.update(Y[k], tau[k], forget=True)
         self.updates += 1
-        return dict(zip(NAMES, map(float, self.theta)))
+        return dict(zip(NAMES, map(float, self.rls.theta)))
