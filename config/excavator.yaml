@@ -244,6 +244,10 @@ simulation:
   initial_joints_deg: [20.0, -90.0, -60.0]
   scenario_id: 1
   fault_control_port: 0           # UDP on 127.0.0.1 for runtime fault injection (JSON); 0 = off
+  # the rig's hand on the plant: this plant variant (e.g. payload_1500kg) applied this long after
+  # the controller's heartbeat first says RUN; none = never (firmware-py identify --hil --recursive)
+  plant_change_variant: none
+  plant_change_after_run_s: 12.0
 
 trajectory:
   start_tip_m: [7.6, -1.95]
@@ -253,6 +257,9 @@ trajectory:
   ramp_s: 1.0                          # raised-cosine speed ramps; peak 0.571 m/s
   bucket_attitude_deg: -100.0
   hold_after_s: 1.0
+  # what the controller flies: line | identification_poses (firmware-py identify --hil) |
+  # slow_motion (identify --hil --recursive); firmware_py/trajectory/tasks.py
+  task: line
 
 controller:
   period_s: 0.010

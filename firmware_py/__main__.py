@@ -36,7 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     rep = sub.add_parser("report", help="PNG plots and a Markdown summary of an excavator or aerial run")
     rep.add_argument("mcap", help="a controller log (logs/*_firmware_*.mcap)")
     rep.add_argument("--out", default=None, help="folder (default: beside the log)")
-    sub.add_parser("identify", help="identify the gravity parameters from static poses (lockstep)", add_help=False)
+    sub.add_parser("identify", help="identify the gravity parameters from static poses (lockstep or --hil); "
+                                   "--recursive: follow a payload in slow motion", add_help=False)
     sub.add_parser("busload", help="bus load of the message set per rate and bit rate, classic and FD", add_help=False)
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["identify"]:

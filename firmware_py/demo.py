@@ -32,14 +32,16 @@ def _bin(name: str) -> str:
 
 
 def run_demo(config: str, extra: list[str], timeout_s: float = 90.0, quiet: bool = False, fw_extra=(),
-             summarise: bool = True) -> tuple[int, dict]:
+             summarise: bool = True, sim_extra=()) -> tuple[int, dict]:
     """extra: overrides for both processes; fw_extra: for the controller only (benchmarks);
+    sim_extra: for the simulator only (a plant variant the controller is not told of);
     summarise=False skips reading the logs back (a controller run without logging has none)."""
     sets = []
     for kv in extra:
         sets += ["--set", kv]
     fw_sets = [a for kv in fw_extra for a in ("--set", kv)]
-    sim = popen_child([_bin("sim-hil"), "excavator", "--config", config, *sets],
+    sim_sets = [a for kv in sim_extra for a in ("--set", kv)]
+    sim = popen_child([_bin("sim-hil"), "excavator", "--config", config, *sets, *sim_sets],
                            stdout=subprocess.PIPE, stderr=None if not quiet else subprocess.DEVNULL, text=True)
     line = sim.stdout.readline()
     if line.strip() != "READY":

@@ -21,6 +21,7 @@ from firmware_py.control.load_ff import LoadFeedForward
 from firmware_py.control.pid import PidGains
 from firmware_py.control.tdcsa import AxisGains, make_law
 from firmware_py.trajectory.straight_line import StraightLine, joint_table
+from firmware_py.trajectory.tasks import task_reference
 
 BOOT, WAIT_SENSORS, READY, RUN, DONE, STOPPING, FAULT = 0, 1, 2, 3, 4, 5, 15
 STATE_NAMES = {BOOT: "BOOT", WAIT_SENSORS: "WAIT_SENSORS", READY: "READY", RUN: "RUN", DONE: "DONE",
@@ -58,11 +59,13 @@ class Outputs:
 
 class ExcavatorController:
     def __init__(self, cfg: dict, reference=None):
-        """reference: the task (default: the configured straight line); anything with
+        """reference: the task (default: trajectory.task, the straight line unless set); anything with
         start_x_m/start_y_m, duration_s, tip(t), tracking_error_m(t, x, y) and piston_table()."""
         c = cfg["controller"]
         self.period_s = c["period_s"]
         self.geo = FrontGeometry.from_config(cfg["machine"])
+        if reference is None:
+            reference = task_reference(cfg)
         self.line = reference if reference is not None else StraightLine(self.geo, cfg["trajectory"])
         self.hold_after_s = cfg["trajectory"]["hold_after_s"]
         # the hold after the task repeats the table's last entry (at rest, two periods past the

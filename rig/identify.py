@@ -1,11 +1,14 @@
 """`firmware-py identify`: drive the front through static no-load poses, collect the measured
 angles and chamber pressures at rest, identify the gravity groups (paper 003, Eqs. 4-6) and
-write them to a YAML file the controller can load.
+write them to a YAML file the controller can load.  --recursive then follows a payload put into
+the bucket partway through a slow motion (firmware_py/ident/payload.py).
 
 Lockstep (default): the controller and the simulator in one process, the controller seeing
 only what came over the (in-memory) CAN bus — quantised, noisy resolver angles and noisy
 pressures — exactly as it would on the rig.  The true values printed beside the estimates
 come from the plant's configuration, which the identification never reads.
+--hil: the same over the configured bus in real time, two processes as `make run` starts them,
+the controller flying trajectory.task; the readings come back from its MCAP log.
 """
 from __future__ import annotations
 
@@ -21,24 +24,13 @@ from firmware_py.excavator import DONE, RUN
 from firmware_py.ident.gravity import (NAMES, CylinderAreas, IdentificationError, PressureLimits, identify,
                                        joint_torques, true_parameters)
 from firmware_py.trajectory.poses import PoseSequence
+from firmware_py.trajectory.tasks import identification_poses, slow_motion
 from rig.cells import DBC, ROOT, with_overrides
 from sim_hil.lockstep import run_lockstep
 
 
 def pose_sequence(cfg: dict) -> PoseSequence:
-    geo = FrontGeometry.from_config(cfg["machine"])
-    t = cfg["trajectory"]
-    start = geo.inverse(t["start_tip_m"][0], t["start_tip_m"][1], math.radians(t["bucket_attitude_deg"]))
-    idc = cfg["identification"]
-    poses = [start] + [tuple(math.radians(a) for a in p) for p in idc["poses_deg"]]
-    for i, q in enumerate(poses[1:]):
-        l, _ = geo.piston_displacements(*q)
-        for j, name in enumerate(("boom", "arm", "bucket")):
-            frac = l[j] / geo.cyl_stroke_m[j]
-            if not 0.1 <= frac <= 0.9:
-                raise IdentificationError(f"identification.poses_deg[{i}] = {idc['poses_deg'][i]}: the {name} "
-                                          f"cylinder would be at {frac * 100:.0f} % of its stroke (allowed 10-90 %)")
-    return PoseSequence(geo, poses, idc["move_s"], idc["hold_s"], idc["sample_s"], idc["settle_s"])
+    return identification_poses(cfg)
 
 
 def collect_lockstep(cfg: dict, seq: PoseSequence, phase_s: float = 0.005) -> list:
@@ -63,6 +55,44 @@ def collect_lockstep(cfg: dict, seq: PoseSequence, phase_s: float = 0.005) -> li
     app = res["node"].app
     if app.state != DONE:
         raise IdentificationError(f"the pose sequence did not finish: controller in state {app.state} ({app.reason})")
+    return rows
+
+
+def run_hil(config_path: str, task: str, timeout_s: float, sets=(), sim_sets=()) -> dict:
+    """Two processes over the configured bus, as `make run` starts them: `sim-hil excavator` and
+    `firmware-py run` flying trajectory.task = task.  Returns the controller's RUN cycles read back
+    from its MCAP log, [(t_run_s, angles (3), rates (3), chamber pressures (6))]: what it saw
+    over the bus, cycle by cycle, and both log paths."""
+    from drivers.mcap_read import read_mcap
+    from firmware_py.demo import run_demo
+    rc, r = run_demo(config_path, [*sets, f"trajectory.task={json.dumps(task)}"], timeout_s=timeout_s, quiet=True,
+                     summarise=False, sim_extra=sim_sets)
+    fw = r["firmware"]
+    if fw["final_state"] != "DONE":
+        raise IdentificationError(f"the controller did not finish the {task} task over the bus: "
+                                  f"{fw['final_state']} ({fw.get('reason')}); log {fw.get('log')}")
+    log = read_mcap(fw["log"])
+    t_run = {c["cycle"]: c["t_run_s"] for _, c in log.topic("/ctrl/control") if "t_run_s" in c}
+    cycles = sorted((t_run[i["cycle"]], tuple(i["angle_rad"][:3]), tuple(i["rate_rad_s"][:3]), tuple(i["pressure_pa"][:6]))
+                    for _, i in log.topic("/ctrl/inputs") if i["cycle"] in t_run)
+    return {"cycles": cycles, "firmware_log": fw["log"], "sim_log": r["sim"]["log"], "log": log,
+            "sim_summary": r["sim"]}
+
+
+def collect_hil(config_path: str, cfg: dict, seq: PoseSequence, sim_sets=(), sets=()) -> list:
+    """The pose sequence over the bus; rows as collect_lockstep's, from the controller's log.
+    sets: overrides for both processes (a test's own bus port and log folder)."""
+    run = run_hil(config_path, "identification_poses", seq.duration_s + cfg["trajectory"]["hold_after_s"] + 60.0,
+                  sets=sets, sim_sets=sim_sets)
+    windows = seq.sample_windows()
+    rows = []
+    for t, q, _, p in run["cycles"]:
+        for w, (a, b, _) in enumerate(windows):
+            if a <= t < b:
+                rows.append((w, q, p))
+    if len({r[0] for r in rows}) != len(windows):
+        raise IdentificationError(f"the controller's log has readings in {len({r[0] for r in rows})} of the "
+                                  f"{len(windows)} sample windows ({run['firmware_log']})")
     return rows
 
 
@@ -92,21 +122,6 @@ def estimate(cfg: dict, rows: list):
     identification.creep_drag)."""
     idc = cfg["identification"]
     return identify(samples_from_rows(cfg, rows), cond_limit=idc["cond_limit"], creep_drag=idc["creep_drag"])
-
-
-def slow_motion(cfg: dict):
-    """The configured slow motion for the recursive estimate (identification.recursive.motion)."""
-    from firmware_py.trajectory.excitation import SlowWaves
-    geo = FrontGeometry.from_config(cfg["machine"])
-    t = cfg["trajectory"]
-    start = geo.inverse(t["start_tip_m"][0], t["start_tip_m"][1], math.radians(t["bucket_attitude_deg"]))
-    m = cfg["identification"]["recursive"]["motion"]
-    try:
-        return SlowWaves(geo, start, [math.radians(a) for a in m["shift_deg"]],
-                         [math.radians(a) for a in m["amplitude_deg"]], m["period_s"], m["move_s"], m["ramp_s"],
-                         m["duration_s"])
-    except ValueError as exc:
-        raise IdentificationError(f"identification.recursive.motion: {exc}") from None
 
 
 def track_payload(cfg: dict, plant_cfg: dict, groups0: dict, change: dict, change_at_s: float,
@@ -183,16 +198,51 @@ def payload_truth(plant_cfg: dict, change: dict) -> dict:
                                     for i in range(2)]}
 
 
-def recursive_report(cfg: dict, plant_cfg: dict, groups0: dict) -> dict:
-    """The payload-tracking run as configured (identification.recursive), scored against the
-    plant's configuration before and after the change."""
+def track_payload_hil(config_path: str, cfg: dict, groups0: dict, variant: str, change_at_s: float,
+                      sim_sets=(), record_every_s: float = 0.1, sets=()) -> dict:
+    """track_payload over the bus: the controller flies the slow motion in real time; the
+    simulator loads the bucket change_at_s after the controller's heartbeat says RUN
+    (simulation.plant_change_*).  The tracker then runs over the readings the controller logged,
+    cycle by cycle, as it would have online; the change's time comes from the simulator's log."""
+    from firmware_py.ident.payload import PayloadTracker
+    motion = slow_motion(cfg)
+    sim_change = [*sim_sets, f"simulation.plant_change_variant={json.dumps(variant)}",
+                  f"simulation.plant_change_after_run_s={json.dumps(change_at_s)}"]
+    run = run_hil(config_path, "slow_motion", motion.duration_s + cfg["trajectory"]["hold_after_s"] + 60.0,
+                  sets=sets, sim_sets=sim_change)
+    from drivers.mcap_read import read_mcap
+    events = read_mcap(run["sim_log"]).topic("/sim/plant")
+    if not events:
+        raise IdentificationError(f"the simulator's log has no plant change ({run['sim_log']})")
+    t_ev = events[0][0]
+    ctrl = [(t, c["t_run_s"]) for t, c in run["log"].topic("/ctrl/control") if "t_run_s" in c]
+    changed_at = min(ctrl, key=lambda tc: abs(tc[0] - t_ev))[1]
+    idc = cfg["identification"]
+    period_s = cfg["controller"]["period_s"]
+    tracker = PayloadTracker(cfg["machine"], groups0, period_s, idc["recursive"], idc["pressure_full_scale_pa"])
+    every = max(1, round(record_every_s / period_s))
+    history = []
+    for k, (t, q, rate, p) in enumerate(c for c in run["cycles"] if c[0] <= motion.duration_s):
+        tracker.update(q, rate, p)
+        if k % every == 0:
+            history.append((t, tracker.groups(), tracker.payload()["mass_kg"]))
+    return {"history": history, "tracker": tracker, "duration_s": motion.duration_s, "changed_at_s": changed_at,
+            "change_event": events[0][1], "firmware_log": run["firmware_log"], "sim_log": run["sim_log"]}
+
+
+def recursive_report(cfg: dict, plant_cfg: dict, groups0: dict, hil_config: str | None = None, sim_sets=()) -> dict:
+    """The payload-tracking run as configured (identification.recursive), in lockstep or, with
+    hil_config, over the bus; scored against the plant's configuration before and after."""
     rc = cfg["identification"]["recursive"]
     variant = rc["change_variant"]
     if variant not in cfg["plant_variants"]:
         from drivers.errors import ConfigError
         raise ConfigError("identification.recursive.change_variant", variant, "one of " + ", ".join(cfg["plant_variants"]))
     change = cfg["plant_variants"][variant]
-    run = track_payload(cfg, plant_cfg, groups0, change, rc["change_at_s"])
+    if hil_config:
+        run = track_payload_hil(hil_config, cfg, groups0, variant, rc["change_at_s"], sim_sets)
+    else:
+        run = track_payload(cfg, plant_cfg, groups0, change, rc["change_at_s"])
     t_ch, end, tol = run["changed_at_s"], run["duration_s"], rc["tolerance"]
     before, after = true_parameters(plant_cfg["machine"]), true_parameters(with_overrides(plant_cfg, change)["machine"])
 
@@ -207,6 +257,7 @@ def recursive_report(cfg: dict, plant_cfg: dict, groups0: dict) -> dict:
     tr = run["tracker"]
     fr = plant_cfg["friction"]
     return {
+        "mode": "hil" if hil_config else "lockstep",
         "change_variant": variant, "changed_at_s": t_ch, "motion_s": end, "tolerance": tol,
         "converged_after_change_s": None if conv is None else conv - t_ch,
         "before_change_worst_rel_error": worst(at_change[1], before),
@@ -216,7 +267,7 @@ def recursive_report(cfg: dict, plant_cfg: dict, groups0: dict) -> dict:
         "friction": {j: {**v, "plant_coulomb_n": fr["coulomb_n"][j], "plant_viscous_n_s_m": fr["viscous_n_s_m"][j]}
                      for j, v in tr.friction().items()},
         "samples_used": tr.used, "samples_rejected": tr.rejected, "covariance_resets": tr.resets,
-        "timeline": timeline}
+        "timeline": timeline, **{k: run[k] for k in ("firmware_log", "sim_log") if k in run}}
 
 
 def plot_recursive(rep: dict, path: str) -> None:
@@ -287,7 +338,8 @@ def write_yaml(path: str, rep: dict, cfg: dict) -> None:
 def main(argv: list[str]) -> int:
     import argparse
     ap = argparse.ArgumentParser(prog="firmware-py identify",
-                                 description="identify the front's gravity parameters from static poses (lockstep)")
+                                 description="identify the front's gravity parameters from static poses "
+                                             "(lockstep, or over the bus with --hil)")
     ap.add_argument("--config", default=str(ROOT / "config" / "excavator.yaml"))
     ap.add_argument("--plant-variant", default="", help="identify on a varied plant (e.g. payload_1500kg)")
     ap.add_argument("--out", default=str(ROOT / "logs" / "gravity_identified.yaml"))
@@ -296,6 +348,8 @@ def main(argv: list[str]) -> int:
                     help="then track a payload in slow motion: the bucket is loaded with identification.recursive."
                          "change_variant partway through and the recursive estimate has to follow it")
     ap.add_argument("--plot", default=str(ROOT / "logs" / "payload_tracking.png"), help="with --recursive: the figure")
+    ap.add_argument("--hil", action="store_true",
+                    help="over the bus in real time (two processes, the configured bus) instead of lockstep")
     a = ap.parse_args(argv)
     from drivers.errors import ConfigError
     try:
@@ -306,13 +360,16 @@ def main(argv: list[str]) -> int:
         seq = pose_sequence(cfg)
         # the plant runs the variant; the controller is built from the same file (its gains
         # and geometry do not change with a payload)
-        rows = collect_lockstep(plant_cfg, seq)
+        sim_sets = [f"{k}={json.dumps(v)}" for k, v in cfg["plant_variants"].get(a.plant_variant, {}).items()]
+        rows = collect_hil(a.config, cfg, seq, sim_sets=sim_sets) if a.hil else collect_lockstep(plant_cfg, seq)
         est = estimate(cfg, rows)
-        rec = recursive_report(cfg, plant_cfg, est.theta) if a.recursive else None
+        rec = (recursive_report(cfg, plant_cfg, est.theta, hil_config=a.config if a.hil else None, sim_sets=sim_sets)
+               if a.recursive else None)
     except (ConfigError, IdentificationError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     rep = report(cfg, est, plant_cfg)
+    rep["mode"] = "hil" if a.hil else "lockstep"
     write_yaml(a.out, rep, cfg)
     rep["written"] = a.out
     if rec is not None:
@@ -322,7 +379,8 @@ def main(argv: list[str]) -> int:
     if a.json:
         print(json.dumps(rep, indent=1))
         return 0
-    print(f"gravity groups from {est.poses} static poses (condition number {est.condition_number:.0f}, "
+    print(f"gravity groups from {est.poses} static poses, {'over the bus' if a.hil else 'lockstep'} "
+          f"(condition number {est.condition_number:.0f}, "
           f"torque residual RMS {est.residual_rms_nm:.0f} N m)")
     print(f"{'group':6s} {'identified':>12s} {'std err':>9s} {'true':>12s} {'error':>8s}   meaning")
     from firmware_py.ident.gravity import MEANING
@@ -344,12 +402,13 @@ def main(argv: list[str]) -> int:
 
 def _print_recursive(rec: dict) -> None:
     pl, true = rec["payload"], rec["payload"]["true"]
-    print(f"\npayload tracking ({rec['motion_s']:.0f} s of slow motion, lockstep): the bucket takes "
+    print(f"\npayload tracking ({rec['motion_s']:.0f} s of slow motion, {rec['mode']}): the bucket takes "
           f"{rec['change_variant']} ({true['mass_kg']:.0f} kg) at {rec['changed_at_s']:.1f} s; the estimate starts "
           f"from the groups above")
     print(f"  before the change: worst group {rec['before_change_worst_rel_error'] * 100:.2f} % off the empty machine")
     conv = rec["converged_after_change_s"]
-    print("  after the change: " + (f"every group within {rec['tolerance'] * 100:.0f} % from {conv:.1f} s on"
+    print("  after the change: " + (f"every group within {rec['tolerance'] * 100:.0f} % of the loaded plant "
+                                    f"{conv:.1f} s later, and staying"
                                     if conv is not None else f"NOT within {rec['tolerance'] * 100:.0f} % by the end"))
     marks = (0.5, 1.0, 2.0, 3.0, 5.0, 8.0, 10.0)
     for m in marks:

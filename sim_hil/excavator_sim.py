@@ -29,6 +29,20 @@ def initial_joints(cfg: dict) -> tuple:
     return geo.inverse(t["start_tip_m"][0], t["start_tip_m"][1], math.radians(t["bucket_attitude_deg"]))
 
 
+def _plant_change(cfg: dict, codec: Codec):
+    """(variant, its overrides, delay after RUN in ns, the heartbeat's RUN code) or None."""
+    s = cfg["simulation"]
+    variant = s["plant_change_variant"]
+    if variant == "none":
+        return None
+    if variant not in cfg["plant_variants"]:
+        from drivers.errors import ConfigError
+        raise ConfigError("simulation.plant_change_variant", variant, "none or one of " + ", ".join(cfg["plant_variants"]))
+    choices = codec.db.get_message_by_name("CTRL_HB").get_signal_by_name("state").choices
+    run_code = next(int(k) for k, v in choices.items() if str(v) == "RUN")
+    return variant, cfg["plant_variants"][variant], int(round(s["plant_change_after_run_s"] * 1e9)), run_code
+
+
 class ExcavatorSim:
     def __init__(self, cfg: dict, bus, codec: Codec, settle_s: float = 1.0):
         s, sen = cfg["simulation"], cfg["sensors"]
@@ -58,6 +72,9 @@ class ExcavatorSim:
         self.k = 0
         self.state = SIM_RUNNING
         self.nonfinite = False
+        self._plant_change = _plant_change(cfg, codec)
+        self._run_seen_ns = None
+        self.plant_events = []          # applied changes, for the runner's log (drained there)
         self._pending: list = []
 
     def poll(self) -> None:
@@ -85,6 +102,20 @@ class ExcavatorSim:
         self.cfg = check(cfg)
         self.p = plant.Params.from_config(self.cfg)
 
+    def _scheduled_change(self, t_ns: int) -> None:
+        """simulation.plant_change_variant: applied plant_change_after_run_s after the controller's
+        heartbeat first says RUN (the rig loading the bucket partway through a task)."""
+        variant, overrides, after_ns, run_code = self._plant_change
+        if self._run_seen_ns is None:
+            if self.ecu.controller_state == run_code:
+                self._run_seen_ns = t_ns
+            return
+        if t_ns - self._run_seen_ns >= after_ns:
+            self.change_plant(overrides)
+            self.plant_events.append({"t_s": t_ns / 1e9, "variant": variant,
+                                      "after_run_s": (t_ns - self._run_seen_ns) / 1e9})
+            self._plant_change = None
+
     def tick(self):
         """Advance one ECU tick.  Returns (rx log, tx log, ground truth or None)."""
         t_ns = self.t_ns
@@ -92,6 +123,8 @@ class ExcavatorSim:
         frames, self._pending = self._pending, []
         frames = [] if self.faults.deaf_driver(t_ns) else self.faults.filter_rx(frames, t_ns)
         rx_log = [self.ecu.on_frame(f, t_ns) for f in frames]
+        if self._plant_change is not None:
+            self._scheduled_change(t_ns)
         self.u = self.ecu.driver.coil_currents_a(t_ns)
         x, p, u, h = self.x, self.p, self.u, self.h_s
         x = plant.rk4(x, u, p, h, self.substeps)

@@ -37,6 +37,7 @@ CHANNELS = {
                                       "timed_out": "array:boolean"}, "ValveDriverState"),
     "/sim/faults": json_schema({"t_s": "number", "kind": "string", "message": "string", "source": "string",
                                 "start_s": "number"}, "InjectedFault"),
+    "/sim/plant": json_schema({"t_s": "number", "variant": "string", "after_run_s": "number"}, "PlantChange"),
 }
 
 
@@ -109,6 +110,12 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
                 batch += [("/can/rx", f["rx_ns"], f) for f in rx_log]
                 now = time.monotonic_ns()
                 batch += [("/can/tx", now, f) for f in tx_log]
+                if sim.plant_events:
+                    for ev in sim.plant_events:
+                        batch.append(("/sim/plant", now, ev))
+                        log_event("info", f"plant changed: {ev['variant']} at t = {ev['t_s']:.3f} s "
+                                          f"({ev['after_run_s']:.2f} s after the controller's RUN)")
+                    sim.plant_events.clear()
                 if gt is not None:
                     batch.append(("/sim/ground_truth", now, gt))
                     batch.append(("/tf", now, frame_transforms(now, gt["joint_angle_rad"], sim.x[SWING], links)))

@@ -6,7 +6,7 @@ own period.
 
 s is the quintic 10s^3 - 15s^4 + 6s^5.  The envelope e rises and falls over ramp_s with a
 smoothstep, so the motion starts and ends at rest.  Different periods keep the joints out of
-step, and the bucket's wide swing carries its absolute angle over ~70 deg.  That range is what
+step, and the bucket's wide swing carries its absolute angle over ~100 deg.  That range is what
 tells a payload's centre along the bucket (P3) from across it (Q3).  Every sample is checked
 against the cylinder strokes before a run can use it.
 """

@@ -108,3 +108,27 @@ def test_payload_truth_is_the_difference_of_first_moments(base_cfg):
     assert t["mass_kg"] == pytest.approx(1500.0)
     assert t["com_m"] == pytest.approx([0.80, 0.35], abs=2e-4)
     assert math.isclose(payload_truth(base_cfg, {})["mass_kg"], 0.0)
+
+
+def test_the_task_selects_what_the_controller_flies(base_cfg):
+    from firmware_py.excavator import ExcavatorController
+    from firmware_py.trajectory.poses import PoseSequence
+    from firmware_py.trajectory.straight_line import StraightLine
+    from rig.cells import with_overrides
+    for task, kind in (("line", StraightLine), ("identification_poses", PoseSequence), ("slow_motion", SlowWaves)):
+        app = ExcavatorController(with_overrides(base_cfg, {"trajectory.task": task}))
+        assert isinstance(app.line, kind), task
+
+
+def test_a_bad_task_or_plant_change_is_refused_by_name(base_cfg):
+    from drivers.can.bus import MemoryBus
+    from drivers.can.codec import Codec
+    from drivers.errors import ConfigError
+    from rig.cells import DBC, with_overrides
+    from sim_hil.excavator_sim import ExcavatorSim
+    with pytest.raises(ConfigError, match="trajectory.task"):
+        with_overrides(base_cfg, {"trajectory.task": "dig_a_hole"})
+    cfg = with_overrides(base_cfg, {"simulation.plant_change_variant": "elephant_in_bucket"})
+    a, _ = MemoryBus.pair(lambda: 0)
+    with pytest.raises(ConfigError, match="simulation.plant_change_variant.*payload_1500kg"):
+        ExcavatorSim(cfg, a, Codec(DBC))

@@ -1,0 +1,73 @@
+"""Issue 4 over the bus: `firmware-py identify --hil` as two real processes on udp_multicast
+(sim-hil excavator, firmware-py run flying trajectory.task), the identification computed from
+what the controller logged.  True values come from the plant's configuration."""
+import pytest
+
+from firmware_py.ident.gravity import NAMES, IdentificationError, true_parameters
+from rig.cells import with_overrides
+from rig.identify import (collect_hil, collect_lockstep, estimate, payload_truth, pose_sequence,
+                          track_payload_hil)
+from tests.conftest import CONFIG
+
+pytestmark = pytest.mark.system
+PORT = 43125          # the tests' own multicast port: a `make run` meanwhile is not heard
+
+
+def _twice(fn):
+    """One retry when the controller faulted on missing frames: this VM now and then stalls a
+    whole process for 50-70 ms (../shared/reference/realtime.md), which the controller's
+    3-cycle freshness limit rightly refuses; anything else fails at once."""
+    try:
+        return fn()
+    except IdentificationError as exc:
+        if "missing for" not in str(exc):
+            raise
+        return fn()
+
+
+@pytest.fixture(scope="module")
+def hil_estimate(base_cfg, tmp_path_factory):
+    logs = tmp_path_factory.mktemp("identify_hil")
+    sets = [f"logging.directory={logs}", f"bus.port={PORT}"]
+    rows = _twice(lambda: collect_hil(str(CONFIG), base_cfg, pose_sequence(base_cfg), sets=sets))
+    return estimate(base_cfg, rows)
+
+
+def test_static_identification_over_the_bus(base_cfg, hil_estimate):
+    truth = true_parameters(base_cfg["machine"])
+    assert hil_estimate.poses == len(base_cfg["identification"]["poses_deg"])
+    for n in ("P1", "P2", "P3", "Q3"):
+        assert abs(hil_estimate.theta[n] - truth[n]) <= 0.03 * abs(truth[n]), n
+    # Q1 and Q2 scatter more over the bus than in lockstep (0.02-5.3 % on Q2 over three runs);
+    # each within four of its standard errors
+    for n in NAMES:
+        assert abs(hil_estimate.theta[n] - truth[n]) <= 4 * hil_estimate.std_error[n], n
+
+
+def test_payload_tracked_over_the_bus(base_cfg, tmp_path_factory):
+    """The simulator loads the bucket 12 s after the controller's heartbeat says RUN; the
+    tracker runs over the controller's logged readings.  Over the bus the bucket's centre
+    wobbles more than in lockstep (README), so the mass and the large groups are held to 3 %
+    from 5 s after the change, the bucket's groups to 10 % from 10 s."""
+    groups0 = estimate(base_cfg, collect_lockstep(base_cfg, pose_sequence(base_cfg))).theta
+    logs = tmp_path_factory.mktemp("payload_hil")
+    rc = base_cfg["identification"]["recursive"]
+    run = _twice(lambda: track_payload_hil(str(CONFIG), base_cfg, groups0, rc["change_variant"], rc["change_at_s"],
+                                           sets=[f"logging.directory={logs}", f"bus.port={PORT}"]))
+    ev = run["change_event"]
+    assert ev["variant"] == "payload_1500kg"
+    assert rc["change_at_s"] <= ev["after_run_s"] <= rc["change_at_s"] + 0.2   # heartbeat every 100 ms
+    t_ch = run["changed_at_s"]
+    assert abs(t_ch - rc["change_at_s"]) < 0.3
+    truth = true_parameters(with_overrides(base_cfg, base_cfg["plant_variants"]["payload_1500kg"])["machine"])
+    loaded = payload_truth(base_cfg, base_cfg["plant_variants"]["payload_1500kg"])["mass_kg"]
+    late = [h for h in run["history"] if h[0] >= t_ch + 5.0]
+    assert late
+    for t, groups, mass in late:
+        assert abs(mass - loaded) <= 0.03 * loaded, (t, mass)
+        for n in ("P1", "P2"):
+            assert abs(groups[n] - truth[n]) <= 0.03 * truth[n], (t, n)
+        if t >= t_ch + 10.0:
+            for n in ("P3", "Q3"):
+                assert abs(groups[n] - truth[n]) <= 0.10 * truth[n], (t, n)
+    assert run["tracker"].rejected == 0
