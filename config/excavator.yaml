@@ -129,6 +129,8 @@ identification:
   # RLS with forgetting on the torques in motion, for the payload's mass and centre in the bucket
   # and each seal's friction, on top of the groups identified above
   recursive:
+    online: false                  # true: the controller runs the tracker every RUN cycle (/ctrl/payload),
+                                   # starting from controller.load_ff.gravity_groups / groups_file
     memory_s: 1.5                  # forgetting factor 1 - period / memory, per sample
     filter_hz: 0.4                 # both sides low-passed: the oil columns ring at a few hertz
     friction_speed_m_s: 0.005      # tanh width of the Coulomb friction column

@@ -130,7 +130,7 @@ SCHEMA = {
     "identification": {"poses_deg": PoseList(), "move_s": Num(0.2, 60.0), "settle_s": Num(0.0, 60.0), "hold_s": Num(0.2, 60.0),
                        "sample_s": Num(0.05, 60.0), "cond_limit": Num(1.0, 1e12),
                        "pressure_full_scale_pa": Num(1e6, 1e9), "creep_drag": Bool(),
-                       "recursive": {"memory_s": Num(0.05, 600.0), "filter_hz": Num(0.01, 10.0),
+                       "recursive": {"online": Bool(), "memory_s": Num(0.05, 600.0), "filter_hz": Num(0.01, 10.0),
                                      "friction_speed_m_s": Num(1e-5, 1.0), "torque_noise_nm": Vec(3, 1e-3, 1e7),
                                      "warmup_s": Num(0.0, 60.0), "model_refresh_s": Num(0.001, 60.0),
                                      "prior_mass_std_kg": Num(1.0, 1e6), "prior_moment_std_kg_m": Num(1.0, 1e6),

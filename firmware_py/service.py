@@ -45,6 +45,10 @@ CHANNELS = {
                                 "fault_bits": "integer"}, "StateChange"),
     "/ctrl/config": json_schema({"cycle": "integer", "event": "string", "detail": "string",
                                  "controller": {"type": "object"}}, "ConfigChange"),
+    "/ctrl/payload": json_schema({"cycle": "integer", "t_run_s": "number", "mass_kg": "number",
+                                  "moment_kg_m": "array:number", "groups": {"type": "object"}, "used": "integer",
+                                  "rejected": "integer", "resets": "integer", "friction": {"type": "object"}},
+                                 "PayloadEstimate"),
 }
 
 
@@ -173,6 +177,8 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
         core.hw.overruns = stats.overruns
         core.hw.max_period_us = max(core.hw.max_period_us, int(stats.last_period_us))
         batch += cycle_records(k, inp, out, rx_frames, tx_frames, n, wake, release, end, overrun)
+        if core.payload_record is not None:
+            batch.append(("/ctrl/payload", wake, core.payload_record))
         while seen_transitions < len(app.transitions):
             kk, st, reason = app.transitions[seen_transitions]
             seen_transitions += 1

@@ -58,7 +58,7 @@ def collect_lockstep(cfg: dict, seq: PoseSequence, phase_s: float = 0.005) -> li
     return rows
 
 
-def run_hil(config_path: str, task: str, timeout_s: float, sets=(), sim_sets=()) -> dict:
+def run_hil(config_path: str, task: str, timeout_s: float, sets=(), sim_sets=(), fw_sets=()) -> dict:
     """Two processes over the configured bus, as `make run` starts them: `sim-hil excavator` and
     `firmware-py run` flying trajectory.task = task.  Returns the controller's RUN cycles read back
     from its MCAP log, [(t_run_s, angles (3), rates (3), chamber pressures (6))]: what it saw
@@ -66,7 +66,7 @@ def run_hil(config_path: str, task: str, timeout_s: float, sets=(), sim_sets=())
     from drivers.mcap_read import read_mcap
     from firmware_py.demo import run_demo
     rc, r = run_demo(config_path, [*sets, f"trajectory.task={json.dumps(task)}"], timeout_s=timeout_s, quiet=True,
-                     summarise=False, sim_extra=sim_sets)
+                     summarise=False, sim_extra=sim_sets, fw_extra=fw_sets)
     fw = r["firmware"]
     if fw["final_state"] != "DONE":
         raise IdentificationError(f"the controller did not finish the {task} task over the bus: "
@@ -124,50 +124,92 @@ def estimate(cfg: dict, rows: list):
     return identify(samples_from_rows(cfg, rows), cond_limit=idc["cond_limit"], creep_drag=idc["creep_drag"])
 
 
-def track_payload(cfg: dict, plant_cfg: dict, groups0: dict, change: dict, change_at_s: float,
-                  record_every_s: float = 0.1) -> dict:
-    """Lockstep: the controller (cfg) flies the slow motion on the plant (plant_cfg) and feeds every RUN
-    cycle's bus readings (angles, rates, chamber pressures) to a PayloadTracker that starts from
-    the empty machine's groups0.  change_at_s into the motion the plant takes the overrides
-    `change` (say, a plant variant's payload in the bucket); the tracker is not told.
-    Returns the estimate's history [(t_s into the motion, groups, payload mass kg)]."""
-    from firmware_py.ident.payload import PayloadTracker
+def _history(records: list, until_s: float) -> list:
+    """[(t_s into the motion, groups, payload mass kg)] from the controller's payload records."""
+    return [(r["t_run_s"], r["groups"], r["mass_kg"]) for r in records if r["t_run_s"] <= until_s]
+
+
+def track_payload(cfg: dict, plant_cfg: dict, groups0: dict, change: dict, change_at_s: float) -> dict:
+    """Lockstep: the controller (cfg) flies the slow motion on the plant (plant_cfg), its online
+    payload tracker starting from the empty machine's groups0 and fed every RUN cycle's bus
+    readings.  change_at_s into the motion the plant takes the overrides `change` (say, a plant
+    variant's payload in the bucket); the controller is not told.  Returns the estimate's
+    history [(t_s into the motion, groups, payload mass kg)] and the tracker."""
+    from firmware_py.core import payload_tracker
     from sim_hil.excavator_sim import ExcavatorSim
     motion = slow_motion(cfg)
     if not 0.0 <= change_at_s < motion.duration_s:
         raise IdentificationError(f"identification.recursive.change_at_s = {change_at_s}: must lie within the "
                                   f"slow motion's {motion.duration_s} s")
-    idc = cfg["identification"]
     period_s = cfg["controller"]["period_s"]
-    tracker = PayloadTracker(cfg["machine"], groups0, period_s, idc["recursive"], idc["pressure_full_scale_pa"])
-    every = max(1, round(record_every_s / period_s))
-    history = []
+    tracker = payload_tracker(cfg, groups0)
+    records = []
     box = {}
 
     def make_sim(c, bus, codec):
         box["sim"] = ExcavatorSim(c, bus, codec)
         return box["sim"]
 
-    class Feeder(ControllerCore):
+    class Loader(ControllerCore):
+        """The rig's hand: loads the bucket at the exact cycle (over the bus the simulator does it
+        itself, simulation.plant_change_*)."""
         def cycle(self, overrun=False):
-            k = self.app.k_run if self.app.state == RUN else None
-            if k is not None and "changed" not in box and k * period_s >= change_at_s:
+            if self.app.state == RUN and "changed" not in box and self.app.k_run * period_s >= change_at_s:
                 box["sim"].change_plant(change)
-                box["changed"] = k * period_s
+                box["changed"] = self.app.k_run * period_s
             out = super().cycle(overrun)
-            if k is not None and k * period_s <= motion.duration_s:
-                inp = self.last[0]
-                tracker.update(tuple(inp.angle_rad[:3]), tuple(inp.rate_rad_s[:3]), tuple(inp.pressure_pa[:6]))
-                if k % every == 0:
-                    history.append((k * period_s, tracker.groups(), tracker.payload()["mass_kg"]))
+            if self.payload_record is not None:
+                records.append(self.payload_record)
             return out
 
-    res = run_lockstep(plant_cfg, str(DBC), lambda bus, codec: Feeder(cfg, bus, codec, reference=motion),
+    res = run_lockstep(plant_cfg, str(DBC), lambda bus, codec: Loader(cfg, bus, codec, reference=motion, tracker=tracker),
                        max_s=motion.duration_s + cfg["trajectory"]["hold_after_s"] + 5.0, make_sim=make_sim)
     app = res["node"].app
     if app.state != DONE:
         raise IdentificationError(f"the slow motion did not finish: controller in state {app.state} ({app.reason})")
-    return {"history": history, "tracker": tracker, "duration_s": motion.duration_s, "changed_at_s": box.get("changed")}
+    return {"history": _history(records, motion.duration_s), "tracker": tracker, "duration_s": motion.duration_s,
+            "changed_at_s": box.get("changed")}
+
+
+def track_payload_hil(config_path: str, cfg: dict, groups0: dict, variant: str, change_at_s: float,
+                      sim_sets=(), sets=()) -> dict:
+    """track_payload over the bus: the controller flies the slow motion in real time with its
+    online tracker on (identification.recursive.online, from groups0); the simulator loads the
+    bucket change_at_s after the controller's heartbeat says RUN (simulation.plant_change_*).
+    The history is the controller's /ctrl/payload log; the change's time, the simulator's."""
+    from drivers.mcap_read import read_mcap
+    motion = slow_motion(cfg)
+    sim_change = [*sim_sets, f"simulation.plant_change_variant={json.dumps(variant)}",
+                  f"simulation.plant_change_after_run_s={json.dumps(change_at_s)}"]
+    fw_sets = ["identification.recursive.online=true", f"controller.load_ff.gravity_groups={json.dumps(groups0)}"]
+    run = run_hil(config_path, "slow_motion", motion.duration_s + cfg["trajectory"]["hold_after_s"] + 60.0,
+                  sets=sets, sim_sets=sim_change, fw_sets=fw_sets)
+    events = read_mcap(run["sim_log"]).topic("/sim/plant")
+    if not events:
+        raise IdentificationError(f"the simulator's log has no plant change ({run['sim_log']})")
+    t_ev = events[0][0]
+    ctrl = [(t, c["t_run_s"]) for t, c in run["log"].topic("/ctrl/control") if "t_run_s" in c]
+    changed_at = min(ctrl, key=lambda tc: abs(tc[0] - t_ev))[1]
+    records = [r for _, r in run["log"].topic("/ctrl/payload")]
+    if not records:
+        raise IdentificationError(f"the controller's log has no payload estimates ({run['firmware_log']})")
+    last = records[-1]
+
+    class Logged:                     # the last estimate as the report reads a tracker
+        used, rejected, resets = last["used"], last["rejected"], last["resets"]
+
+        @staticmethod
+        def payload():
+            m, (mx, my) = last["mass_kg"], last["moment_kg_m"]
+            return {"mass_kg": m, "moment_kg_m": [mx, my], "com_m": [mx / m, my / m] if m > 1.0 else None}
+
+        @staticmethod
+        def friction():
+            return last["friction"]
+
+    return {"history": _history(records, motion.duration_s), "tracker": Logged, "duration_s": motion.duration_s,
+            "changed_at_s": changed_at, "change_event": events[0][1], "firmware_log": run["firmware_log"],
+            "sim_log": run["sim_log"]}
 
 
 def converged_at(history: list, truth: dict, tolerance: float, after_s: float = 0.0,
@@ -196,38 +238,6 @@ def payload_truth(plant_cfg: dict, change: dict) -> dict:
         return {"mass_kg": 0.0, "com_m": None}
     return {"mass_kg": m, "com_m": [(after["mass_kg"] * after["com_m"][i] - before["mass_kg"] * before["com_m"][i]) / m
                                     for i in range(2)]}
-
-
-def track_payload_hil(config_path: str, cfg: dict, groups0: dict, variant: str, change_at_s: float,
-                      sim_sets=(), record_every_s: float = 0.1, sets=()) -> dict:
-    """track_payload over the bus: the controller flies the slow motion in real time; the
-    simulator loads the bucket change_at_s after the controller's heartbeat says RUN
-    (simulation.plant_change_*).  The tracker then runs over the readings the controller logged,
-    cycle by cycle, as it would have online; the change's time comes from the simulator's log."""
-    from firmware_py.ident.payload import PayloadTracker
-    motion = slow_motion(cfg)
-    sim_change = [*sim_sets, f"simulation.plant_change_variant={json.dumps(variant)}",
-                  f"simulation.plant_change_after_run_s={json.dumps(change_at_s)}"]
-    run = run_hil(config_path, "slow_motion", motion.duration_s + cfg["trajectory"]["hold_after_s"] + 60.0,
-                  sets=sets, sim_sets=sim_change)
-    from drivers.mcap_read import read_mcap
-    events = read_mcap(run["sim_log"]).topic("/sim/plant")
-    if not events:
-        raise IdentificationError(f"the simulator's log has no plant change ({run['sim_log']})")
-    t_ev = events[0][0]
-    ctrl = [(t, c["t_run_s"]) for t, c in run["log"].topic("/ctrl/control") if "t_run_s" in c]
-    changed_at = min(ctrl, key=lambda tc: abs(tc[0] - t_ev))[1]
-    idc = cfg["identification"]
-    period_s = cfg["controller"]["period_s"]
-    tracker = PayloadTracker(cfg["machine"], groups0, period_s, idc["recursive"], idc["pressure_full_scale_pa"])
-    every = max(1, round(record_every_s / period_s))
-    history = []
-    for k, (t, q, rate, p) in enumerate(c for c in run["cycles"] if c[0] <= motion.duration_s):
-        tracker.update(q, rate, p)
-        if k % every == 0:
-            history.append((t, tracker.groups(), tracker.payload()["mass_kg"]))
-    return {"history": history, "tracker": tracker, "duration_s": motion.duration_s, "changed_at_s": changed_at,
-            "change_event": events[0][1], "firmware_log": run["firmware_log"], "sim_log": run["sim_log"]}
 
 
 def recursive_report(cfg: dict, plant_cfg: dict, groups0: dict, hil_config: str | None = None, sim_sets=()) -> dict:

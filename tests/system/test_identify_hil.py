@@ -46,7 +46,7 @@ def test_static_identification_over_the_bus(base_cfg, hil_estimate):
 
 def test_payload_tracked_over_the_bus(base_cfg, tmp_path_factory):
     """The simulator loads the bucket 12 s after the controller's heartbeat says RUN; the
-    tracker runs over the controller's logged readings.  Over the bus the bucket's centre
+    controller's online tracker (/ctrl/payload in its log) has to follow.  Over the bus the bucket's centre
     wobbles more than in lockstep (README), so the mass and the large groups are held to 3 %
     from 5 s after the change, the bucket's groups to 10 % from 10 s."""
     groups0 = estimate(base_cfg, collect_lockstep(base_cfg, pose_sequence(base_cfg))).theta
@@ -71,3 +71,4 @@ def test_payload_tracked_over_the_bus(base_cfg, tmp_path_factory):
             for n in ("P3", "Q3"):
                 assert abs(groups[n] - truth[n]) <= 0.10 * truth[n], (t, n)
     assert run["tracker"].rejected == 0
+    assert run["tracker"].resets >= 1

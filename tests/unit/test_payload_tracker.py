@@ -132,3 +132,18 @@ def test_a_bad_task_or_plant_change_is_refused_by_name(base_cfg):
     a, _ = MemoryBus.pair(lambda: 0)
     with pytest.raises(ConfigError, match="simulation.plant_change_variant.*payload_1500kg"):
         ExcavatorSim(cfg, a, Codec(DBC))
+
+
+def test_online_tracking_needs_the_empty_machines_groups(base_cfg):
+    from drivers.can.bus import MemoryBus
+    from drivers.can.codec import Codec
+    from drivers.errors import ConfigError
+    from firmware_py.core import ControllerCore
+    from rig.cells import DBC, with_overrides
+    cfg = with_overrides(base_cfg, {"identification.recursive.online": True})
+    _, b = MemoryBus.pair(lambda: 0)
+    with pytest.raises(ConfigError, match="identification.recursive.online.*gravity_groups"):
+        ControllerCore(cfg, b, Codec(DBC))
+    groups = true_parameters(base_cfg["machine"])
+    core = ControllerCore(with_overrides(cfg, {"controller.load_ff.gravity_groups": groups}), b, Codec(DBC))
+    assert core.tracker is not None and core.tracker.groups() == pytest.approx(groups)
