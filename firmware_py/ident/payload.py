@@ -18,12 +18,15 @@ choices make this identifiable in seconds where a free six-group fit on the same
   ring at a few hertz; filtered, the torques keep the slow gravity-and-friction part.  Because
   the filter is linear, filtering each side's terms sample by sample keeps the equation exact.
 - The inertia and Coriolis torques come from the front model (dynamics.FrontModel), evaluated
-  every sample from the resolver's rate and its raw difference, and only then filtered.  The
-  filtered result equals the model's inertia on the filtered acceleration, without
-  differentiating noise into the estimate.  Filtering the rate first and differentiating after
+  every sample from the resolver's rate and its raw difference, and only then filtered.  To first
+  order (M changes slowly with q) that is the model's inertia on the filtered acceleration, got
+  without differentiating noise into the estimate.  Filtering the rate first and differentiating after
   leaves 0.5-1.5 kN m on the boom: the rate's ringing squared is not the square of its mean.
   The model carries the current payload estimate, rebuilt every model_refresh_s; the payload's
   own rotational inertia is unknown, so it is treated as a point mass.
+
+A payload step (material in, material dumped) shows as a priori errors far above the expected
+residual: the payload's covariance then goes back to the prior (_watch_for_change).
 
 A chamber at 0 Pa gauge is a real reading in motion: the low side of a cylinder falls to tank
 pressure, the transducer's range floor.  Non-finite, negative or saturated readings are refused
@@ -197,7 +200,7 @@ class PayloadTracker:
         # length (an inertia built on a wild centre would corrupt the next estimates)
         mach = {"links": copy.deepcopy(self.machine["links"])}
         b = mach["links"]["bucket"]
-        r_max = b["length_m"] if "length_m" in b else self.geo.bucket_tip_m
+        r_max = b["length_m"]
         r = math.hypot(mx, my) / m
         if r > r_max:
             mx, my = mx * r_max / r, my * r_max / r
