@@ -134,7 +134,7 @@ def track_payload(cfg: dict, plant_cfg: dict, groups0: dict, change: dict, chang
     payload tracker starting from the empty machine's groups0 and fed every RUN cycle's bus
     readings.  change_at_s into the motion the plant takes the overrides `change` (say, a plant
     variant's payload in the bucket); the controller is not told.  Returns the estimate's
-    history [(t_s into the motion, groups, payload mass kg)] and the tracker."""
+    history [(t_s into the motion, groups, payload mass kg)] and the last payload record."""
     from firmware_py.core import payload_tracker
     from sim_hil.excavator_sim import ExcavatorSim
     motion = slow_motion(cfg)
@@ -167,7 +167,7 @@ def track_payload(cfg: dict, plant_cfg: dict, groups0: dict, change: dict, chang
     app = res["node"].app
     if app.state != DONE:
         raise IdentificationError(f"the slow motion did not finish: controller in state {app.state} ({app.reason})")
-    return {"history": _history(records, motion.duration_s), "tracker": tracker, "duration_s": motion.duration_s,
+    return {"history": _history(records, motion.duration_s), "final": records[-1], "duration_s": motion.duration_s,
             "changed_at_s": box.get("changed")}
 
 
@@ -193,21 +193,7 @@ def track_payload_hil(config_path: str, cfg: dict, groups0: dict, variant: str, 
     records = [r for _, r in run["log"].topic("/ctrl/payload")]
     if not records:
         raise IdentificationError(f"the controller's log has no payload estimates ({run['firmware_log']})")
-    last = records[-1]
-
-    class Logged:                     # the last estimate as the report reads a tracker
-        used, rejected, resets = last["used"], last["rejected"], last["resets"]
-
-        @staticmethod
-        def payload():
-            m, (mx, my) = last["mass_kg"], last["moment_kg_m"]
-            return {"mass_kg": m, "moment_kg_m": [mx, my], "com_m": [mx / m, my / m] if m > 1.0 else None}
-
-        @staticmethod
-        def friction():
-            return last["friction"]
-
-    return {"history": _history(records, motion.duration_s), "tracker": Logged, "duration_s": motion.duration_s,
+    return {"history": _history(records, motion.duration_s), "final": records[-1], "duration_s": motion.duration_s,
             "changed_at_s": changed_at, "change_event": events[0][1], "firmware_log": run["firmware_log"],
             "sim_log": run["sim_log"]}
 
@@ -264,19 +250,21 @@ def recursive_report(cfg: dict, plant_cfg: dict, groups0: dict, hil_config: str 
     timeline = [{"t_s": t, "after_change_s": t - t_ch, "mass_kg": m, "worst_rel_error": worst(g, before if t < t_ch else after)}
                 for t, g, m in run["history"]]
     final = run["history"][-1][1]
-    tr = run["tracker"]
+    last = run["final"]               # the controller's last payload record
+    m, (mx, my) = last["mass_kg"], last["moment_kg_m"]
     fr = plant_cfg["friction"]
     return {
         "mode": "hil" if hil_config else "lockstep",
         "change_variant": variant, "changed_at_s": t_ch, "motion_s": end, "tolerance": tol,
         "converged_after_change_s": None if conv is None else conv - t_ch,
         "before_change_worst_rel_error": worst(at_change[1], before),
-        "payload": {**tr.payload(), "true": payload_truth(plant_cfg, change)},
+        "payload": {"mass_kg": m, "moment_kg_m": [mx, my], "com_m": [mx / m, my / m] if m > 1.0 else None,
+                    "true": payload_truth(plant_cfg, change)},
         "groups": {n: {"value": final[n], "true_value": after[n], "rel_error": abs(final[n] - after[n]) / abs(after[n])}
                    for n in NAMES},
         "friction": {j: {**v, "plant_coulomb_n": fr["coulomb_n"][j], "plant_viscous_n_s_m": fr["viscous_n_s_m"][j]}
-                     for j, v in tr.friction().items()},
-        "samples_used": tr.used, "samples_rejected": tr.rejected, "covariance_resets": tr.resets,
+                     for j, v in last["friction"].items()},
+        "samples_used": last["used"], "samples_rejected": last["rejected"], "covariance_resets": last["resets"],
         "timeline": timeline, **{k: run[k] for k in ("firmware_log", "sim_log") if k in run}}
 
 

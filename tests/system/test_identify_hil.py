@@ -70,5 +70,5 @@ def test_payload_tracked_over_the_bus(base_cfg, tmp_path_factory):
         if t >= t_ch + 10.0:
             for n in ("P3", "Q3"):
                 assert abs(groups[n] - truth[n]) <= 0.10 * truth[n], (t, n)
-    assert run["tracker"].rejected == 0
-    assert run["tracker"].resets >= 1
+    assert run["final"]["rejected"] == 0
+    assert run["final"]["resets"] >= 1
