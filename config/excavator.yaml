@@ -131,7 +131,8 @@ identification:
   recursive:
     online: false                  # true: the controller runs the tracker every RUN cycle (/ctrl/payload),
                                    # starting from controller.load_ff.gravity_groups / groups_file
-    memory_s: 1.5                  # forgetting factor 1 - period / memory, per sample
+    memory_s: 1.5                  # forgetting factor 1 - period / memory, per sample, at a start or reset;
+    memory_max_s: 10.0             # the memory then grows by a second a second up to this (README)
     filter_hz: 0.4                 # both sides low-passed: the oil columns ring at a few hertz
     friction_speed_m_s: 0.005      # tanh width of the Coulomb friction column
     torque_noise_nm: [200.0, 200.0, 60.0]   # expected residual per joint: the equations' weights

@@ -46,6 +46,8 @@ class Inputs:
     missed_cycles: dict      # message name -> control cycles since its last accepted frame (None: never)
     masquerade: int = 0      # frames carrying our own ids from another sender, this cycle
     overrun: bool = False    # the loop missed this cycle's deadline
+    sample_index: dict | None = None   # message name -> the sensor's sample number of the frame in use
+                                       # (from its alive counters; None: never received)
 
 
 @dataclass(slots=True)

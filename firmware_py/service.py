@@ -32,7 +32,8 @@ CHANNELS = {
     **CAN_CHANNELS,
     "/ctrl/inputs": json_schema({"cycle": "integer", "angle_rad": "array:number", "rate_rad_s": "array:number",
                                  "pressure_pa": "array:number", "missed_cycles": {"type": "object"},
-                                 "masquerade": "integer", "overrun": "boolean"}, "ControllerInputs"),
+                                 "sample_index": {"type": "object"}, "masquerade": "integer", "overrun": "boolean"},
+                                "ControllerInputs"),
     "/ctrl/command": json_schema({"cycle": "integer", "state": "integer", "currents_ma": "array:number",
                                   "energise": "boolean", "fault_bits": "integer"}, "ValveCommand"),
     "/ctrl/control": json_schema({"cycle": "integer", "t_run_s": "number", "l_ref_m": "array:number",
@@ -93,7 +94,8 @@ def cycle_records(k: int, inp, out, rx_frames: list, tx_frames: list, expiration
     batch.append(("/ctrl/inputs", wake, {"cycle": k, "angle_rad": [_jsonable(v) for v in inp.angle_rad],
                                          "rate_rad_s": [_jsonable(v) for v in inp.rate_rad_s],
                                          "pressure_pa": [_jsonable(v) for v in inp.pressure_pa],
-                                         "missed_cycles": inp.missed_cycles, "masquerade": inp.masquerade,
+                                         "missed_cycles": inp.missed_cycles, "sample_index": inp.sample_index,
+                                         "masquerade": inp.masquerade,
                                          "overrun": inp.overrun}))
     batch.append(("/ctrl/command", end, {"cycle": k, "state": out.state, "currents_ma": out.currents_ma,
                                          "energise": out.energise, "fault_bits": out.fault_bits}))

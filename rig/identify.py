@@ -129,12 +129,14 @@ def _history(records: list, until_s: float) -> list:
     return [(r["t_run_s"], r["groups"], r["mass_kg"]) for r in records if r["t_run_s"] <= until_s]
 
 
-def track_payload(cfg: dict, plant_cfg: dict, groups0: dict, change: dict, change_at_s: float) -> dict:
+def track_payload(cfg: dict, plant_cfg: dict, groups0: dict, change: dict, change_at_s: float,
+                  bus_wrap=None) -> dict:
     """Lockstep: the controller (cfg) flies the slow motion on the plant (plant_cfg), its online
     payload tracker starting from the empty machine's groups0 and fed every RUN cycle's bus
     readings.  change_at_s into the motion the plant takes the overrides `change` (say, a plant
     variant's payload in the bucket); the controller is not told.  Returns the estimate's
-    history [(t_s into the motion, groups, payload mass kg)] and the last payload record."""
+    history [(t_s into the motion, groups, payload mass kg)] and the last payload record.
+    bus_wrap: wraps the controller's end of the link (say, sim_hil.lockstep.LateDelivery)."""
     from firmware_py.core import payload_tracker
     from sim_hil.excavator_sim import ExcavatorSim
     motion = slow_motion(cfg)
@@ -162,7 +164,10 @@ def track_payload(cfg: dict, plant_cfg: dict, groups0: dict, change: dict, chang
                 records.append(self.payload_record)
             return out
 
-    res = run_lockstep(plant_cfg, str(DBC), lambda bus, codec: Loader(cfg, bus, codec, reference=motion, tracker=tracker),
+    def make_node(bus, codec):
+        return Loader(cfg, bus if bus_wrap is None else bus_wrap(bus), codec, reference=motion, tracker=tracker)
+
+    res = run_lockstep(plant_cfg, str(DBC), make_node,
                        max_s=motion.duration_s + cfg["trajectory"]["hold_after_s"] + 5.0, make_sim=make_sim)
     app = res["node"].app
     if app.state != DONE:

@@ -8,6 +8,8 @@ simulator's next tick, as they would over a bus.
 """
 from __future__ import annotations
 
+import random
+
 from drivers.can.bus import MemoryBus
 from drivers.can.codec import Codec
 from sim_hil.excavator_sim import ExcavatorSim
@@ -39,3 +41,42 @@ def run_lockstep(cfg: dict, dbc_path: str, make_node, max_s: float, phase_s: flo
         if finished_at is not None and sim.t_ns - finished_at >= stop_after_finished_s * 1e9:
             break
     return {"truth": truth, "sim": sim, "node": node}
+
+
+class LateDelivery:
+    """The controller's end of the lockstep link, delivering as a loaded host does over the bus:
+    a drain (the controller's reads until the bus is empty) finds nothing with probability
+    p_none, so the next one finds two samples and the cache keeps the newer; with p_partial it
+    finds only the first frame of the sample (the boom's resolver), the rest coming with the
+    next.  Never two short drains in a row (the loop's phase drifts, it does not stop: the
+    controller's sensor timeout is not what this exercises).  Seeded: a run is still exact.  (Over udp_multicast on this VM, one HIL run: 10.6 % of
+    the cycles found no frame, 1.2 % the boom's alone; README, payload tracking over the bus.)"""
+
+    def __init__(self, bus: MemoryBus, seed: int, p_none: float, p_partial: float):
+        self.bus = bus
+        self.rng = random.Random(seed)
+        self.p_none, self.p_partial = p_none, p_partial
+        self._left = None          # frames this drain may still deliver (None: between drains)
+        self._was_short = False
+        self.short_drains = 0      # drains that found nothing or only the first frame
+
+    def recv(self):
+        if self._left is None:
+            u = self.rng.random()
+            short = not self._was_short
+            self._left = 0 if short and u < self.p_none else 1 if short and u < self.p_none + self.p_partial else -1
+            self._was_short = self._left >= 0
+            self.short_drains += self._was_short
+        if self._left == 0:
+            self._left = None
+            return None
+        f = self.bus.recv()
+        if f is None:
+            self._left = None
+            return None
+        if self._left > 0:
+            self._left -= 1
+        return f
+
+    def __getattr__(self, name):
+        return getattr(self.bus, name)

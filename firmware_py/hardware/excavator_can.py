@@ -13,9 +13,9 @@ import time
 import numpy as np
 
 from drivers.can import codec as cc
-from drivers.can.e2e import next_counter
+from drivers.can.e2e import COUNTER_MODULO, next_counter
 from drivers.can.fast_encoder import FastEncoder
-from drivers.can.fast_receiver import ST_SEQ, FastReceiver
+from drivers.can.fast_receiver import ST_LAST, ST_SEQ, FastReceiver
 from drivers.can.receiver import Receiver
 from drivers.can.records import (COMMAND_MESSAGES, ENABLE_ENERGISE, SENSOR_MESSAGES, CtrlHeartbeat, ValveCmd1,
                                  ValveCmd2, ValveCmdFd, message_set)
@@ -72,6 +72,7 @@ class ExcavatorCanHardware:
             self._in_idx = np.array([self.rx.slot[s] for s in _input_slots(kind)], dtype=np.intp)
             self._req_idx = tuple((n, self.rx.names.index(n)) for n in self.required)
             self._seq_view = self.rx.state[:, ST_SEQ]
+            self._cnt_view = self.rx.state[:, ST_LAST]
             self._enc = FastEncoder(codec, {n: _CMD_LAYOUT for n in COMMAND_MESSAGES[kind]})
             self._cmd = np.zeros(len(_CMD_LAYOUT))      # six coil currents (mA), the enable nibble
         else:
@@ -80,6 +81,9 @@ class ExcavatorCanHardware:
         self.heartbeat_every = heartbeat_every
         self.last_seq = {n: 0 for n in self.required}
         self.missed: dict = {n: None for n in self.required}
+        self.sample_index: dict = {n: None for n in self.required}
+        self._last_counter: dict = {n: None for n in self.required}
+        self._fids = {n: codec.frame_id(n) for n in self.required}
         self.pending_log: list = []    # raw frames received since the last read()
         self.masquerade_seen = 0
         self.clamped = 0
@@ -108,16 +112,18 @@ class ExcavatorCanHardware:
         slept through) is not evidence of a lost sensor — the overrun detector deals with it."""
         self.poll()
         if self.compiled:
-            seqs = self._seq_view.tolist()
+            seqs, cnts = self._seq_view.tolist(), self._cnt_view.tolist()
             for n, m in self._req_idx:
-                self._freshness(n, seqs[m])
+                self._freshness(n, seqs[m], cnts[m])
             v = self.rx.values.take(self._in_idx).tolist()     # NaN where a message never arrived
             angles, rates, pressures = v[0:4], v[4:8], v[8:17]
         else:
+            last = self.rx.last_counter
             for n in self.required:
-                self._freshness(n, self.rx.seq(n))
+                self._freshness(n, self.rx.seq(n), last.get(self._fids[n], -1))
             angles, rates, pressures = self._values(self.rx.cache)
-        inp = Inputs(angles, rates, pressures, dict(self.missed), self.masquerade_seen, overrun)
+        inp = Inputs(angles, rates, pressures, dict(self.missed), self.masquerade_seen, overrun,
+                     dict(self.sample_index))
         self.masquerade_seen = 0
         frames, self.pending_log = self.pending_log, []
         return inp, frames
@@ -133,10 +139,26 @@ class ExcavatorCanHardware:
         if warm is not None:
             warm()
 
-    def _freshness(self, n: str, seq: int) -> None:
+    def _freshness(self, n: str, seq: int, counter: int) -> None:
+        """counter: the alive counter of the message's last frame.  Besides the cycles without a
+        frame (missed), it keeps the sensor's own sample number of the frame in use (sample_index):
+        over the bus the loop's phase against the sensors drifts, so a cycle can find no new frame
+        and the next one two (the cache keeps the newer), and only the counters say how much plant
+        time lies between two readings.  The counter gives the count modulo 15, the accepted
+        frames (seq) a lower bound: the smallest count that fits both."""
         if seq != self.last_seq[n]:
+            new_frames = seq - self.last_seq[n]
             self.last_seq[n] = seq
             self.missed[n] = 0
+            last = self._last_counter[n]
+            self._last_counter[n] = counter
+            if last is None:
+                self.sample_index[n] = 0
+            else:
+                d = (counter - last) % COUNTER_MODULO
+                if d < new_frames:
+                    d += COUNTER_MODULO * -(-(new_frames - d) // COUNTER_MODULO)
+                self.sample_index[n] += d
         elif self.missed[n] is not None:
             self.missed[n] += 1
 

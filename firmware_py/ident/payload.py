@@ -26,7 +26,13 @@ choices make this identifiable in seconds where a free six-group fit on the same
   own rotational inertia is unknown, so it is treated as a point mass.
 
 A payload step (material in, material dumped) shows as a priori errors far above the expected
-residual: the payload's covariance then goes back to the prior (_watch_for_change).
+residual: the payload's covariance then goes back to the prior (_watch_for_change), and the
+forgetting's memory starts short again (_step's memory grows from memory_s to memory_max_s).
+
+Over the bus a cycle can find no new frame and the next one two (the loop's phase drifts
+against the sensors'); each control period stays one sample: the repeated reading and the
+doubled difference cancel in the filter.  Stepping on the frames' own sample numbers instead
+(Inputs.sample_index, from the alive counters) was tried and measured no better (README).
 
 A chamber at 0 Pa gauge is a real reading in motion: the low side of a cylinder falls to tank
 pressure, the transducer's range floor.  Non-finite, negative or saturated readings are refused
@@ -92,7 +98,12 @@ class PayloadTracker:
         prior = ([s["prior_mass_std_kg"] ** 2] + [s["prior_moment_std_kg_m"] ** 2] * 2
                  + [s["prior_coulomb_std_n"] ** 2] * 3 + [s["prior_viscous_std_n_s_m"] ** 2] * 3)
         self.prior = np.array(prior)
+        if s["memory_max_s"] < s["memory_s"]:
+            raise IdentificationError(f"identification.recursive.memory_max_s = {s['memory_max_s']}: allowed "
+                                      f"memory_s ({s['memory_s']}) or more")
+        self.memory_s, self.memory_max_s = s["memory_s"], s["memory_max_s"]
         self.rls = Rls(np.zeros(N_PARAMS), prior, 1.0 - period_s / s["memory_s"], p_max=prior)
+        self._memory_from = 0             # samples used at the start or the last reset
         self.reset_sigma = s["reset_sigma"]
         self.reset_after = max(1, round(s["reset_after_s"] / period_s))
         self.reset_holdoff = max(1, round(s["reset_holdoff_s"] / period_s))
@@ -155,6 +166,12 @@ class PayloadTracker:
         yf, Xf = z[:3], z[3:].reshape(3, N_PARAMS)
         self.last_innovation = (yf - Xf @ self.rls.theta) * self.w     # a priori, in noise units
         self._watch_for_change()
+        # the memory grows a second a second from memory_s at a start or reset to memory_max_s:
+        # short while the estimate is far off, long once it has settled (a fixed 1.5 s let the
+        # settled estimate follow the residual's slow wander; a fixed 10 s kept the transient
+        # after a step for too long: README)
+        memory = min(self.memory_max_s, self.memory_s + (self.used - self._memory_from) * self.dt)
+        self.rls.lam = 1.0 - self.dt / memory
         for j in range(3):
             self.rls.update(Xf[j] * self.w[j], yf[j] * self.w[j], forget=(j == 2))
         self.used += 1
@@ -186,7 +203,7 @@ class PayloadTracker:
             P[N_PAYLOAD:, N_PAYLOAD:] = P_f
             self.rls.P = P
             self.resets += 1
-            self._last_reset = self.used
+            self._last_reset = self._memory_from = self.used
             self._over = 0
 
     def _refresh_model(self) -> None:

@@ -88,3 +88,36 @@ def test_without_the_covariance_reset_forgetting_alone_is_slower(base_cfg, group
     assert slow["covariance_resets"] == 0
     assert report["covariance_resets"] >= 1
     assert slow["converged_after_change_s"] is None or slow["converged_after_change_s"] > report["converged_after_change_s"]
+
+
+def test_followed_as_the_bus_delivers_on_a_loaded_host(base_cfg, groups0):
+    """Over udp_multicast on this VM about one cycle in ten finds no new frame and the next one
+    two, and now and then only the boom's frame of a sample has arrived (LateDelivery reproduces
+    that, seeded); the controller flies on what it got.  Still within 10 s, and the same bounds."""
+    from sim_hil.lockstep import LateDelivery
+    rc = base_cfg["identification"]["recursive"]
+    change = base_cfg["plant_variants"][rc["change_variant"]]
+    buses = []
+
+    def late(bus):
+        buses.append(LateDelivery(bus, seed=3, p_none=0.106, p_partial=0.012))
+        return buses[-1]
+
+    run = track_payload(base_cfg, base_cfg, groups0, change, rc["change_at_s"], bus_wrap=late)
+    after = true_parameters(with_overrides(base_cfg, change)["machine"])
+    conv = converged_at(run["history"], after, rc["tolerance"], run["changed_at_s"], run["duration_s"])
+    assert conv is not None and conv - run["changed_at_s"] <= 10.0, conv
+    assert run["final"]["mass_kg"] == pytest.approx(1500.0, rel=0.02)
+    assert buses[0].short_drains > 250          # the delivery really was irregular (3000 cycles)
+
+
+def test_the_growing_memory_settles_sooner_than_a_fixed_short_one(base_cfg, groups0, report):
+    """The forgetting's memory grows from memory_s after the reset to memory_max_s; held at the
+    short memory_s the settled estimate follows the residual's wander and stays out of the 3 %
+    band longer (6.6-6.7 s against 5.1-5.5 s over six seeds, README)."""
+    rc = base_cfg["identification"]["recursive"]
+    fixed = with_overrides(base_cfg, {"identification.recursive.memory_max_s": rc["memory_s"]})
+    short = recursive_report(fixed, fixed, groups0)
+    assert short["converged_after_change_s"] is not None
+    assert short["converged_after_change_s"] > report["converged_after_change_s"] + 0.5, \
+        (short["converged_after_change_s"], report["converged_after_change_s"])

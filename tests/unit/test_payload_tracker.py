@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from drivers.geometry import FrontGeometry
-from firmware_py.ident.gravity import NAMES, true_parameters
+from firmware_py.ident.gravity import NAMES, IdentificationError, true_parameters
 from firmware_py.ident.payload import PayloadTracker
 from firmware_py.ident.rls import Rls
 from firmware_py.trajectory.excitation import SlowWaves
@@ -147,3 +147,9 @@ def test_online_tracking_needs_the_empty_machines_groups(base_cfg):
     groups = true_parameters(base_cfg["machine"])
     core = ControllerCore(with_overrides(cfg, {"controller.load_ff.gravity_groups": groups}), b, Codec(DBC))
     assert core.tracker is not None and core.tracker.groups() == pytest.approx(groups)
+
+
+def test_a_memory_that_would_shrink_is_refused_by_name(base_cfg):
+    rc = dict(base_cfg["identification"]["recursive"], memory_max_s=base_cfg["identification"]["recursive"]["memory_s"] / 2)
+    with pytest.raises(IdentificationError, match="memory_max_s.*allowed memory_s"):
+        PayloadTracker(base_cfg["machine"], true_parameters(base_cfg["machine"]), base_cfg["controller"]["period_s"], rc)
