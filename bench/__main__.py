@@ -74,7 +74,7 @@ def bench_loop(a):
 
 def bench_costs(a):
     """Per-cycle cost breakdown (lockstep, real objects); aerial controller with 2 and 8 vehicles."""
-    from bench.costs import aerial_costs, excavator_cycle_costs, floor_iterations
+    from bench.costs import aerial_costs, excavator_cycle_costs, floor_iterations, payload_tracker_cost
     for cfg_name, label in (("excavator.yaml", "100 Hz classic"), ("rig-fd-1khz.yaml", "1 kHz FD")):
         parts = excavator_cycle_costs(cfg_name)
         for k, v in parts.items():
@@ -82,6 +82,10 @@ def bench_costs(a):
             row(f"cost excavator {label}", f"{k} (p50 / p99 / max over {v['n']} RUN cycles)", v["p99_us"], "us p99",
                 f"p50 {v['p50_us']:.1f}, max {v['max_us']:.0f}" + ("; target p99 <= 100 us" if target else ""),
                 (v["p99_us"] <= 100.0) if target else None)
+    tc = payload_tracker_cost()
+    row("cost excavator 100 Hz classic", f"payload tracker update, online (p50 / p99 / max over {tc['n']} RUN cycles of "
+        "the slow motion)", tc["p99_us"], "us p99", f"p50 {tc['p50_us']:.0f}, max {tc['max_us']:.0f}; after the command "
+        "is sent, outside the compute")
     # the compiled RUN step against the same step in the interpreter, alternating, side by side
     ab = {True: [], False: []}
     for _ in range(1 if a.quick else 3):

@@ -21,6 +21,7 @@ import gc
 import tempfile
 import time
 
+import firmware_py.core as core
 from drivers import aerial_config, excavator_config
 from drivers.mcap_log import McapLogger
 from drivers.timing import ScheduledGc
@@ -142,6 +143,39 @@ def excavator_cycle_costs(config="excavator.yaml", max_s=12.0, overrides: dict |
     parts = res["node"].parts
     return {k: {"p50_us": _pct(v, 0.5) / 1e3, "p99_us": _pct(v, 0.99) / 1e3, "max_us": max(v) / 1e3, "n": len(v)}
             for k, v in parts.items() if v}
+
+
+def payload_tracker_cost() -> dict:
+    """The online payload tracker's update (identification.recursive.online) on the readings of
+    the configured slow motion with its payload change, in lockstep: p50 / p99 / max.  The live
+    loop runs it after the cycle's command is sent, so it is not part of the compute."""
+    from firmware_py.ident.gravity import true_parameters
+    from rig.identify import track_payload
+    cfg = excavator_config.load(ROOT / "config" / "excavator.yaml")
+    rc = cfg["identification"]["recursive"]
+    made = core.payload_tracker
+    times = []
+
+    def timed_tracker(*args, **kw):
+        tr = made(*args, **kw)
+        update = tr.update
+
+        def timed(*a):
+            t0 = clock()
+            ok = update(*a)
+            times.append(clock() - t0)
+            return ok
+        tr.update = timed
+        return tr
+
+    core.payload_tracker = timed_tracker       # rig.identify imports it at the call
+    try:
+        track_payload(cfg, cfg, true_parameters(cfg["machine"]), cfg["plant_variants"][rc["change_variant"]],
+                      rc["change_at_s"])
+    finally:
+        core.payload_tracker = made
+    return {"p50_us": _pct(times, 0.5) / 1e3, "p99_us": _pct(times, 0.99) / 1e3, "max_us": max(times) / 1e3,
+            "n": len(times)}
 
 
 def _busy(n: int) -> int:

@@ -150,7 +150,7 @@ class PayloadTracker:
         qdd = (rate - self._prev_rate) / self.dt if self._prev_rate is not None else np.zeros(3)
         self._prev_rate = rate
         Y = regressor(*q)
-        dyn = np.array(self.model.joint_torques(q, rate, qdd)) - np.array(self.model.gravity(q))
+        dyn = np.array(self.model.inertial_torques(q, rate, qdd))
         y = tau - Y @ self.theta0 - dyn
         _, E = self.geo.piston_displacements(*q)
         X = np.zeros((3, N_PARAMS))

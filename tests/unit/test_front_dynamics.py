@@ -37,7 +37,21 @@ def test_gravity_and_centripetal_terms_match_the_plant(both, q, qd):
     c = model.coriolis(q, qd)
     for i in range(3):
         assert g[i] == pytest.approx(h0[i], rel=1e-9, abs=1e-6)
-        assert c[i] == pytest.approx(h[i] - h0[i], rel=1e-4, abs=1e-3)
+        assert c[i] == pytest.approx(h[i] - h0[i], rel=1e-9, abs=1e-6)
+
+
+@pytest.mark.parametrize("q, qd", list(zip(QS, QDS)))
+def test_newton_euler_equals_the_mass_matrix_and_the_plants_terms(both, q, qd):
+    """The recursive form against this model's own M (built from the Jacobians) times a
+    joint acceleration, plus the plant's centripetal terms: exact, not by differences."""
+    model, p = both
+    qdd = (0.7, -1.3, 2.1)
+    _, h0 = ex.rigid_body(*q, 0.0, 0.0, 0.0, p)
+    _, h = ex.rigid_body(*q, *qd, p)
+    M = model.mass_matrix(q)
+    got = model.inertial_torques(q, qd, qdd)
+    for i in range(3):
+        assert got[i] == pytest.approx(sum(M[i][j] * qdd[j] for j in range(3)) + h[i] - h0[i], rel=1e-9, abs=1e-6)
 
 
 def test_full_inverse_dynamics_is_consistent(both):
@@ -47,5 +61,5 @@ def test_full_inverse_dynamics_is_consistent(both):
     M = [[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]]
     tau = model.joint_torques(q, qd, qdd)
     for i in range(3):
-        assert tau[i] == pytest.approx(sum(M[i][j] * qdd[j] for j in range(3)) + h[i], rel=1e-5)
+        assert tau[i] == pytest.approx(sum(M[i][j] * qdd[j] for j in range(3)) + h[i], rel=1e-9)
     assert math.isfinite(sum(tau))
