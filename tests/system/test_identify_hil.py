@@ -46,9 +46,8 @@ def test_static_identification_over_the_bus(base_cfg, hil_estimate):
 
 def test_payload_tracked_over_the_bus(base_cfg, tmp_path_factory):
     """The simulator loads the bucket 12 s after the controller's heartbeat says RUN; the
-    controller's online tracker (/ctrl/payload in its log) has to follow.  Over the bus the bucket's centre
-    wobbles more than in lockstep (README), so the mass and the large groups are held to 3 %
-    from 5 s after the change, the bucket's groups to 10 % from 10 s."""
+    controller's online tracker (/ctrl/payload in its log) has to follow: the mass and the large
+    groups within 3 % from 5 s after the change, every group from 10 s."""
     groups0 = estimate(base_cfg, collect_lockstep(base_cfg, pose_sequence(base_cfg))).theta
     logs = tmp_path_factory.mktemp("payload_hil")
     rc = base_cfg["identification"]["recursive"]
@@ -67,8 +66,12 @@ def test_payload_tracked_over_the_bus(base_cfg, tmp_path_factory):
         assert abs(mass - loaded) <= 0.03 * loaded, (t, mass)
         for n in ("P1", "P2"):
             assert abs(groups[n] - truth[n]) <= 0.03 * truth[n], (t, n)
-        if t >= t_ch + 10.0:
-            for n in ("P3", "Q3"):
-                assert abs(groups[n] - truth[n]) <= 0.10 * truth[n], (t, n)
+    # the issue's bound: every group within 3 % of the loaded plant 10 s after the change, and
+    # staying there to the end of the motion
+    settled = [h for h in run["history"] if h[0] >= t_ch + 10.0]
+    assert settled
+    for t, groups, mass in settled:
+        for n in NAMES:
+            assert abs(groups[n] - truth[n]) <= 0.03 * abs(truth[n]), (t, n, groups[n], truth[n])
     assert run["final"]["rejected"] == 0
     assert run["final"]["resets"] >= 1
