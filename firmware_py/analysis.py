@@ -83,3 +83,19 @@ def attribute_timeouts(cmd_ns: list, driver_records: list, timeout_s: float, per
         was = now
     late = notice_s * 1e9
     return len(gaps), per_driver, sum(1 for t in onsets if not any(a <= t <= b + late for a, b in gaps))
+
+
+def sample_delivery(inputs: list, message: str = "ANG_BOOM") -> dict | None:
+    """How the sensor's samples reached the loop, cycle by cycle (/ctrl/inputs records): how many
+    new samples each cycle found, by the message's sample number (its alive counters).  Over the
+    bus the loop's phase drifts against the sensors', so a cycle can find none and the next two;
+    in lockstep every cycle finds one.  None for logs without sample numbers."""
+    idx = [r["sample_index"].get(message) for r in inputs if r.get("sample_index")]
+    idx = [i for i in idx if i is not None]
+    if len(idx) < 2:
+        return None
+    steps = [b - a for a, b in zip(idx, idx[1:])]
+    n = len(steps)
+    return {"message": message, "cycles": n, "none": sum(1 for d in steps if d == 0) / n,
+            "one": sum(1 for d in steps if d == 1) / n, "more": sum(1 for d in steps if d > 1) / n,
+            "max": max(steps), "samples": idx[-1] - idx[0]}

@@ -11,7 +11,7 @@ import sys
 
 from drivers.geometry import FrontGeometry
 from drivers.mcap_read import read_mcap
-from firmware_py.analysis import hil_summary
+from firmware_py.analysis import hil_summary, sample_delivery
 from firmware_py.plotting import FigureSink, state_timeline
 from firmware_py.trajectory.straight_line import StraightLine
 
@@ -130,6 +130,11 @@ def write_report(fw_path: str, out_dir: str, sim_path: str | None = None) -> dic
         lines.append(f"- loop: {len(timing)} cycles, wake latency p50 {lat[len(lat) // 2]:.0f} us, "
                      f"p99 {lat[int(len(lat) * 0.99)]:.0f} us, max {lat[-1]:.0f} us, "
                      f"overruns {sum(1 for r in timing if r['overrun'])}")
+    sd = sample_delivery([r for _, r in fw.topic("/ctrl/inputs")])
+    if sd:
+        lines.append(f"- sensor samples ({sd['message']}'s alive counter): {sd['one'] * 100:.1f} % of the cycles found "
+                     f"one new, {sd['none'] * 100:.1f} % none, {sd['more'] * 100:.1f} % two or more (at most "
+                     f"{sd['max']}); {sd['samples']} samples in {sd['cycles']} cycles")
     if fs:
         lines.append(f"- frames rejected: {fs.get('frames', {}).get('rx_rejected', '?')}")
     lines += ["", *[f"![{f}]({f})" for f in figs]]

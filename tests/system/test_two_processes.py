@@ -340,3 +340,7 @@ def test_report_writes_the_plots_and_a_summary_with_the_runs_figures(demo, tmp_p
     md = (tmp_path / "report.md").read_text()
     m = r["metrics"]["tip_error_truth"]
     assert f"max {m['max_abs_m'] * 100:.2f} cm" in md and "final state: DONE" in md
+    # how the samples reached the loop, from the alive counters: every cycle is accounted for
+    line = next(ln for ln in md.splitlines() if ln.startswith("- sensor samples (ANG_BOOM"))
+    shares = [float(x) for x in re.findall(r"([0-9.]+) %", line)]
+    assert len(shares) == 3 and sum(shares) == pytest.approx(100.0, abs=0.2), line

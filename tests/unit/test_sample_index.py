@@ -53,3 +53,13 @@ def test_no_frame_yet_has_no_sample_number(base_cfg):
     _, ctrl_end = MemoryBus.pair(lambda: 0)
     inp, _ = ExcavatorCanHardware(ctrl_end, codec).read()
     assert inp.sample_index == {n: None for n in SENSORS}
+
+
+def test_delivery_summary_counts_the_cycles_by_new_samples():
+    from firmware_py.analysis import sample_delivery
+    seq = [0, 1, 2, 2, 4, 5, 6, 6, 6, 9, 10]           # steps 1 1 0 2 1 1 0 0 3 1
+    recs = [{"sample_index": {"ANG_BOOM": i, "PRESS_1": i}} for i in seq]
+    sd = sample_delivery([{"sample_index": None}] + recs)   # a cycle before any frame: skipped
+    assert sd["cycles"] == 10 and sd["samples"] == 10 and sd["max"] == 3
+    assert (sd["one"], sd["none"], sd["more"]) == pytest.approx((0.5, 0.3, 0.2))
+    assert sample_delivery([{"cycle": 1}, {"cycle": 2}]) is None     # a log from before sample numbers
