@@ -27,7 +27,7 @@ choices make this identifiable in seconds where a free six-group fit on the same
 
 A payload step (material in, material dumped) shows as a priori errors far above the expected
 residual: the payload's covariance then goes back to the prior (_watch_for_change), and the
-forgetting's memory starts short again (_step's memory grows from memory_s to memory_max_s).
+forgetting's memory starts short again (it grows from memory_s to memory_max_s).
 
 Over the bus a cycle can find no new frame and the next one two (the loop's phase drifts
 against the sensors'); each control period stays one sample: the repeated reading and the

@@ -8,8 +8,8 @@ from drivers.can.bus import MemoryBus
 from drivers.can.codec import Codec
 from drivers.can.records import SENSOR_MESSAGES
 from firmware_py.hardware.excavator_can import ExcavatorCanHardware
+from rig.cells import DBC
 from sim_hil.excavator_sim import ExcavatorSim
-from tests.unit.test_fast_receiver import DBC
 
 SENSORS = SENSOR_MESSAGES["classic"]
 
