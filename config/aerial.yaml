@@ -86,6 +86,12 @@ controller:
   # arrival - stamp).  An unsynchronised 20 ms loop reads samples 0-10 ms old; uncompensated,
   # every 4 ms of age costs NTSM about a sixth more IAE (README, Aerial manipulators).
   extrapolate_telemetry: true
+  # [A] beyond the paper: a lead on the attitude setpoint, roll + (lead / T) (roll - previous roll),
+  # that makes up for the vehicle's attitude loop (a first-order lag of 1 / MC_ROLL_P seconds).
+  # 0 = off (the paper's controller), a number of seconds, or from_vehicle: 1 / MC_ROLL_P and
+  # 1 / MC_PITCH_P read from each vehicle (PARAM_REQUEST_READ) before arming.  With it NTSM flies on
+  # PX4's default MC_ROLL_P = 6.5, but the deviation coupling no longer helps (README).
+  attitude_lead_s: 0.0
 
 # Link faults of the virtual vehicles (sim_hil/multicopter/faults.py), e.g.
 #   - {kind: telemetry_drop, vehicle: 0, at_s: 12.0, duration_s: 1.0, message: LOCAL_POSITION_NED}

@@ -35,6 +35,18 @@ class GainList:
         return [validate(v, self.spec, f"{key}[{i}]") for i, v in enumerate(value)]
 
 
+class AttitudeLead:
+    """The lead that makes up for the vehicles' attitude-loop lag: seconds in [0, 1] (0 = off), or
+    `from_vehicle`: 1 / MC_ROLL_P and 1 / MC_PITCH_P as each vehicle reports them over MAVLink."""
+
+    def check(self, key, value):
+        if value == "from_vehicle":
+            return value
+        if isinstance(value, str):
+            raise ConfigError(key, value, "a number of seconds in [0.0, 1.0] (0 = off) or from_vehicle")
+        return Num(0.0, 1.0).check(key, value)
+
+
 LINK_FAULT_KINDS = ("telemetry_drop", "inbound_drop", "garbage", "nan_position", "forged_setpoint")
 
 
@@ -123,7 +135,8 @@ SCHEMA = {
                                      "gamma": Vec(3, 0.0, 1.0), "sigma1": Vec(3, 0.0, 1e3), "sigma2": Vec(3, 0.0, 1e3)}),
                    "pid": GainList({"mbar": Vec(3, 1e-4, 100.0), "kp": Vec(3, 0.0, 1e3), "ki": Vec(3, 0.0, 1e3),
                                     "kd": Vec(3, 0.0, 1e3)}),
-                   "pid_form": Choice(("velocity", "position")), "extrapolate_telemetry": Bool()},
+                   "pid_form": Choice(("velocity", "position")), "extrapolate_telemetry": Bool(),
+                   "attitude_lead_s": AttitudeLead()},
     "faults": FaultList(),
     "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True)},
 }

@@ -15,6 +15,10 @@ from firmware_py.aerial.laws import NtsmDcc, NtsmGains, PidGains, TdePid, force_
 from firmware_py.aerial.offboard import FLYING, OffboardClient
 
 G = 9.81
+# the vehicle parameters the attitude lead is read from (from_vehicle), and the values accepted:
+# PX4's attitude P gain in 1/s, so the lead 1/P lies in [0.02, 1] s
+LEAD_PARAMS = ("MC_ROLL_P", "MC_PITCH_P")
+LEAD_PARAM_RANGE = (1.0, 50.0)
 
 
 def reference(t: float, offset) -> tuple:
@@ -44,8 +48,12 @@ class AerialApp:
         self.ctl = ctl
         self.n = len(cfg["vehicles"])
         self.signing_key = key_from_hex(cfg["link"]["signing_key_hex"])
+        lead = ctl["attitude_lead_s"]
+        wanted = {name: LEAD_PARAM_RANGE for name in LEAD_PARAMS} if lead == "from_vehicle" else {}
         self.clients = [OffboardClient(i + 1, stale_s=ctl["telemetry_stale_s"], signing_key=self.signing_key,
-                                       signing_timestamp=signing_timestamp) for i in range(self.n)]
+                                       signing_timestamp=signing_timestamp, params_wanted=wanted) for i in range(self.n)]
+        self.lead_setting = lead
+        self.att_prev: list = [None] * self.n      # the last (roll, pitch) before the lead, per vehicle
         self.offsets = [tuple(v["start_ned_m"][:2]) + (0.0,) for v in cfg["vehicles"]]
         self.masses = ctl["nominal_mass_kg"]
         self.law = make_law(ctl, law_name, self.masses, dcc)
@@ -53,6 +61,14 @@ class AerialApp:
         self.extrapolate = ctl["extrapolate_telemetry"]
         self.t_exp0 = None
         self.rows: list = []
+
+    def lead_s(self, i: int) -> tuple:
+        """Vehicle i's attitude lead (roll, pitch), s: the configured one, or 1/MC_ROLL_P and
+        1/MC_PITCH_P as the vehicle reported them (its attitude loop's time constant)."""
+        if self.lead_setting != "from_vehicle":
+            return self.lead_setting, self.lead_setting
+        prm = self.clients[i].params
+        return tuple(1.0 / prm[name] for name in LEAD_PARAMS)
 
     def receive(self, i: int, msg, t: float) -> None:
         self.clients[i].receive(msg, t)
@@ -99,9 +115,23 @@ class AerialApp:
                 f_app = thrust * self.masses[i] * G / hover
                 cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
                 applied.append((-f_app * cr * sp, f_app * sr, -f_app * cr * cp))
-                sps.append(clients[i].attitude_setpoint(roll, pitch, 0.0, thrust))
-            self.law.applied(applied)
+                sps.append(clients[i].attitude_setpoint(*self._lead(i, roll, pitch, lim), 0.0, thrust))
+            self.law.applied(applied)       # the force before the lead: what the vehicle will settle to
             # the record is what was measured, against the reference at the time it was measured
             self.rows.append({"t_s": te, "p": [c.pos[1] for c in clients],
                               "p_d": [reference(te - ages[i], self.offsets[i])[0] for i in range(n)], "age_s": ages})
         return [c.step(t, sps[i]) for i, c in enumerate(clients)]
+
+    def _lead(self, i: int, roll: float, pitch: float, lim: float) -> tuple:
+        """The attitude sent: roll + (lead / T) (roll - roll one period ago), pitch likewise, within
+        the tilt limit.  PX4's attitude loop answers a step of its setpoint like a first-order lag of
+        time constant 1/MC_ROLL_P; this lead cancels that lag for the slow part of the command, so
+        the tilt (and with it the horizontal force) arrives when the law asked for it."""
+        prev, self.att_prev[i] = self.att_prev[i], (roll, pitch)
+        lead = self.lead_s(i)
+        if prev is None or (lead[0] == 0.0 and lead[1] == 0.0):
+            return roll, pitch
+        T = self.ctl["period_s"]
+        r = roll + lead[0] / T * (roll - prev[0])
+        p = pitch + lead[1] / T * (pitch - prev[1])
+        return max(-lim, min(lim, r)), max(-lim, min(lim, p))

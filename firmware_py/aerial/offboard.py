@@ -5,10 +5,13 @@ Sequence (../shared/reference/px4-offboard.md): raise LOCAL_POSITION_NED to the 
 OFFBOARD (176: 1, 6, 0), check every COMMAND_ACK and retry TEMPORARILY_REJECTED, confirm armed and
 OFFBOARD from the heartbeat, notice when the vehicle leaves OFFBOARD or its telemetry goes stale
 (then stop commanding, request Hold, and report FAULT).  Own system id 245.
+Parameters the controller needs from the vehicle (`params_wanted`: name -> allowed range) are read
+with PARAM_REQUEST_READ while the setpoints pre-stream; it does not arm before it has them all.
 """
 from __future__ import annotations
 
 import math
+import struct
 
 from pymavlink.dialects.v20 import common as mav
 
@@ -22,7 +25,7 @@ WAIT, STREAM, ARMING, SWITCHING, FLYING, FAULT = "WAIT", "STREAM", "ARMING", "SW
 
 class OffboardClient:
     def __init__(self, target_sysid: int, stale_s: float = 0.5, prestream_s: float = 1.0, position_rate_hz: float = 100.0,
-                 signing_key: bytes | None = None, signing_timestamp: int = 0):
+                 signing_key: bytes | None = None, signing_timestamp: int = 0, params_wanted: dict | None = None):
         self.target = target_sysid
         self.mav = signed_link(CLIENT_SYSID, 190, signing_key, signing_timestamp)
         self.state = WAIT
@@ -42,6 +45,9 @@ class OffboardClient:
         self.rejections = 0
         self.rejected_nonfinite = 0
         self.events: list = []
+        self.params_wanted = dict(params_wanted or {})     # name -> (lo, hi)
+        self.params: dict = {}                             # name -> value, as the vehicle reported it
+        self._param_asks: dict = {}                        # name -> (last request t, requests)
 
     def _go(self, t, state, reason=""):
         self.state, self.t_state, self.reason = state, t, reason
@@ -64,6 +70,8 @@ class OffboardClient:
                 self.pos_prev = self.pos
             self.pos = (t, vals[:3], vals[3:], stamp)
             self._track_offset(t - stamp, t)
+        elif typ == "PARAM_VALUE":
+            self._param_value(msg, t)
         elif typ == "COMMAND_ACK" and self.pending and msg.command == self.pending[0]:
             if msg.result == mav.MAV_RESULT_ACCEPTED:
                 self.pending = None
@@ -76,6 +84,36 @@ class OffboardClient:
                 self.pending = (self.pending[0], -math.inf, self.pending[2])   # retry next cycle
             else:
                 self._go(t, FAULT, f"command {msg.command} refused with result {msg.result}")
+
+    def _param_value(self, msg, t: float) -> None:
+        name = msg.param_id.decode(errors="replace") if isinstance(msg.param_id, bytes) else msg.param_id
+        name = name.rstrip("\x00")
+        if name not in self.params_wanted or name in self.params:
+            return
+        value = msg.param_value
+        if msg.param_type in (mav.MAV_PARAM_TYPE_INT32, mav.MAV_PARAM_TYPE_UINT32):
+            value = struct.unpack("<i", struct.pack("<f", value))[0]    # PX4 packs ints bytewise
+        lo, hi = self.params_wanted[name]
+        if not (math.isfinite(value) and lo <= value <= hi):
+            self._go(t, FAULT, f"vehicle reports {name} = {value}: expected a value in [{lo}, {hi}]")
+            return
+        self.params[name] = value
+
+    def _ask_params(self, t: float) -> list:
+        """PARAM_REQUEST_READ for every wanted parameter not yet reported, every 0.5 s, 5 times."""
+        out = []
+        for name in self.params_wanted:
+            if name in self.params:
+                continue
+            last, n = self._param_asks.get(name, (-math.inf, 0))
+            if t - last < 0.5:
+                continue
+            if n >= 5:
+                self._go(t, FAULT, f"vehicle did not report {name} after 5 requests")
+                return []
+            self._param_asks[name] = (t, n + 1)
+            out.append(self.mav.param_request_read_encode(self.target, 1, name.encode(), -1))
+        return out
 
     def _track_offset(self, d: float, t: float) -> None:
         if self._bucket_t is None or t - self._bucket_t >= 1.0:
@@ -132,8 +170,12 @@ class OffboardClient:
             self._go(t, FAULT, f"vehicle left OFFBOARD (custom mode 0x{self.hb[1]:08x})")
             return [self._hold()]
         out.append(setpoint_msg)            # the stream comes from the loop, every period
-        if self.state == STREAM and t - self.t_state >= self.prestream_s:
-            self._go(t, ARMING)
+        if self.state == STREAM:
+            out += self._ask_params(t)
+            if self.state == FAULT:
+                return out
+            if t - self.t_state >= self.prestream_s and len(self.params) == len(self.params_wanted):
+                self._go(t, ARMING)
         if self.state == ARMING and (self.pending is None or t - self.pending[1] > 0.5):
             out += self._command(t, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         elif self.state == SWITCHING and (self.pending is None or t - self.pending[1] > 0.5):
