@@ -278,7 +278,8 @@ def run_step(P, S, T, O, X, Y):
             Y[Y_UT + i] = mbar * (T[kk, i, 2] + kv * e_dot + kp * e) + S[u_base + i] - mbar * S[S_ACC + i] + sw
         if law == 2:
             for i in range(3):
-                S[S_INT + i] += Y[Y_E + i] * T_s
+                if S[S_SAT + i] < 0.5:
+                    S[S_INT + i] += Y[Y_E + i] * T_s
     # ---- compensators (compensators.py) ----
     margin = P[P_LMARG]
     for j in range(3):
@@ -325,10 +326,9 @@ def run_step(P, S, T, O, X, Y):
     if not finite:
         return NON_FINITE
     # what the time-delay estimate sees is the law's own share of what reached the valve
-    if law == 3:
-        for j in range(3):
-            S[S_SAT + j] = 1.0 if abs(Y[Y_U + j]) >= 1.0 else 0.0
-    else:
+    for j in range(3):
+        S[S_SAT + j] = 1.0 if abs(Y[Y_U + j]) >= 1.0 else 0.0
+    if law != 3:
         for j in range(3):
             S[u_base + j] = Y[Y_U + j] - Y[Y_C1 + j] - Y[Y_C2 + j] - Y[Y_FF + j] - Y[Y_DPF + j]
         S[S_UHEAD] = (uh + 1) % n

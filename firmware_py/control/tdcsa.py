@@ -107,14 +107,25 @@ class TdcsaPdss(Tdc):
 
 class TdcsaIss(TdcsaPdss):
     """Eqs. 11 and 15: the integral surface, zero at the start, whose derivative is the desired
-    error dynamics."""
+    error dynamics.  Beyond the paper: the integral stands still while the valve command is
+    saturated (conditional integration, as the PID's).  A link held back by its pump piles up
+    error there, the surface carries it past the moment the load lets go, and the switching
+    action then drives the link beyond its reference; on the weak-pump variant, with the arm at
+    full stroke for 1 s dragging the teeth up the +30 degree slope, that overshoot was the 4.7-5.0 cm
+    tip error of the one cell outside +-4 cm."""
     name = "tdcsa_iss"
 
     def reset(self) -> None:
         super().reset()
         n = len(self.gains)
-        self.integral = [0.0] * n        # int_0^t e
+        self.integral = [0.0] * n        # int_0^t e, while the command is not saturated
         self.s0 = [0.0] * n              # e_d(0) + Kv e(0)
+        self.saturated = [False] * n     # |u| >= 1 in the last command sent
+
+    def applied(self, u_applied: list, total=None) -> None:
+        super().applied(u_applied, total)
+        if total is not None:
+            self.saturated = [abs(v) >= 1.0 for v in total]
 
     def _start(self, e, e_dot):
         for i, g in enumerate(self.gains):
@@ -126,7 +137,8 @@ class TdcsaIss(TdcsaPdss):
     def _advance(self, e):
         T = self.period_s
         for i in range(len(self.gains)):
-            self.integral[i] += e[i] * T
+            if not self.saturated[i]:
+                self.integral[i] += e[i] * T
 
 
 LAWS = {cls.name: cls for cls in (Tdc, TdcsaPdss, TdcsaIss, Pid)}

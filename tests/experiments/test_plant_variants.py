@@ -12,7 +12,7 @@ from rig.cells import with_overrides
 
 @pytest.fixture(scope="module")
 def variants(base_cfg):
-    return {name: run_grid(base_cfg, laws=("tdcsa_iss",), contacts=(False,), variant=name, progress=None)
+    return {name: run_grid(base_cfg, laws=("tdcsa_iss",), contacts=(False, True), variant=name, progress=None)
             for name in base_cfg["plant_variants"]}
 
 
@@ -27,13 +27,17 @@ def test_every_variant_changes_the_plant_not_the_gains(base_cfg):
 def test_every_variant_runs_to_the_end_with_the_nominal_gains(variants):
     assert set(variants) >= {"payload_1500kg", "links_plus_30pct", "friction_x2", "pump_minus_20pct"}
     for name, rows in variants.items():
-        assert [r["incline_deg"] for r in rows] == list(INCLINES)
+        assert sorted((r["contact"], r["incline_deg"]) for r in rows) == sorted((c, i) for c in (False, True) for i in INCLINES)
         for r in rows:
             assert r["final_state"] == DONE, (name, r["reason"])
 
 
-def test_tdcsa_iss_within_four_centimetres_on_every_variant(variants):
-    worst = {name: max(r["max_abs_vertical_error_m"] for r in rows) for name, rows in variants.items()}
+def test_tdcsa_iss_within_four_centimetres_on_every_variant_in_free_space_and_on_the_ground(variants):
+    """Every cell of every variant, the bucket in the air and scraping the ground.  The weak pump
+    on the ground at +30 degrees was 4.7 cm before the ISS integral stood still while the arm's
+    command saturated (firmware_py/control/tdcsa.py)."""
+    worst = {(name, contact): max(r["max_abs_vertical_error_m"] for r in rows if r["contact"] == contact)
+             for name, rows in variants.items() for contact in (False, True)}
     assert all(v <= 0.04 for v in worst.values()), worst
 
 

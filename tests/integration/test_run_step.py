@@ -83,16 +83,20 @@ def cfg():
     return excavator_config.load(CONFIG)
 
 
-@pytest.mark.parametrize("law,incline,contact", [("tdcsa_iss", 0.0, False), ("tdcsa_iss", 30.0, True),
-                                                 ("tdcsa_pdss", -30.0, False), ("tdc", 30.0, False),
-                                                 ("pid", 0.0, False)])
-def test_straight_line_is_bit_identical(cfg, law, incline, contact):
+@pytest.mark.parametrize("law,incline,contact,variant", [
+    ("tdcsa_iss", 0.0, False, ""), ("tdcsa_iss", 30.0, True, ""), ("tdcsa_pdss", -30.0, False, ""),
+    ("tdc", 30.0, False, ""), ("pid", 0.0, False, ""),
+    # the weak pump holds the arm at full stroke for about 1 s: the ISS integral's conditional integration
+    ("tdcsa_iss", 30.0, True, "pump_minus_20pct")])
+def test_straight_line_is_bit_identical(cfg, law, incline, contact, variant):
     a, b, app_a, app_b = _both(with_overrides(cfg, {"controller.law": law, "trajectory.incline_deg": incline,
-                                                    "ground.contact": contact}))
+                                                    "ground.contact": contact, **cfg["plant_variants"].get(variant, {})}))
     _assert_identical(a, b)
     assert app_b.reason == app_a.reason == "straight line finished"
     assert sum(1 for r in b if r[1] == RUN) > 800              # the step really ran
     assert app_b.chatter() == app_a.chatter()
+    if variant:
+        assert any(abs(r[3]["u"][1]) >= 1.0 for r in b if r[1] == RUN and "u" in r[3])   # the arm did saturate
 
 
 @pytest.mark.parametrize("machine", ["", "open_centre"])

@@ -36,6 +36,26 @@ def test_tdcsa_iss_two_steps_by_hand():
     assert u2 == pytest.approx(0.0308)
 
 
+def test_tdcsa_iss_integral_stands_still_while_the_command_saturates():
+    """Conditional integration: after a saturated command the integral keeps its value for the
+    next step; after an unsaturated one it integrates again."""
+    g = AxisGains(mbar=0.0, kv=0.0, kp=100.0, kw=1.0, phi=1.0)
+    law = TdcsaIss((g,), period_s=0.01)
+    law.update([0.1], [0.0], [0.0], [0.0])          # start: s(0) = 0; integral 0.1 * 0.01 = 1e-3 after it
+    law.applied([1.0], total=[1.0])                  # this command reached the valve saturated
+    # step 2: s = Kp * int e - s0 = 100 * 1e-3 = 0.1; the integral does not take this step's e
+    law.update([0.1], [0.0], [0.0], [0.0])
+    assert law.s[0] == pytest.approx(0.1)
+    law.applied([0.5], total=[0.5])
+    # step 3: still 1e-3 -> s = 0.1; the step's e is taken again afterwards
+    law.update([0.1], [0.0], [0.0], [0.0])
+    assert law.s[0] == pytest.approx(0.1)
+    law.applied([0.5], total=[0.5])
+    # step 4: 1e-3 + 0.1 * 0.01 = 2e-3 -> s = 0.2
+    law.update([0.1], [0.0], [0.0], [0.0])
+    assert law.s[0] == pytest.approx(0.2)
+
+
 def test_switching_saturates_outside_the_boundary_layer():
     g = AxisGains(mbar=0.0, kv=1.0, kp=0.0, kw=0.2, phi=0.01)
     law = TdcsaIss((g,), 0.01)
