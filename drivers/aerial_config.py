@@ -161,18 +161,23 @@ def load_dict(cfg: dict) -> dict:
     return cfg
 
 
+def load_with(config_path: str | Path, overrides: dict) -> dict:
+    """The file with --set overrides applied (each must name an existing key), re-checked whole."""
+    from drivers.config import set_path
+    cfg = load(config_path)
+    for k, v in overrides.items():
+        cfg = set_path(cfg, k, v)
+    return load_dict(cfg)
+
+
 def start(config_path: str, overrides: dict, role: str, software: dict, channels: dict, log_event):
     """Configuration (file + --set overrides, re-checked), then the MCAP writer, for an aerial
     process.  Returns (cfg, logger), or the exit code 2 after saying what was wrong."""
     import json
 
-    from drivers.config import set_path
     from drivers.mcap_log import McapLogger, run_log_path
     try:
-        cfg = load(config_path)
-        for k, v in overrides.items():
-            cfg = set_path(cfg, k, v)
-        cfg = load_dict(cfg)
+        cfg = load_with(config_path, overrides)
     except ConfigError as exc:
         log_event("error", f"configuration refused: {exc}")
         return 2

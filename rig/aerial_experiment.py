@@ -10,6 +10,7 @@ import time
 
 from drivers import aerial_config
 from drivers.errors import ConfigError
+from drivers.config import parse_overrides
 from rig.aerial import EXPERIMENTS, PAPER, change, run_experiments
 from rig.cells import ROOT
 from drivers.children import popen_child, run_child
@@ -100,9 +101,12 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--out", default=None)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--hil", action="store_true")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a config key for every run (with --hil: in both processes), "
+                         "e.g. controller.attitude_lead_s=from_vehicle")
     a = ap.parse_args(argv)
     try:
-        cfg = aerial_config.load(a.config)
+        cfg = aerial_config.load_with(a.config, parse_overrides(a.set))
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -168,7 +172,7 @@ def _hil(a, cfg, names) -> int:
     rows = []
     for n in names:
         for label, law, dcc, swing in EXPERIMENTS[n]:
-            r = {"experiment": n, **hil_run(a.config, label, law, dcc, swing, a.duration)}
+            r = {"experiment": n, **hil_run(a.config, label, law, dcc, swing, a.duration, a.set)}
             twin = lockstep_twin(cfg, law, dcc, swing, a.duration)["metrics"]
             r["lockstep_twin"] = {k: twin[k] for k in AXES}
             r["hil_over_lockstep_IAE"] = {k: r["metrics"][k]["IAE"] / twin[k]["IAE"] for k in AXES}

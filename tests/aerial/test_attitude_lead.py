@@ -114,3 +114,21 @@ def test_on_px4s_default_attitude_gain_the_lead_takes_ntsm_out_of_its_limit_cycl
     for k in AXES:
         assert lead[k] < 0.2 * without[k], (k, lead[k], without[k])
         assert lead[k] < configured[k], (k, lead[k], configured[k])
+
+
+def test_the_experiment_command_takes_the_lead_with_set_and_refuses_a_bad_one(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+    exe = os.path.join(os.path.dirname(sys.executable), "firmware-py")
+    base = [exe, "experiment", "aerial-collaborative", "--experiments", "exp1", "--seeds", "1", "--duration", "5",
+            "--json", "--out", str(tmp_path)]
+    bad = subprocess.run(base + ["--set", "controller.attitude_lead_s=auto"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "controller.attitude_lead_s" in bad.stderr and "from_vehicle" in bad.stderr
+    ok = subprocess.run(base + ["--set", "controller.attitude_lead_s=from_vehicle", "--set", "simulation.px4_params={}"],
+                        capture_output=True, text=True, timeout=120)
+    assert ok.returncode == 0, ok.stderr
+    configs = json.loads(ok.stdout)["exp1"]["configurations"]
+    assert [c["label"] for c in configs] == ["TDE-PID", "NTSM"]
+    assert all(c["clients"] == [["FLYING", ""], ["FLYING", ""]] for c in configs)
