@@ -48,7 +48,8 @@ simulation:
   # PX4 tuning; its Table 2 gains were tuned on them, and they need an attitude loop faster than
   # PX4's default MC_ROLL_P / MC_PITCH_P = 6.5 (time constant ~0.15 s): with 6.5 the NTSM of Table 2
   # falls into a 0.5 Hz limit cycle of 40-50 cm here, with 12 (PX4's documented maximum, ~0.08 s)
-  # it flies within 27 cm (README, Aerial manipulators).
+  # it flies within 27 cm (README, Aerial manipulators).  controller.attitude_lead_s takes the
+  # lag out instead, on the default 6.5.
   px4_params: {MC_ROLL_P: 12.0, MC_PITCH_P: 12.0}
 
 logging:
