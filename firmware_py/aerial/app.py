@@ -70,6 +70,11 @@ class AerialApp:
         prm = self.clients[i].params
         return tuple(1.0 / prm[name] for name in LEAD_PARAMS)
 
+    def leads(self) -> list:
+        """Every vehicle's (roll, pitch) lead in s, None for one whose gains have not arrived."""
+        return [self.lead_s(i) if self.lead_setting != "from_vehicle" or
+                len(c.params) == len(LEAD_PARAMS) else None for i, c in enumerate(self.clients)]
+
     def receive(self, i: int, msg, t: float) -> None:
         self.clients[i].receive(msg, t)
 

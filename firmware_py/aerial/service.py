@@ -136,7 +136,8 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     finally:
         waiter.close()
         summary = {"law": law, "dcc": dcc, "experiment_s": (app.rows[-1]["t_s"] if app.rows else 0.0),
-                   "clients": [(c.state, c.reason) for c in app.clients], "timing": stats.summary(),
+                   "clients": [(c.state, c.reason) for c in app.clients], "attitude_lead_s": app.leads(),
+                   "timing": stats.summary(),
                    "metrics": metrics(app.rows, app.n, period), "log": str(logger.path),
                    "stopped_by": stop.signal_name or ("fault" if exit_code else "duration")}
         summary["log_records"] = logger.finish(summary)

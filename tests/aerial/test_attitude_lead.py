@@ -60,6 +60,9 @@ def test_from_vehicle_reads_each_gain_by_name_over_mavlink(cfg):
     r = run(c, c["controller"], "ntsm", True, duration_s=2.0)
     app = r["app"]
     assert [s for s, _ in r["clients"]] == ["FLYING", "FLYING"], r["clients"]
+    assert app.leads() == [(pytest.approx(1 / 8.0), pytest.approx(1 / 6.5))] * 2
+    assert AerialApp(c).leads() == [None, None]                   # before the vehicles answered
+    assert AerialApp(with_(cfg, 0.05, {})).leads() == [(0.05, 0.05)] * 2
     for i in range(2):
         assert app.clients[i].params == {"MC_ROLL_P": 8.0, "MC_PITCH_P": 6.5}
         assert app.lead_s(i) == (pytest.approx(1 / 8.0), pytest.approx(1 / 6.5))
