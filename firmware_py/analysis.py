@@ -49,7 +49,7 @@ def hil_summary(fw_path: str, sim_path: str) -> dict:
     t0, t1 = window
     truth = [(g["tip_x_m"], g["tip_y_m"]) for t, g in sim.topic("/sim/ground_truth") if t0 <= t <= t1]
     out["tip_error_truth"] = line_error_stats(line, truth)
-    meas = [tuple(c["tip_meas_m"]) for t, c in fw.topic("/ctrl/control") if t0 <= t <= t1]
+    meas = [tuple(c["tip_meas_m"]) for t, c in fw.topic("/ctrl/control") if t0 <= t <= t1 and not c.get("neutral")]
     out["tip_error_measured"] = line_error_stats(line, meas)
     # valve-driver command timeouts while the controller was up (after it exits they are expected)
     cmd_t = [t for t, _ in fw.topic("/ctrl/command")]

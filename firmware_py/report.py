@@ -44,7 +44,8 @@ def write_report(fw_path: str, out_dir: str, sim_path: str | None = None) -> dic
         else fw.metadata["config"]["resolved"]
     sim_path = sim_path or _sim_log_for(fw_path)
     sim = read_mcap(sim_path) if sim_path else None
-    ctl = [r for _, r in fw.topic("/ctrl/control")]
+    # the cycles that ran the law; a valves-neutral hold (identification poses) logs only its time
+    ctl = [r for _, r in fw.topic("/ctrl/control") if not r.get("neutral")]
     cmds = fw.topic("/ctrl/command")
     timing = [r for _, r in fw.topic("/ctrl/timing")]
     states = [(t, r) for t, r in fw.topic("/ctrl/state")]

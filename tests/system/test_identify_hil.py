@@ -1,6 +1,8 @@
 """Issue 4 over the bus: `firmware-py identify --hil` as two real processes on udp_multicast
 (sim-hil excavator, firmware-py run flying trajectory.task), the identification computed from
 what the controller logged.  True values come from the plant's configuration."""
+import os
+
 import pytest
 
 from firmware_py.ident.gravity import NAMES, IdentificationError, true_parameters
@@ -13,24 +15,46 @@ pytestmark = pytest.mark.system
 PORT = 43125          # the tests' own multicast port: a `make run` meanwhile is not heard
 
 
+# what the controller says when this VM stalls it or the simulator: it now and then stalls a whole
+# process for 50-70 ms (../shared/reference/realtime.md), which the 3-cycle freshness limit and the
+# 5-overruns-in-a-row limit rightly refuse (a clean CI run on 2026-12-16 met the second: compute
+# times of 4, 19 and 13 ms in five consecutive cycles, 14 s into the 140 s of poses)
+_MACHINE_STALL = ("missing for", "loop overruns in a row")
+
+
 def _twice(fn):
-    """One retry when the controller faulted on missing frames: this VM now and then stalls a
-    whole process for 50-70 ms (../shared/reference/realtime.md), which the controller's
-    3-cycle freshness limit rightly refuses; anything else fails at once."""
+    """One retry when the controller faulted because the machine stalled a process; these tests
+    are about the identification, and the loop's timing has its own tests and benchmarks.
+    Anything else fails at once."""
     try:
         return fn()
     except IdentificationError as exc:
-        if "missing for" not in str(exc):
+        if not any(sig in str(exc) for sig in _MACHINE_STALL):
             raise
         return fn()
 
 
 @pytest.fixture(scope="module")
-def hil_estimate(base_cfg, tmp_path_factory):
+def hil_poses(base_cfg, tmp_path_factory):
+    """The pose sequence over the bus: (rows, the folder with both processes' logs)."""
     logs = tmp_path_factory.mktemp("identify_hil")
     sets = [f"logging.directory={logs}", f"bus.port={PORT}"]
-    rows = _twice(lambda: collect_hil(str(CONFIG), base_cfg, pose_sequence(base_cfg), sets=sets))
-    return estimate(base_cfg, rows)
+    return _twice(lambda: collect_hil(str(CONFIG), base_cfg, pose_sequence(base_cfg), sets=sets)), logs
+
+
+@pytest.fixture(scope="module")
+def hil_estimate(base_cfg, hil_poses):
+    return estimate(base_cfg, hil_poses[0])
+
+
+def test_the_report_reads_a_log_with_valves_neutral_holds(hil_poses, tmp_path):
+    """The identification run's log has cycles that only say `neutral` (the holds); the report
+    plots the others and says how the run ended."""
+    from firmware_py.report import write_report
+    fw_log = max(hil_poses[1].glob("*_firmware_*.mcap"))
+    r = write_report(str(fw_log), str(tmp_path))
+    assert "joints_reference_vs_actual.png" in [os.path.basename(f) for f in r["figures"]]
+    assert "final state: DONE" in (tmp_path / "report.md").read_text()
 
 
 def test_static_identification_over_the_bus(base_cfg, hil_estimate):
