@@ -201,14 +201,25 @@ def test_hil_and_lockstep_are_comparable(aerial_hil):
 
 def test_the_log_records_each_samples_age_and_the_client_measured_it(aerial_hil):
     """Every trajectory cycle logs how old each vehicle's LOCAL_POSITION_NED was when the loop
-    used it (from the vehicle's time stamp and the client's clock offset).  A 100 Hz stream on the
-    vehicles' 4 ms ticks read by an unsynchronised 20 ms loop: 0 to 12 ms, never negative."""
+    used it (from the vehicle's time stamp and the client's clock offset), never negative.
+
+    Where in that range they fall is the loop's phase against the vehicles' ticks, a lottery
+    fixed at start-up: a 100 Hz stream due every 10 ms goes out on the 4 ms ticks, 12 then 8 ms
+    apart, and a 20 ms loop sees the same point of that pattern every cycle.  One run's ages sat
+    at 11.5 ms nearly throughout (p10 11.46, p50 11.56 ms), another's spread over 0.2-14 ms.  The
+    bounds: the longest gap (12 ms) plus the stamp's flooring to whole ms (1 ms) is the oldest a
+    sample can be without scheduling delay, so the median stays within 14 ms (1 ms of delivery
+    delay on top); 95 % within 16 ms leaves 3 ms for the VM's stalls of either process.  A clock
+    offset taken wrong, or the loop reading anything but the newest sample, breaks them."""
     import glob
+    import statistics
     log = glob.glob(os.path.join(str(aerial_hil["dir"]), "*_aerial_*.mcap"))[0]
     ages = [a for _, rec in read_mcap(log).topic("/aerial/tracking") for a in rec["sample_age_s"]]
     assert len(ages) > 1000
     assert min(ages) >= 0.0 and max(ages) <= aerial_hil["cfg"]["controller"]["telemetry_stale_s"]
-    within = sum(a <= 0.0125 for a in ages) / len(ages)
+    gap_s, stamp_s = 0.012, 0.001
+    assert statistics.median(ages) <= gap_s + stamp_s + 0.001, statistics.median(ages)
+    within = sum(a <= gap_s + stamp_s + 0.003 for a in ages) / len(ages)
     assert within >= 0.95, within
 
 
