@@ -28,6 +28,8 @@ def latency_from_logs(fw_log: str, sim_log: str) -> dict:
     sent_by_fw = {(r["id"], r["data"]): r["tx_ns"] for _, r in fw.topic("/can/tx") if "tx_ns" in r}
     down, arrivals = [], []                       # sim -> controller
     for _, r in fw.topic("/can/rx"):
+        if r["result"] == "stale_at_start":       # queued before the loop ran: no flight time
+            continue
         t = sent_by_sim.get((r["id"], r["data"]))
         if t is not None:
             down.append(r["rx_ns"] - t)

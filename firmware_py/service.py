@@ -147,6 +147,9 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     overrun = False
     linger = 0
     app = core.app
+    stale = core.hw.discard_backlog(period_ns)
+    if stale:
+        log_event("info", f"{stale} frames queued before the first cycle discarded (logged as stale_at_start)")
     while True:
         n, wake, release = waiter.wait()
         batch = []
@@ -221,7 +224,8 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     summary = {"final_state": STATE_NAMES[app.state], "reason": app.reason, "fault_bits": app.fault_bits,
                "transitions": [(k, STATE_NAMES[s], r) for k, s, r in app.transitions],
                "timing": timing, "frames": {"rx_accepted": rx.accepted, "rx_rejected": rx.rejected,
-                                            "rejects": rx.rejects, "bus": bus.stats.as_dict(),
+                                            "rejects": rx.rejects, "rx_stale_at_start": core.hw.discarded_at_start,
+                                            "bus": bus.stats.as_dict(),
                                             "tx_clamped_signals": core.hw.clamped},
                "log": str(log_path), "sd_notify": {"sent": sd.sent, "errors": sd.errors, "watchdog_pets": sd.pets}}
     result = logger.finish(summary)

@@ -21,6 +21,9 @@ from drivers.can.records import (COMMAND_MESSAGES, ENABLE_ENERGISE, SENSOR_MESSA
                                  ValveCmd2, ValveCmdFd, message_set)
 from firmware_py.excavator import STOPPING, Inputs, Outputs
 
+# the /can/rx result of a frame queued before the loop's first cycle (discard_backlog): logged, not
+# a rejection, never fed to the receiver
+STALE_AT_START = "stale_at_start"
 RX_SLOW = ("VALVE_FB_1", "VALVE_FB_2", "SIM_HB")
 RX = SENSOR_MESSAGES["classic"] + RX_SLOW          # the classic set (the default)
 TX = COMMAND_MESSAGES["classic"] + ("CTRL_HB",)
@@ -86,6 +89,7 @@ class ExcavatorCanHardware:
         self._fids = {n: codec.frame_id(n) for n in self.required}
         self.pending_log: list = []    # raw frames received since the last read()
         self.masquerade_seen = 0
+        self.discarded_at_start = 0
         self.clamped = 0
         self.cycle = 0
         self.max_period_us = 0
@@ -104,6 +108,27 @@ class ExcavatorCanHardware:
             if kind == cc.MASQUERADE:
                 self.masquerade_seen += 1
             log.append((f.frame_id, f.data, f.rx_ns, kind))
+
+    def discard_backlog(self, budget_ns: int) -> int:
+        """Once, just before the loop's first cycle: the frames the socket queued while the process
+        was still starting.  They describe the plant as it was then, and where start-up outlasted
+        the socket's buffer (seconds under emulation: a few hundred frames) the kernel dropped the
+        newest arrivals, so the queue has a hole in every sensor's alive counter.  Fed to the
+        receiver they would be used as current and rejected as counter jumps in a clean start; as
+        a CAN driver resets its receive FIFO at init, they are read and logged (result
+        stale_at_start) but never fed, so the first frame after them seeds each counter.  Reads
+        for at most budget_ns, so a flooded bus cannot hold the loop back.  Returns the count."""
+        bus, log = self.bus, self.pending_log
+        deadline = time.monotonic_ns() + budget_ns
+        n = 0
+        while time.monotonic_ns() < deadline:
+            f = bus.recv()
+            if f is None:
+                break
+            log.append((f.frame_id, f.data, f.rx_ns, STALE_AT_START))
+            n += 1
+        self.discarded_at_start += n
+        return n
 
     def read(self, overrun: bool = False) -> tuple[Inputs, list]:
         """Drain the bus and build this cycle's inputs; returns them with [(id, data, rx_ns, result)]

@@ -81,7 +81,8 @@ def test_frames_accounted_and_nothing_rejected(demo):
             s = make_reader(f).get_summary()
         counts = {s.channels[c].topic: n for c, n in s.statistics.channel_message_counts.items()}
         assert counts["/can/tx"] == side["frames"]["bus"]["tx"], (side["log"], counts, side["frames"]["bus"])
-        assert counts["/can/rx"] == side["frames"]["rx_accepted"] + side["frames"]["rx_rejected"], (counts, side["frames"])
+        taken = side["frames"]["rx_accepted"] + side["frames"]["rx_rejected"] + side["frames"].get("rx_stale_at_start", 0)
+        assert counts["/can/rx"] == taken, (counts, side["frames"])
     # the valve driver never timed out while the controller was talking to it (it does, by
     # design, once the controller has exited and the simulator is still up), unless the
     # controller's own command log shows it stalled for about the timeout just before (this VM
