@@ -44,6 +44,8 @@ class ControllerCore:
             payload_tracker(cfg) if cfg["identification"]["recursive"]["online"] else None)
         self.record_every = max(1, round(0.1 / self.period_s))
         self.payload_record = None
+        self._track_sample = None
+        self._track_clock = self.hw.required[0]     # the resolver's frame (ANG_BOOM; SENSORS_FD on FD)
 
     @property
     def finished(self) -> bool:
@@ -75,9 +77,15 @@ class ControllerCore:
     def _track(self, k_run: int, inp) -> None:
         """After the command is on the bus: the tracker's 0.2-0.3 ms does not delay it."""
         tr = self.tracker
-        tr.update(tuple(inp.angle_rad[:3]), tuple(inp.rate_rad_s[:3]), tuple(inp.pressure_pa[:6]))
+        # the tracker steps on the sensors' samples: the resolver's count since the last cycle
+        # tracked (0 or 2 as the loop's phase drifts, more after a stall; 1 in lockstep)
+        now = (inp.sample_index or {}).get(self._track_clock)
+        samples = 1 if now is None or self._track_sample is None else now - self._track_sample
+        self._track_sample = now
+        tr.update(tuple(inp.angle_rad[:3]), tuple(inp.rate_rad_s[:3]), tuple(inp.pressure_pa[:6]), samples)
         if k_run % self.record_every == 0:
             pl = tr.payload()
             self.payload_record = {"cycle": self.app.k, "t_run_s": k_run * self.period_s, "mass_kg": pl["mass_kg"],
                                    "moment_kg_m": pl["moment_kg_m"], "groups": tr.groups(), "used": tr.used,
-                                   "rejected": tr.rejected, "resets": tr.resets, "friction": tr.friction()}
+                                   "rejected": tr.rejected, "resets": tr.resets, "filled": tr.filled,
+                                   "friction": tr.friction()}

@@ -29,10 +29,16 @@ A payload step (material in, material dumped) shows as a priori errors far above
 residual: the payload's covariance then goes back to the prior (_watch_for_change), and the
 forgetting's memory starts short again (it grows from memory_s to memory_max_s).
 
-Over the bus a cycle can find no new frame and the next one two (the loop's phase drifts
-against the sensors'); each control period stays one sample: the repeated reading and the
-doubled difference cancel in the filter.  Stepping on the frames' own sample numbers instead
-(Inputs.sample_index, from the alive counters) was tried and measured no better (README).
+The filters and the acceleration run on the sensors' time base, one step per sensor sample
+(update's samples, from the frames' alive counters: Inputs.sample_index).  Over the bus a cycle
+can find no new frame and the next one two (the loop's phase drifts against the sensors'), and a
+loop the machine stalled sleeps through several samples at once.  A cycle with no new sample is
+no step; the samples a stalled loop slept through are filled in on the straight line between the
+readings either side, so a stall is not read as a burst of acceleration.  Stepping once per
+control period instead, as this tracker first did, cost nothing while the loop kept time, but in
+a clean CI run whose controller slept through 76 samples in 30 s (VM stalls) the estimate
+reset twice more after it had settled and ended with P3 185 % off; replayed on the sensors'
+time base, the same logged readings settle within 2.5 %, as the runs without stalls do (README).
 
 A chamber at 0 Pa gauge is a real reading in motion: the low side of a cylinder falls to tank
 pressure, the transducer's range floor.  Non-finite, negative or saturated readings are refused
@@ -52,6 +58,7 @@ from firmware_py.ident.gravity import NAMES, CylinderAreas, IdentificationError,
 from firmware_py.ident.rls import Rls
 
 JOINTS = ("boom", "arm", "bucket")
+MAX_FILL = 10          # samples filled in for a stalled loop; beyond (0.1 s at 100 Hz) the filters restart
 N_PAYLOAD = 3          # m, m x, m y
 N_PARAMS = N_PAYLOAD + 6
 
@@ -116,8 +123,10 @@ class PayloadTracker:
         self.refresh = max(1, round(s["model_refresh_s"] / period_s))
         self.model = FrontModel(machine, groups0)
         self.used = self.rejected = 0
+        self.filled = 0                   # samples filled in for a stalled loop (update's samples > 1)
         self._since_reset = 0
         self._prev_rate = None
+        self._last = None                 # the last accepted reading, where a fill starts
 
     # -- estimates ------------------------------------------------------------------------
     def groups(self) -> dict:
@@ -136,16 +145,42 @@ class PayloadTracker:
         return {j: {"coulomb_n": float(th[3 + i]), "viscous_n_s_m": float(th[6 + i])} for i, j in enumerate(JOINTS)}
 
     # -- one sample -----------------------------------------------------------------------
-    def update(self, q: tuple, rate_rad_s: tuple, chamber_pa: tuple) -> bool:
-        """One control period's reading.  False when it was refused (bad pressure reading)."""
+    def update(self, q: tuple, rate_rad_s: tuple, chamber_pa: tuple, samples: int = 1) -> bool:
+        """One control period's reading, `samples` sensor samples after the previous one (the
+        sensors' own count).  0: nothing new, nothing done.  More than 1: the samples in between
+        are filled in on the straight line from the last reading (at most MAX_FILL of them; a
+        longer gap restarts the filters, as a refused reading does).  False when the reading
+        was refused (bad pressure reading)."""
+        if samples <= 0:
+            return True
+        if samples > 1 and self._last is not None:
+            if samples - 1 > MAX_FILL:
+                self._restart()
+            else:
+                q0, r0, p0 = self._last
+                for k in range(1, samples):
+                    f = k / samples
+                    self._step(tuple(a + f * (b - a) for a, b in zip(q0, q)),
+                               tuple(a + f * (b - a) for a, b in zip(r0, rate_rad_s)),
+                               tuple(a + f * (b - a) for a, b in zip(p0, chamber_pa)))
+                    self.filled += 1
+        return self._step(q, rate_rad_s, chamber_pa)
+
+    def _restart(self) -> None:
+        self.lp.reset()
+        self._since_reset = 0
+        self._prev_rate = None
+        self._last = None
+
+    def _step(self, q: tuple, rate_rad_s: tuple, chamber_pa: tuple) -> bool:
+        """One sensor sample."""
         try:
             tau = np.array(joint_torques(self.geo, self.areas, q, chamber_pa, self.limits))
         except IdentificationError:
             self.rejected += 1
-            self.lp.reset()
-            self._since_reset = 0
-            self._prev_rate = None
+            self._restart()
             return False
+        self._last = (q, rate_rad_s, chamber_pa)
         rate = np.asarray(rate_rad_s, dtype=float)
         qdd = (rate - self._prev_rate) / self.dt if self._prev_rate is not None else np.zeros(3)
         self._prev_rate = rate
