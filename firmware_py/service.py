@@ -147,7 +147,9 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     overrun = False
     linger = 0
     app = core.app
-    stale = core.hw.discard_backlog(period_ns)
+    # the queue empties in microseconds here, in about 1.3 s in the emulated guest (~300 frames at
+    # python-can's 4 ms a frame under TCG); the budget only bounds a flooded bus
+    stale = core.hw.discard_backlog(50 * period_ns)
     if stale:
         log_event("info", f"{stale} frames queued before the first cycle discarded (logged as stale_at_start)")
     while True:
