@@ -12,3 +12,10 @@ controller:
   # period, five in a row, FAULT); the overrun guard is the host rig's (5) and not what these
   # behaviour tests check
   max_overruns_in_row: 25
+simulation:
+  # the same stalls, of the controller's whole process: one of 382 ms of wall time (48 ms of
+  # simulated time at x8, 4 expirations slept through) ran the valve driver's 50 ms out in a clean
+  # CI run (2026-12-16); the driver then waits, as designed, for a neutral command that a RUNning
+  # controller never sends, and the run ended in FAULT (ANG_BUCKET frozen).  The driver timeout is
+  # the host rig's to test (tests/faults); here it gets 100 ms, 800 ms of the guest's wall time.
+  valve_driver_timeout_s: 0.100
