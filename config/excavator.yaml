@@ -339,6 +339,11 @@ controller:
   sensor_timeout_cycles: 3             # a resolver frame missing for more cycles -> FAULT
   stuck_sensor_s: 0.2                  # a resolver frozen this long while its valve is open -> FAULT
   ready_hold_s: 0.5                    # sensors live this long before the run starts
+  # the valve driver's status (VALVE_FB_1/2, every 100 ms): the run starts only once both coil
+  # groups report armed, at most this long after the ready hold, else FAULT
+  valve_arm_timeout_s: 1.0
+  # in RUN a group's status missing this long, or reporting a command timeout or not armed -> FAULT
+  valve_fb_timeout_s: 0.35
   exit_on_done: true
   max_overruns_in_row: 5
   # the RUN step and the receiver compiled with numba (firmware_py/control/run_step.py,

@@ -182,7 +182,7 @@ SCHEMA = {
         "max_current_ma": Num(0.0, 2000.0),
         "spool_map": {"crack_current_ma": Num(0.0, 2000.0), "full_stroke_current_ma": Num(1.0, 2000.0)},
         "start_tolerance_m": Num(0.001, 5.0), "sensor_timeout_cycles": Num(1, 1000, integer=True),
-        "stuck_sensor_s": Num(0.02, 10.0),
+        "stuck_sensor_s": Num(0.02, 10.0), "valve_fb_timeout_s": Num(0.02, 10.0), "valve_arm_timeout_s": Num(0.01, 60.0),
         "ready_hold_s": Num(0.0, 60.0), "exit_on_done": Bool(), "max_overruns_in_row": Num(1, 10000, integer=True),
         "compiled_step": Bool(),
     },
@@ -266,6 +266,10 @@ def check(cfg: dict) -> dict:
         raise ConfigError("realtime.prewarm_us", cfg["realtime"]["prewarm_us"],
                           f"less than half the control period ({c['period_s'] / 2 * 1e6:.0f} us)")
     s = cfg["simulation"]
+    if c["valve_fb_timeout_s"] <= s["feedback_period_s"]:
+        raise ConfigError("controller.valve_fb_timeout_s", c["valve_fb_timeout_s"],
+                          "more than the valve driver's status period, simulation.feedback_period_s "
+                          f"({s['feedback_period_s']})")
     if s["plant_rate_hz"] % s["ecu_rate_hz"]:
         raise ConfigError("simulation.plant_rate_hz", s["plant_rate_hz"],
                           f"a multiple of simulation.ecu_rate_hz ({s['ecu_rate_hz']})")

@@ -30,6 +30,10 @@ STATE_NAMES = {BOOT: "BOOT", WAIT_SENSORS: "WAIT_SENSORS", READY: "READY", RUN: 
 # fault bits (CTRL_HB.fault_bits)
 F_SENSOR_TIMEOUT, F_MASQUERADE, F_NON_FINITE, F_START_POSE, F_OVERRUN, F_STUCK = 1, 2, 4, 8, 16, 32
 F_RESTART = 64     # started after an unclean stop of the previous instance (drivers/run_marker.py)
+F_VALVE_DRIVER = 128   # the valve driver did not arm, timed out, disarmed, or its status went silent
+# Inputs.valve_fb status bits (VALVE_FB_1/2)
+FB_CMD_TIMEOUT, FB_NOT_ARMED, FB_E2E_ERROR = 1, 2, 4
+VALVE_FB_NAMES = ("VALVE_FB_1", "VALVE_FB_2")
 
 AXES = ("boom", "arm", "bucket")
 _ZERO3 = (0.0, 0.0, 0.0)
@@ -48,6 +52,8 @@ class Inputs:
     overrun: bool = False    # the loop missed this cycle's deadline
     sample_index: dict | None = None   # message name -> the sensor's sample number of the frame in use
                                        # (from its alive counters; None: never received)
+    valve_fb: list | None = None       # per coil group [cycles since its last VALVE_FB frame (0: this
+                                       # cycle, None: never), status bits FB_*]; None: no driver feedback
 
 
 @dataclass(slots=True)
@@ -113,6 +119,7 @@ class ExcavatorController:
         self.k_state = 0          # cycles in the current state
         self.k_run = 0
         self.overruns_in_row = 0
+        self.driver_armed = [False, False]   # the newest status of each coil group said armed
         self.ld_hist = deque([[0.0, 0.0, 0.0]], maxlen=1)
         self.accel = [0.0, 0.0, 0.0]
         self.u_last = None            # spool command of the previous RUN cycle
@@ -139,7 +146,7 @@ class ExcavatorController:
     LIVE_KEYS = ("boom", "arm", "bucket", "pid", "deadzone_band", "stuck_sensor_s", "lag_comp_release_m_s", "lag_comp_decay_s",
                  "lag_comp_release", "lag_comp_pressure_margin_pa", "accel_filter_hz", "max_current_ma",
                  "spool_map", "start_tolerance_m", "sensor_timeout_cycles", "max_overruns_in_row", "ready_hold_s",
-                 "exit_on_done")
+                 "exit_on_done", "valve_fb_timeout_s", "valve_arm_timeout_s")
 
     @staticmethod
     def _law_gains(c: dict) -> tuple:
@@ -166,6 +173,8 @@ class ExcavatorController:
         self.start_tol_m = c["start_tolerance_m"]
         self.max_overruns_in_row = c["max_overruns_in_row"]
         self.stuck_cycles = max(1, int(round(c["stuck_sensor_s"] / self.period_s)))
+        self.fb_timeout_cycles = max(1, int(round(c["valve_fb_timeout_s"] / self.period_s)))
+        self.arm_timeout_cycles = max(1, int(round(c["valve_arm_timeout_s"] / self.period_s)))
 
     def reconfigure(self, c: dict) -> None:
         """New gains and limits (an already validated `controller` section), effective this cycle;
@@ -255,8 +264,23 @@ class ExcavatorController:
             missed = inp.missed_cycles.get(stale)
             self.fault(F_SENSOR_TIMEOUT, f"{stale} missing for {missed} cycles (limit {self.timeout_cycles})")
             return self._safe(False)
+        fb = inp.valve_fb
         if st == READY:
+            if fb is not None:
+                for g in (0, 1):
+                    if fb[g][0] == 0:
+                        self.driver_armed[g] = not fb[g][1] & (FB_CMD_TIMEOUT | FB_NOT_ARMED)
             if self.k_state >= self.ready_hold_cycles:
+                if fb is not None and not all(self.driver_armed):
+                    # READY's neutral, energised commands arm the driver; its status says so within
+                    # one status period.  Until then nothing would move, so the run does not start
+                    if self.k_state >= self.ready_hold_cycles + self.arm_timeout_cycles:
+                        g = self.driver_armed.index(False)
+                        self.fault(F_VALVE_DRIVER, f"valve driver group {g + 1} not armed "
+                                   f"{self.arm_timeout_cycles * self.period_s:.2f} s after the ready hold "
+                                   f"({self._fb_text(fb[g])})")
+                        return self._safe(False)
+                    return self._safe(True)
                 tx, ty = self.geo.tip(*inp.angle_rad[:3])
                 off = math.hypot(tx - self.line.start_x_m, ty - self.line.start_y_m)
                 if off > self.start_tol_m:
@@ -265,7 +289,38 @@ class ExcavatorController:
                 self._begin_run(inp)
             else:
                 return self._safe(True)   # neutral + energise arms the valve driver
+        if fb is not None:
+            why = self._driver_lost(fb)
+            if why:
+                self.fault(F_VALVE_DRIVER, why)
+                return self._safe(False)
         return self._run(inp)
+
+    @staticmethod
+    def _fb_text(g_fb: list) -> str:
+        age, bits = g_fb
+        if age is None:
+            return "no status frame received"
+        set_bits = [n for b, n in ((FB_CMD_TIMEOUT, "cmd_timeout"), (FB_NOT_ARMED, "not_armed"),
+                                   (FB_E2E_ERROR, "e2e_error")) if bits & b]
+        return "status: " + (", ".join(set_bits) if set_bits else "armed")
+
+    def _driver_lost(self, fb: list) -> str:
+        """'' while both coil groups' status is fresh and armed in RUN, else why not.  A driver that
+        timed out has zeroed its coils and disarmed itself; it re-arms only on a neutral command,
+        which RUN never sends, so the run cannot go on.  The reaction is FAULT, latched, not a
+        re-arm: a machine must not start moving again by itself after its driver dropped out."""
+        for g in (0, 1):
+            age, bits = fb[g]
+            name = VALVE_FB_NAMES[g]
+            if age is None or age > self.fb_timeout_cycles:
+                return f"{name} (valve driver group {g + 1}) missing for {age} cycles (limit {self.fb_timeout_cycles})"
+            if age == 0 and bits & FB_CMD_TIMEOUT:
+                return (f"valve driver group {g + 1} reports a command timeout ({name}.cmd_timeout): "
+                        f"it zeroed its coils and disarmed")
+            if age == 0 and bits & FB_NOT_ARMED:
+                return f"valve driver group {g + 1} reports not armed ({name}.not_armed) in RUN"
+        return ""
 
     # pump feeding each axis (index into the pressure list) and its chamber pressures
     _PUMP_OF = (6, 7, 6)

@@ -69,7 +69,8 @@ def replay(path: str, overrides: dict | None = None) -> dict:
         if app.k in latches:
             app.fault(F_RESTART, latches[app.k])
         inp = Inputs(_floats(rec["angle_rad"]), _floats(rec["rate_rad_s"]), _floats(rec["pressure_pa"]),
-                     dict(rec["missed_cycles"]), rec["masquerade"], rec["overrun"], rec.get("sample_index"))
+                     dict(rec["missed_cycles"]), rec["masquerade"], rec["overrun"], rec.get("sample_index"),
+                     rec.get("valve_fb"))       # None in recordings older than the driver checks
         out = app.step(inp)
         cmd = commands.get(rec["cycle"])
         if cmd is None:

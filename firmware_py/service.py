@@ -32,7 +32,8 @@ CHANNELS = {
     **CAN_CHANNELS,
     "/ctrl/inputs": json_schema({"cycle": "integer", "angle_rad": "array:number", "rate_rad_s": "array:number",
                                  "pressure_pa": "array:number", "missed_cycles": {"type": "object"},
-                                 "sample_index": {"type": "object"}, "masquerade": "integer", "overrun": "boolean"},
+                                 "sample_index": {"type": "object"}, "masquerade": "integer", "overrun": "boolean",
+                                 "valve_fb": {"type": ["array", "null"], "items": {"type": "array"}}},
                                 "ControllerInputs"),
     "/ctrl/command": json_schema({"cycle": "integer", "state": "integer", "currents_ma": "array:number",
                                   "energise": "boolean", "fault_bits": "integer"}, "ValveCommand"),
@@ -96,7 +97,7 @@ def cycle_records(k: int, inp, out, rx_frames: list, tx_frames: list, expiration
                                          "pressure_pa": [_jsonable(v) for v in inp.pressure_pa],
                                          "missed_cycles": inp.missed_cycles, "sample_index": inp.sample_index,
                                          "masquerade": inp.masquerade,
-                                         "overrun": inp.overrun}))
+                                         "overrun": inp.overrun, "valve_fb": inp.valve_fb}))
     batch.append(("/ctrl/command", end, {"cycle": k, "state": out.state, "currents_ma": out.currents_ma,
                                          "energise": out.energise, "fault_bits": out.fault_bits}))
     if out.diag:

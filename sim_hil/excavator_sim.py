@@ -121,7 +121,7 @@ class ExcavatorSim:
         t_ns = self.t_ns
         self.poll()
         frames, self._pending = self._pending, []
-        frames = [] if self.faults.deaf_driver(t_ns) else self.faults.filter_rx(frames, t_ns)
+        frames = self.faults.filter_rx(frames, t_ns)
         rx_log = [self.ecu.on_frame(f, t_ns) for f in frames]
         if self._plant_change is not None:
             self._scheduled_change(t_ns)

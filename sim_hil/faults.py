@@ -87,11 +87,17 @@ class FaultInjector:
                 return f
         return None
 
-    def deaf_driver(self, t_ns: int) -> bool:
-        return self._on("deaf_driver", t_ns) is not None or self._on("bus_down", t_ns) is not None
-
     def filter_rx(self, frames: list, t_ns: int) -> list:
-        return [] if self._on("bus_down", t_ns) else frames
+        """The frames the simulated ECUs hear: none with the bus down or the valve driver deaf
+        (each frame a deaf driver did not hear counts as applied)."""
+        if not self.faults or not frames:
+            return frames
+        if self._on("bus_down", t_ns):
+            return []
+        if self._on("deaf_driver", t_ns):
+            self.applied["deaf_driver"] += len(frames)
+            return []
+        return frames
 
     def apply(self, tx: list, t_ns: int) -> list:
         if not self.faults:

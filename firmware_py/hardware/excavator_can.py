@@ -25,6 +25,9 @@ from firmware_py.excavator import STOPPING, Inputs, Outputs
 # a rejection, never fed to the receiver
 STALE_AT_START = "stale_at_start"
 RX_SLOW = ("VALVE_FB_1", "VALVE_FB_2", "SIM_HB")
+# the valve driver's status, one frame per coil group, and the bits of Inputs.valve_fb it becomes
+VALVE_FB = ("VALVE_FB_1", "VALVE_FB_2")
+VALVE_FB_BITS = (("cmd_timeout", 1), ("not_armed", 2), ("e2e_error", 4))
 RX = SENSOR_MESSAGES["classic"] + RX_SLOW          # the classic set (the default)
 TX = COMMAND_MESSAGES["classic"] + ("CTRL_HB",)
 _ANG = ("ANG_BOOM", "ANG_ARM", "ANG_BUCKET", "ANG_SWING")
@@ -76,6 +79,8 @@ class ExcavatorCanHardware:
             self._req_idx = tuple((n, self.rx.names.index(n)) for n in self.required)
             self._seq_view = self.rx.state[:, ST_SEQ]
             self._cnt_view = self.rx.state[:, ST_LAST]
+            self._fb_idx = tuple((self.rx.names.index(n), tuple((self.rx.slot[f"{n}.{f}"], b) for f, b in VALVE_FB_BITS))
+                                 for n in VALVE_FB)
             self._enc = FastEncoder(codec, {n: _CMD_LAYOUT for n in COMMAND_MESSAGES[kind]})
             self._cmd = np.zeros(len(_CMD_LAYOUT))      # six coil currents (mA), the enable nibble
         else:
@@ -87,6 +92,9 @@ class ExcavatorCanHardware:
         self.sample_index: dict = {n: None for n in self.required}
         self._last_counter: dict = {n: None for n in self.required}
         self._fids = {n: codec.frame_id(n) for n in self.required}
+        self._fb_seq = [0, 0]                 # accepted VALVE_FB frames per group at the last read
+        self._fb_age = [None, None]           # cycles run since each group's last one (None: never)
+        self._fb_bits = [0, 0]
         self.pending_log: list = []    # raw frames received since the last read()
         self.masquerade_seen = 0
         self.discarded_at_start = 0
@@ -148,10 +156,33 @@ class ExcavatorCanHardware:
                 self._freshness(n, self.rx.seq(n), last.get(self._fids[n], -1))
             angles, rates, pressures = self._values(self.rx.cache)
         inp = Inputs(angles, rates, pressures, dict(self.missed), self.masquerade_seen, overrun,
-                     dict(self.sample_index))
+                     dict(self.sample_index), self._valve_fb())
         self.masquerade_seen = 0
         frames, self.pending_log = self.pending_log, []
         return inp, frames
+
+    def _valve_fb(self) -> list:
+        """[[cycles since the group's last VALVE_FB frame (0: one came this cycle; None: never),
+        its status bits]] per coil group, for Inputs.valve_fb.  Like the sensors' freshness, the
+        age counts cycles the loop ran, so a stall of the loop itself does not age it."""
+        for g in (0, 1):
+            if self.compiled:
+                m, slots = self._fb_idx[g]
+                seq = int(self._seq_view[m])
+                if seq != self._fb_seq[g]:
+                    vals = self.rx.values
+                    self._fb_bits[g] = sum(b for i, b in slots if vals[i] != 0.0)
+            else:
+                seq = self.rx.seq(VALVE_FB[g])
+                if seq != self._fb_seq[g]:
+                    r = self.rx.cache[VALVE_FB[g]].record
+                    self._fb_bits[g] = sum(b for f, b in VALVE_FB_BITS if getattr(r, f))
+            if seq != self._fb_seq[g]:
+                self._fb_seq[g] = seq
+                self._fb_age[g] = 0
+            elif self._fb_age[g] is not None:
+                self._fb_age[g] += 1
+        return [[self._fb_age[0], self._fb_bits[0]], [self._fb_age[1], self._fb_bits[1]]]
 
     def rehearse(self) -> None:
         """The cycle's receive, encode and packing paths on scratch data: no frame sent, no state

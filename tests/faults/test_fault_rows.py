@@ -5,12 +5,15 @@ and its deadline read from what the controller sent cycle by cycle (the same rec
 import pytest
 
 from firmware_py.core import ControllerCore
-from firmware_py.excavator import (DONE, F_MASQUERADE, F_SENSOR_TIMEOUT, F_STUCK, FAULT)
+from firmware_py.excavator import (DONE, F_MASQUERADE, F_SENSOR_TIMEOUT, F_STUCK, F_VALVE_DRIVER, FAULT)
 from rig.cells import DBC, with_overrides
 from sim_hil.lockstep import run_lockstep
 
 T = 0.010
 T_FAULT = 3.0            # mid-line: the valves are open
+# the valve driver (config/excavator.yaml): its own command timeout, its status period, and how
+# long the controller waits for a status before it counts the driver lost
+DRIVER_TIMEOUT_S, DRIVER_STATUS_S, STATUS_LIMIT_S = 0.050, 0.100, 0.35
 
 
 def run(cfg, faults, max_s=9.0):
@@ -52,6 +55,11 @@ ROWS = [  # (row, kind, message, fault bit, deadline after the fault starts)
     ("7 implausible value", "implausible", "ANG_BOOM", F_SENSOR_TIMEOUT, 4 * T + T),
     ("8 stuck sensor", "stuck", "ANG_ARM", F_STUCK, 0.2 + 2 * T),
     ("10 bus down", "bus_down", None, F_SENSOR_TIMEOUT, 4 * T + T),
+    # the driver times out on its own; its next status (at most one period later) says so, and the
+    # controller's next cycle is safe and FAULT, not running on against coils at 0 mA
+    ("10 deaf valve driver", "deaf_driver", None, F_VALVE_DRIVER, DRIVER_TIMEOUT_S + DRIVER_STATUS_S + 2 * T),
+    # the driver's status goes silent: at worst the fault starts just after a status frame
+    ("10 valve driver status missing", "drop", "VALVE_FB_2", F_VALVE_DRIVER, STATUS_LIMIT_S + 2 * T),
 ]
 
 
@@ -116,3 +124,9 @@ def test_a_bad_scenario_is_refused_with_the_key(base_cfg):
         run(base_cfg, [{"kind": "gremlins", "at_s": 1.0}])
     with pytest.raises(ConfigError, match=r"faults\[0\]\.message"):
         run(base_cfg, [{"kind": "drop", "at_s": 1.0}])
+
+
+def test_the_driver_rows_deadlines_are_the_configurations(base_cfg):
+    # DRIVER_TIMEOUT_S and friends restate config/excavator.yaml; a change there must reach them
+    assert (base_cfg["simulation"]["valve_driver_timeout_s"], base_cfg["simulation"]["feedback_period_s"],
+            base_cfg["controller"]["valve_fb_timeout_s"]) == (DRIVER_TIMEOUT_S, DRIVER_STATUS_S, STATUS_LIMIT_S)
