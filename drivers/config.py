@@ -18,8 +18,9 @@ import yaml
 from drivers.errors import ConfigError
 
 
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads '3.0e4' as a float (YAML 1.1 insists on '3.0e+4')."""
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """SafeLoader that also reads '3.0e4' as a float (YAML 1.1 insists on '3.0e+4').  libyaml's
+    parser where PyYAML has it: 5.5 against 40.6 ms for config/excavator.yaml, the same values."""
 
 
 _Loader.add_implicit_resolver(

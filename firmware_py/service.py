@@ -10,6 +10,8 @@ warning, <6> info), which journald turns into priorities.
 from __future__ import annotations
 
 import json
+import sys
+import threading
 import time
 
 from drivers.errors import ConfigError
@@ -46,7 +48,7 @@ CHANNELS = {
     "/ctrl/state": json_schema({"cycle": "integer", "state": "integer", "name": "string", "reason": "string",
                                 "fault_bits": "integer"}, "StateChange"),
     "/ctrl/config": json_schema({"cycle": "integer", "event": "string", "detail": "string",
-                                 "controller": {"type": "object"}}, "ConfigChange"),
+                                 "controller": {"type": "object"}, "read_ms": "number"}, "ConfigChange"),
     "/ctrl/payload": json_schema({"cycle": "integer", "t_run_s": "number", "mass_kg": "number",
                                   "moment_kg_m": "array:number", "groups": {"type": "object"}, "used": "integer",
                                   "rejected": "integer", "resets": "integer", "friction": {"type": "object"}},
@@ -79,6 +81,42 @@ def reload_config(old: dict, path: str, overrides: dict) -> tuple:
         return None, (f"key '{diff}' changed: only the controller's gains and limits change while running "
                       f"({', '.join(sorted(live))}); restart the service for the rest")
     return new, ""
+
+
+class BackgroundReload:
+    """reload_config off the loop's thread.  Reading, merging and checking the YAML takes 35-90 ms
+    here, longer than the valve driver's 50 ms command timeout: done inside a cycle, every SIGHUP
+    in RUN stopped the commands long enough for the driver to drop its coils and disarm (found by
+    the controller's driver-status check, 2026-12-16).  The loop starts one on SIGHUP and applies
+    its result at the first cycle boundary after it is done; meanwhile the interpreter switches
+    threads every 0.5 ms instead of 5 so the loop's wake-ups are not held behind the parser (the
+    scheduled collector has automatic GC off, so the parser's garbage cannot stall it either)."""
+
+    SWITCH_S = 0.0005
+
+    def __init__(self, old: dict, path: str, overrides: dict):
+        self.result = None
+        self.t0_ns = time.monotonic_ns()
+        self.took_ms = None              # from SIGHUP to a result, once done
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(self.SWITCH_S)
+        self._thread = threading.Thread(target=self._run, args=(old, path, overrides), name="config-reload",
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self, old, path, overrides):
+        try:
+            self.result = reload_config(old, path, overrides)
+        except Exception as exc:          # anything unforeseen refuses the reload, never the loop
+            self.result = (None, f"reload failed: {type(exc).__name__}: {exc}")
+
+    def done(self) -> bool:
+        if self._thread.is_alive():
+            return False
+        if self.took_ms is None:
+            self.took_ms = (time.monotonic_ns() - self.t0_ns) / 1e6
+            sys.setswitchinterval(self._switch)
+        return True
 
 
 def _jsonable(v):
@@ -125,6 +163,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     ready_sent = False
     status_every = max(1, int(round(1.0 / core.period_s)))
     reloads_seen = 0
+    reload_job = None
     stopping_sent = False
     log_degraded = False
     marker = RunMarker.from_environment()
@@ -161,21 +200,25 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
                 sd.stopping()
                 stopping_sent = True
             app.stop(f"{stop.signal_name} received")
-        if stop.reload_requests != reloads_seen:          # SIGHUP: at a cycle boundary
+        if reload_job is None and stop.reload_requests != reloads_seen:   # SIGHUP: read it beside the loop
             reloads_seen = stop.reload_requests
             sd.reloading()
-            new, why = reload_config(cfg, config_path, overrides)
+            reload_job = BackgroundReload(cfg, config_path, overrides)
+        if reload_job is not None and reload_job.done():                  # applied at a cycle boundary
+            (new, why), took_ms = reload_job.result, reload_job.took_ms
+            reload_job = None
             if new is None:
                 log_event("error", f"reload refused, the running configuration stays: {why}")
                 batch.append(("/ctrl/config", wake, {"cycle": app.k, "event": "reload refused", "detail": why,
-                                                     "controller": cfg["controller"]}))
+                                                     "controller": cfg["controller"], "read_ms": took_ms}))
             else:
                 cfg = new
                 app.reconfigure(cfg["controller"])
                 exit_on_done = cfg["controller"]["exit_on_done"]
-                log_event("info", "configuration reloaded: gains and limits in effect from this cycle")
+                log_event("info", f"configuration reloaded (read in {took_ms:.0f} ms beside the loop): "
+                                  "gains and limits in effect from this cycle")
                 batch.append(("/ctrl/config", wake, {"cycle": app.k, "event": "reloaded", "detail": config_path,
-                                                     "controller": cfg["controller"]}))
+                                                     "controller": cfg["controller"], "read_ms": took_ms}))
             sd.ready(f"{STATE_NAMES[app.state]}; reload {'refused: ' + why if new is None else 'applied'}")
         inp, out, rx_frames, tx_frames = core.cycle(overrun=overrun)
         end = time.monotonic_ns()

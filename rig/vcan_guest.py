@@ -96,7 +96,9 @@ def run_native(out: Path) -> int:
     if subprocess.run(["make", "-s", "-C", str(ROOT), "vcan"]).returncode != 0:
         raise ProvisionError("could not bring up vcan0 here (needs root and the vcan module)")
     env = dict(os.environ, HIL_VCAN_OUT=str(out))
-    return subprocess.run([sys.executable, "-m", "pytest", "-ra", "tests/vcan", f"--junitxml={out / 'junit.xml'}"],
+    select = (out / "select").read_text() if (out / "select").exists() else ""
+    return subprocess.run([sys.executable, "-m", "pytest", "-ra", "tests/vcan", f"--junitxml={out / 'junit.xml'}",
+                           *(["-k", select] if select else [])],
                           cwd=ROOT, env=env).returncode
 
 
@@ -145,12 +147,17 @@ def main(argv=None) -> int:
     ap.add_argument("--memory", default="2G")
     ap.add_argument("--cpus", type=int, default=2)
     ap.add_argument("--provision-only", action="store_true", help="install what the guest needs, then stop")
+    ap.add_argument("-k", dest="select", default="",
+                    help="only the SocketCAN tests matching this pytest -k expression (a developer's shortcut; "
+                         "make test runs them all)")
     args = ap.parse_args(argv)
     if os.environ.get("HIL_VCAN", "") == "skip":
         say("SKIPPED: HIL_VCAN=skip is set, the SocketCAN tests did not run")
         return 0
     out = Path(args.out or ROOT / "logs" / "vcan" / time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()))
     out.mkdir(parents=True, exist_ok=True)
+    if args.select:              # the guest's init script reads it from the shared directory
+        (out / "select").write_text(args.select)
     t0 = time.monotonic()
     why = host_can_reason()
     try:

@@ -128,6 +128,12 @@ def test_ready_watchdog_reload_and_stop_as_systemd_sees_them(tmp_path):
     assert events[0]["controller"]["boom"]["kw"] == 0.002
     assert events[1]["controller"]["boom"]["kw"] == 0.002 and "controller.boom.kw" in events[1]["detail"]
     assert "period_s" in events[2]["detail"]
+    # each reload was read beside the loop, which kept commanding: the valve driver never timed
+    # out (a reload inside the cycle took 35-90 ms against its 50 ms timeout, and the controller
+    # then faulted on the driver's status; the final state above would be FAULT)
+    assert all(e["read_ms"] > 0 for e in events)
+    states = [r["name"] for _, r in log.topic("/ctrl/state")]
+    assert states == ["WAIT_SENSORS", "READY", "RUN", "STOPPING"], states
     cmds = [r for _, r in log.topic("/ctrl/command")]
     assert cmds[-1]["currents_ma"] == [0.0] * 6 and not cmds[-1]["energise"]
     # the recording replays bit for bit, the live reload included

@@ -17,4 +17,8 @@ ip link set vcan0 mtu 72          # CANFD_MTU: carries 64-byte CAN FD frames as 
 ip link set up vcan0
 echo "guest: $(uname -r), $(nproc) CPUs, vcan0 up (mtu $(cat /sys/class/net/vcan0/mtu))"
 export HIL_VCAN_CONFIG=config/rig-vcan-guest.yaml HIL_VCAN_OUT="$out" PYTHONDONTWRITEBYTECODE=1
+# vcan-guest -k EXPR leaves the selection in the shared directory
+if [ -s "$out/select" ]; then
+    exec .venv/bin/python -m pytest -p no:cacheprovider -ra tests/vcan --junitxml="$out/junit.xml" -k "$(cat "$out/select")"
+fi
 exec .venv/bin/python -m pytest -p no:cacheprovider -ra tests/vcan --junitxml="$out/junit.xml"

@@ -199,6 +199,50 @@ def test_our_own_command_id_from_a_foreign_sender_faults_the_controller(vcan_con
     assert sim_rc == 0
 
 
+def _set_wall_clock(epoch_s: float) -> None:
+    subprocess.run(["date", "-s", f"@{epoch_s:.3f}"], check=True, capture_output=True, timeout=20)
+
+
+def test_a_wall_clock_jump_changes_nothing(vcan_config, vcan_out):
+    """reliability.md row 22, `date -s` in mid-run, a day ahead and then a day behind (the guest's
+    own clock: the host's is never touched).  Timers, deadlines, freshness and log stamps run on
+    CLOCK_MONOTONIC (tests/unit/test_architecture.py lists every read of the wall clock), so the
+    run ends as a clean one does.  A loop paced on the wall clock would have faulted on a day of
+    missed periods or hung for a day; log stamps on it would span two days."""
+    from mcap.reader import make_reader
+    wall0, mono0 = time.time(), time.monotonic()
+
+    def true_wall():
+        return wall0 + time.monotonic() - mono0
+    rig = Rig(vcan_config, vcan_out, "clock_jump")
+    try:
+        rig.wait_for("state RUN", 60)
+        time.sleep(1.0 * rig.scale)
+        _set_wall_clock(true_wall() + 86400.0)
+        time.sleep(1.0 * rig.scale)
+        _set_wall_clock(true_wall() - 86400.0)
+        time.sleep(1.0 * rig.scale)
+    finally:
+        _set_wall_clock(true_wall())
+        fw, fw_rc, sim, sim_rc = rig.finish()
+    assert abs(time.time() - true_wall()) < 5.0            # the guest's clock is back
+    assert fw["final_state"] == "DONE" and fw["fault_bits"] == 0 and fw_rc == 0 and sim_rc == 0, rig.events
+    assert [t[1] for t in fw["transitions"]][-2:] == ["RUN", "DONE"]
+    assert fw["frames"]["rx_rejected"] == 0 and sim["frames"]["rx_rejected"] == 0
+    m = hil_summary(fw["log"], sim["log"])
+    assert m["tip_error_truth"]["max_abs_m"] < 0.10, m
+    assert m["driver_timeouts_unexplained"] == 0, m
+    # the whole run, read back by the mcap library: every stamp within the run's own few minutes
+    span_s = time.monotonic() - mono0
+    for path in (fw["log"], sim["log"]):
+        with open(path, "rb") as f:
+            st = make_reader(f).get_summary().statistics
+        assert 0 < (st.message_end_time - st.message_start_time) / 1e9 < span_s, (path, st)
+    with open(fw["log"], "rb") as f:
+        timing = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/ctrl/timing"])]
+    assert timing and max(r["expirations"] for r in timing) < 100     # not a day of periods at once
+
+
 def test_kernel_filters_keep_foreign_ids_out_of_user_space_but_not_error_frames(base_cfg):
     codec = cc.Codec(DBC)
     press1, cmd1 = codec.frame_id("PRESS_1"), codec.frame_id("VALVE_CMD_1")
