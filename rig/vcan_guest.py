@@ -35,7 +35,8 @@ from drivers.children import popen_child
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"qemu-system-x86": "qemu-system-x86_64", "linux-image-amd64": None, "busybox-static": "busybox",
             "can-utils": "candump"}
-GUEST_TIMEOUT_S = 1800        # boot + the slow-motion runs take ~6 min; a hang must not eat CI's 90 min
+# boot + the 8 slow-motion tests take 14-24 min on this machine; a hang must not eat CI's 90 min
+GUEST_TIMEOUT_S = 2700
 
 
 def say(msg: str) -> None:
