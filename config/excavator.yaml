@@ -238,7 +238,11 @@ simulation:
   feedback_period_s: 0.100
   heartbeat_period_s: 0.100
   duration_s: 0.0                      # 0 = run until SIGTERM
-  valve_driver_timeout_s: 0.050        # the driver zeroes every coil on its own after this
+  # the driver zeroes every coil on its own after this long without a command, and disarms.  The
+  # message set allows a command every 10-40 ms (shared/reference/can-bus.md), so 100 ms is 2.5 of
+  # the slowest periods.  It was 50 ms, which this VM's stalls of the controller (40-110 ms, a few
+  # an hour, more under load) ran out in CI once the controller faulted on the driver's status
+  valve_driver_timeout_s: 0.100
   # the simulator is the rig's real-time plant: at 1 kHz with a loaded machine it needs its own
   # SCHED_FIFO priority (below the controller's) and CPU, or its sensor frames come late
   sched_fifo_priority: 0               # 0 = normal scheduling

@@ -13,7 +13,7 @@ T = 0.010
 T_FAULT = 3.0            # mid-line: the valves are open
 # the valve driver (config/excavator.yaml): its own command timeout, its status period, and how
 # long the controller waits for a status before it counts the driver lost
-DRIVER_TIMEOUT_S, DRIVER_STATUS_S, STATUS_LIMIT_S = 0.050, 0.100, 0.35
+DRIVER_TIMEOUT_S, DRIVER_STATUS_S, STATUS_LIMIT_S = 0.100, 0.100, 0.35
 
 
 def run(cfg, faults, max_s=9.0):
