@@ -84,8 +84,8 @@ def reload_config(old: dict, path: str, overrides: dict) -> tuple:
 
 
 class BackgroundReload:
-    """reload_config off the loop's thread.  Reading, merging and checking the YAML takes 35-90 ms
-    here, longer than the valve driver's 50 ms command timeout: done inside a cycle, every SIGHUP
+    """reload_config off the loop's thread.  Reading, merging and checking the YAML took 35-90 ms
+    here, longer than the valve driver's command timeout (50 ms then): done inside a cycle, every SIGHUP
     in RUN stopped the commands long enough for the driver to drop its coils and disarm (found by
     the controller's driver-status check, 2026-12-16).  The loop starts one on SIGHUP and applies
     its result at the first cycle boundary after it is done; meanwhile the interpreter switches

@@ -79,8 +79,8 @@ class ExcavatorCanHardware:
             self._req_idx = tuple((n, self.rx.names.index(n)) for n in self.required)
             self._seq_view = self.rx.state[:, ST_SEQ]
             self._cnt_view = self.rx.state[:, ST_LAST]
-            self._fb_idx = tuple((self.rx.names.index(n), tuple((self.rx.slot[f"{n}.{f}"], b) for f, b in VALVE_FB_BITS))
-                                 for n in VALVE_FB)
+            self._fb_idx = tuple((self.rx.names.index(n),
+                                  tuple((self.rx.slot[f"{n}.{f}"], b) for f, b in VALVE_FB_BITS)) for n in VALVE_FB)
             self._enc = FastEncoder(codec, {n: _CMD_LAYOUT for n in COMMAND_MESSAGES[kind]})
             self._cmd = np.zeros(len(_CMD_LAYOUT))      # six coil currents (mA), the enable nibble
         else:
@@ -166,22 +166,19 @@ class ExcavatorCanHardware:
         its status bits]] per coil group, for Inputs.valve_fb.  Like the sensors' freshness, the
         age counts cycles the loop ran, so a stall of the loop itself does not age it."""
         for g in (0, 1):
+            seq = int(self._seq_view[self._fb_idx[g][0]]) if self.compiled else self.rx.seq(VALVE_FB[g])
+            if seq == self._fb_seq[g]:
+                if self._fb_age[g] is not None:
+                    self._fb_age[g] += 1
+                continue
             if self.compiled:
-                m, slots = self._fb_idx[g]
-                seq = int(self._seq_view[m])
-                if seq != self._fb_seq[g]:
-                    vals = self.rx.values
-                    self._fb_bits[g] = sum(b for i, b in slots if vals[i] != 0.0)
+                vals = self.rx.values
+                self._fb_bits[g] = sum(b for i, b in self._fb_idx[g][1] if vals[i] != 0.0)
             else:
-                seq = self.rx.seq(VALVE_FB[g])
-                if seq != self._fb_seq[g]:
-                    r = self.rx.cache[VALVE_FB[g]].record
-                    self._fb_bits[g] = sum(b for f, b in VALVE_FB_BITS if getattr(r, f))
-            if seq != self._fb_seq[g]:
-                self._fb_seq[g] = seq
-                self._fb_age[g] = 0
-            elif self._fb_age[g] is not None:
-                self._fb_age[g] += 1
+                r = self.rx.cache[VALVE_FB[g]].record
+                self._fb_bits[g] = sum(b for f, b in VALVE_FB_BITS if getattr(r, f))
+            self._fb_seq[g] = seq
+            self._fb_age[g] = 0
         return [[self._fb_age[0], self._fb_bits[0]], [self._fb_age[1], self._fb_bits[1]]]
 
     def rehearse(self) -> None:
