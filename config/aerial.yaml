@@ -5,7 +5,11 @@ link:
   host: 127.0.0.1                 # bind loopback only
   vehicle_base_port: 14580        # PX4 SITL: vehicle i listens on 14580+i ...
   client_base_port: 14540         # ... and talks to its offboard client on 14540+i
-  # MAVLink 2 signing: '' off, or a 32-byte key as 64 hex digits (both sides read it; the logs redact it)
+  # MAVLink 2 signing (both sides), the key from one of two places, '' in both: off.
+  # signing_key_file: a file readable by its owner only, 64 hex digits or 32 raw bytes; a relative
+  # name is a systemd credential (LoadCredential=NAME:/etc/...) when the service manager gave any.
+  # signing_key_hex: the key itself, 64 hex digits (for tests; the logs redact it).
+  signing_key_file: ""
   signing_key_hex: ""
 
 vehicles:

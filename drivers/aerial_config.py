@@ -101,6 +101,23 @@ class SigningKey:
         return value
 
 
+class SigningKeyFile:
+    """'' or the path of a MAVLink signing key file (drivers/mavlink_signing.py: a relative name
+    is a systemd credential under $CREDENTIALS_DIRECTORY when there is one); the file is read
+    and checked here, so a missing, unreadable, open or malformed key refuses the configuration."""
+
+    def check(self, key, value):
+        from drivers.mavlink_signing import KEY_FILE_ALLOWED, key_file_path, read_key_file
+        if not isinstance(value, str):
+            raise ConfigError(key, value, f"'' or the path of {KEY_FILE_ALLOWED}")
+        if value:
+            try:
+                read_key_file(key_file_path(value))
+            except ValueError as exc:
+                raise ConfigError(key, value, f"'' or the path of {KEY_FILE_ALLOWED} ({exc})") from None
+        return value
+
+
 class ParamTable:
     """PX4 parameter overrides: NAME -> number."""
 
@@ -115,7 +132,8 @@ class ParamTable:
 
 SCHEMA = {
     "link": {"host": Text(), "vehicle_base_port": Num(1024, 65000, integer=True),
-             "client_base_port": Num(1024, 65000, integer=True), "signing_key_hex": SigningKey()},
+             "client_base_port": Num(1024, 65000, integer=True), "signing_key_hex": SigningKey(),
+             "signing_key_file": SigningKeyFile()},
     "vehicles": VehicleList(),
     "airframe": {"wheelbase_m": Num(0.05, 5.0), "inertia_kg_m2": Vec(3, 1e-4, 100.0), "thrust_coeff": Num(1e-9, 1e-2),
                  "torque_coeff": Num(1e-12, 1e-3), "motor_tau_s": Num(1e-3, 1.0), "thrust_to_weight": Num(1.1, 10.0),
@@ -155,6 +173,9 @@ def load_dict(cfg: dict) -> dict:
             raise ConfigError(f"controller.{k}", len(cfg["controller"][k]), f"one entry per vehicle ({n})")
     for i, f in enumerate(cfg["faults"]):
         check_link_fault(f, f"faults[{i}]", n)
+    if cfg["link"]["signing_key_hex"] and cfg["link"]["signing_key_file"]:
+        raise ConfigError("link.signing_key_file", cfg["link"]["signing_key_file"],
+                          "'' while link.signing_key_hex is set (one source for the key)")
     if s["physics_rate_hz"] % s["control_rate_hz"]:
         raise ConfigError("simulation.control_rate_hz", s["control_rate_hz"],
                           f"a divisor of physics_rate_hz ({s['physics_rate_hz']})")

@@ -11,7 +11,10 @@ says "signature", which the links count and alarm on.
 from __future__ import annotations
 
 import hashlib
+import os
+import stat
 import time
+from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mav
 
@@ -30,6 +33,58 @@ def key_from_hex(text: str) -> bytes | None:
     if len(key) != 32:
         raise ValueError(f"a MAVLink signing key is 32 bytes (64 hex digits), not {len(key)}")
     return key
+
+
+KEY_FILE_ALLOWED = ("a regular file readable by its owner only (chmod 600 or 400) holding the 32-byte key "
+                    "as 64 hex digits or as 32 raw bytes")
+
+
+def key_file_path(value: str, environ=None) -> Path:
+    """Where link.signing_key_file points.  A relative name is a systemd credential when the
+    service manager passed any (LoadCredential=NAME:PATH puts the key at
+    $CREDENTIALS_DIRECTORY/NAME, readable by the service alone); otherwise it is relative to
+    the working directory."""
+    environ = os.environ if environ is None else environ
+    p = Path(value)
+    creds = environ.get("CREDENTIALS_DIRECTORY", "")
+    return Path(creds) / p if creds and not p.is_absolute() else p
+
+
+def read_key_file(path: Path) -> bytes:
+    """The key in a key file; ValueError saying what is wrong with the file otherwise.  A key
+    that group or others can read is refused, as ssh refuses such a private key: whoever can
+    read it can fly the vehicles."""
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise ValueError(f"cannot read {path}: {exc.strerror}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"{path} is not a regular file")
+    if st.st_mode & 0o077:
+        raise ValueError(f"{path} has mode {stat.S_IMODE(st.st_mode):04o}: group or others may use it")
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ValueError(f"cannot read {path}: {exc.strerror}") from None
+    if len(raw) == 32:
+        return raw
+    try:
+        text = raw.decode("ascii").strip()
+        if len(text) == 64:
+            return bytes.fromhex(text)
+    except (UnicodeDecodeError, ValueError):
+        pass
+    raise ValueError(f"{path} holds {len(raw)} bytes that are neither 32 raw bytes nor 64 hex digits")
+
+
+def signing_key(link_cfg: dict, environ=None) -> bytes | None:
+    """The link's key: from signing_key_hex, or from the file signing_key_file names; None when
+    both are '' (signing off).  The configuration check has refused both set at once."""
+    if link_cfg.get("signing_key_hex"):
+        return key_from_hex(link_cfg["signing_key_hex"])
+    if link_cfg.get("signing_key_file"):
+        return read_key_file(key_file_path(link_cfg["signing_key_file"], environ))
+    return None
 
 
 class VerifiedSigningMAVLink(mav.MAVLink):

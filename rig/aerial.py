@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import time
 
-from drivers.mavlink_signing import link as signed_link
 from firmware_py.aerial.app import AerialApp
 from firmware_py.aerial.metrics import metrics  # noqa: F401 (re-exported for the rig)
 from sim_hil.multicopter.sim import MulticopterSim
@@ -23,7 +22,6 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
     sim = MulticopterSim(sim_cfg, signing_timestamp=0, compiled=compiled_sim)   # fixed signing clocks: runs repeat
     app = AerialApp(cfg, law_name, dcc, takeoff_s, signing_timestamp=0)
     n = len(sim.vehicles)
-    parsers = [signed_link(245, 190, app.signing_key) for _ in range(n)]
     every = int(round(ctl["period_s"] / sim.period_s))
     wall0 = time.perf_counter()
     clock = time.perf_counter_ns
@@ -45,7 +43,7 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
 
     def deliver(i, data, t):
         t_dec = clock()
-        for dm in parsers[i].parse_buffer(data) or []:
+        for dm in app.decode(i, data):
             app.receive(i, dm, t)
         pending_decode[0] += clock() - t_dec
     in_flight: list = []                       # (due tick, vehicle, bytes) controller -> vehicle

@@ -8,8 +8,9 @@ import subprocess
 import sys
 
 # what `make test` needs on the host beyond Python: systemd-nspawn for the real-systemd test,
-# a system interpreter with venv for the service deployment it checks
-HOST_TEST_PACKAGES = ("systemd-container", "python3-venv")
+# a system interpreter with venv for the service deployment it checks, libfaketime for a process
+# whose wall clock reads a day behind (the MAVLink signing restart test)
+HOST_TEST_PACKAGES = ("systemd-container", "python3-venv", "faketime")
 
 
 class ProvisionError(RuntimeError):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from drivers.mavlink_signing import key_from_hex
+from drivers.mavlink_signing import signing_key
 from firmware_py.aerial.laws import NtsmDcc, NtsmGains, PidGains, TdePid, force_to_attitude
 from firmware_py.aerial.offboard import FLYING, OffboardClient
 
@@ -47,7 +47,7 @@ class AerialApp:
         ctl = cfg["controller"]
         self.ctl = ctl
         self.n = len(cfg["vehicles"])
-        self.signing_key = key_from_hex(cfg["link"]["signing_key_hex"])
+        self.signing_key = signing_key(cfg["link"])
         lead = ctl["attitude_lead_s"]
         wanted = {name: LEAD_PARAM_RANGE for name in LEAD_PARAMS} if lead == "from_vehicle" else {}
         self.clients = [OffboardClient(i + 1, stale_s=ctl["telemetry_stale_s"], signing_key=self.signing_key,
@@ -74,6 +74,13 @@ class AerialApp:
         """Every vehicle's (roll, pitch) lead in s, None for one whose gains have not arrived."""
         return [self.lead_s(i) if self.lead_setting != "from_vehicle" or
                 len(c.params) == len(LEAD_PARAMS) else None for i, c in enumerate(self.clients)]
+
+    def decode(self, i: int, data: bytes) -> list:
+        """Vehicle i's datagram parsed by the same MAVLink link that signs what goes to it: an
+        authentic frame carrying a later signing timestamp than ours moves ours up to it (the
+        MAVLink signing rules), so a controller whose wall clock restarted behind the vehicle's
+        record of its stream is back in step after the first frame it hears."""
+        return self.clients[i].mav.parse_buffer(data) or []
 
     def receive(self, i: int, msg, t: float) -> None:
         self.clients[i].receive(msg, t)

@@ -16,7 +16,6 @@ from pymavlink.dialects.v20 import common as mav
 
 from drivers import aerial_config
 from drivers.config import set_path
-from drivers.mavlink_signing import link as signed_link
 from firmware_py.aerial.app import AerialApp
 
 
@@ -31,10 +30,6 @@ def _fields(msg) -> dict:
         elif isinstance(v, (int, float)):
             out[name] = float(v)
     return out
-
-
-def _decode(parser, data: bytes) -> list:
-    return parser.parse_buffer(data) or []
 
 
 def _unpack(data: bytes):
@@ -53,11 +48,17 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
     if "resolved" not in meta:
         raise ValueError(f"{path}: no recorded configuration (metadata 'config')")
     cfg = json.loads(meta["resolved"]) if isinstance(meta["resolved"], str) else meta["resolved"]
-    for k, v in (overrides or {}).items():
+    cfg["link"].setdefault("signing_key_file", "")          # recorded before the key file existed
+    overrides = dict(overrides or {})
+    hex_key, file_key = "link.signing_key_hex", "link.signing_key_file"
+    for given, other in ((hex_key, file_key), (file_key, hex_key)):
+        if given in overrides and other not in overrides:
+            overrides[other] = ""                            # the key given replaces the recorded one
+    for k, v in overrides.items():
         cfg = set_path(cfg, k, v)
     if cfg["link"].get("signing_key_hex") == "<redacted>":
         raise ValueError(f"{path} was recorded with MAVLink signing; the log keeps no key: give it with "
-                         f"--set link.signing_key_hex=<64 hex digits>")
+                         f"--set link.signing_key_hex=<64 hex digits> or --set link.signing_key_file=<path>")
     cfg = aerial_config.load_dict(cfg)
     sw = log.metadata.get("software", {})
     law = sw.get("law", "ntsm")
@@ -78,11 +79,10 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
         elif kind == "tx" and cur is not None:
             sent_after[cur].append((r["vehicle"], bytes.fromhex(r["data"])))
     app = AerialApp(cfg, law, dcc, signing_timestamp=int(sw.get("signing_initial_timestamp", 0)))
-    rx_parsers = [signed_link(245, 190, app.signing_key) for _ in range(app.n)]
     mismatched, max_diff, first, compared = 0, 0.0, None, 0
     for kind, r in timeline:
         if kind == "rx":
-            for m in _decode(rx_parsers[r["vehicle"]], bytes.fromhex(r["data"])):
+            for m in app.decode(r["vehicle"], bytes.fromhex(r["data"])):
                 app.receive(r["vehicle"], m, r["t_s"])
             continue
         if kind != "cycle":

@@ -13,7 +13,6 @@ import socket
 import time
 
 from drivers import aerial_config
-from drivers.mavlink_signing import link as signed_link
 from drivers.mavlink_signing import now_timestamp
 from drivers.mcap_log import json_schema
 from drivers.process import EventLog, StopFlag
@@ -48,7 +47,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     cfg, logger = started
     app = AerialApp(cfg, law, dcc, signing_timestamp=signing_ts)
     host = cfg["link"]["host"]
-    socks, peers, parsers = [], [], []
+    socks, peers = [], []
     try:
         for i in range(app.n):
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -56,7 +55,6 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
             s.setblocking(False)
             socks.append(s)
             peers.append((host, cfg["link"]["vehicle_base_port"] + i))
-            parsers.append(signed_link(245, 190, app.signing_key))
     except OSError as exc:
         log_event("error", f"cannot bind the client ports on {host}: {exc}")
         logger.finish({"exit": "bind failed"})
@@ -75,7 +73,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                     break
                 rx_batch.append(("/mavlink/rx", time.monotonic_ns(), {"seq": seq[0], "t_s": now, "vehicle": i, "data": data.hex()}))
                 seq[0] += 1
-                for m in parsers[i].parse_buffer(data) or []:
+                for m in app.decode(i, data):
                     app.receive(i, m, now)
 
     period = cfg["controller"]["period_s"]

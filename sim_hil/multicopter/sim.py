@@ -12,7 +12,7 @@ import random
 
 import numpy as np
 
-from drivers.mavlink_signing import key_from_hex, now_timestamp
+from drivers.mavlink_signing import now_timestamp, signing_key
 from sim_hil.multicopter import vehicle_kernel as vk
 from sim_hil.multicopter.estimator import Estimate, NavError
 from sim_hil.multicopter.faults import LinkFaults
@@ -32,7 +32,7 @@ class Vehicle:
                               a["torque_coeff"], a["motor_tau_s"], w_max, a["drag_n_s_m"], a["arm"]["mass_kg"])
         self.state = QuadState(v["start_ned_m"])
         params = {"MPC_THR_HOVER": 1.0 / a["thrust_to_weight"], **cfg["simulation"]["px4_params"]}
-        self.link = Px4Link(self.sysid, params, key_from_hex(cfg["link"]["signing_key_hex"]), signing_timestamp)
+        self.link = Px4Link(self.sysid, params, signing_key(cfg["link"]), signing_timestamp)
         self.arm = a["arm"]
         # the arm's motion for the compiled stepping: rest point, swing amplitude, angular frequency
         swing_w = 2 * math.pi / self.arm["swing_period_s"] if self.arm["swing"] else 0.0

@@ -9,7 +9,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from drivers import aerial_config
 from drivers.errors import ConfigError
-from drivers.mavlink_signing import is_signature_reject, link
+from drivers.mavlink_signing import is_signature_reject, link, signing_key
 from rig.aerial import run
 from tests.aerial.conftest import ROOT
 
@@ -93,3 +93,129 @@ def test_a_bad_key_is_refused_with_its_key():
     with pytest.raises(ConfigError) as e:
         aerial_config.load_dict(c)
     assert "link.signing_key_hex" in str(e.value)
+
+
+def _with_file(value):
+    c = aerial_config.load(os.path.join(ROOT, "config", "aerial.yaml"))
+    c["link"]["signing_key_file"] = str(value)
+    return c
+
+
+def _key_file(path, content: bytes, mode=0o600):
+    path.write_bytes(content)
+    os.chmod(path, mode)
+    return path
+
+
+@pytest.mark.parametrize("content", [KEY.hex().encode() + b"\n", KEY.hex().upper().encode(), KEY],
+                         ids=["hex+newline", "upper-hex", "raw"])
+def test_the_key_from_a_file_is_the_key(tmp_path, content):
+    c = aerial_config.load_dict(_with_file(_key_file(tmp_path / "k", content)))
+    assert signing_key(c["link"]) == KEY
+
+
+def test_a_relative_key_file_is_a_systemd_credential(tmp_path, monkeypatch):
+    creds = tmp_path / "credentials"
+    creds.mkdir()
+    _key_file(creds / "mavlink-key", KEY.hex().encode(), 0o400)
+    monkeypatch.setenv("CREDENTIALS_DIRECTORY", str(creds))
+    monkeypatch.chdir(tmp_path)            # not found here: only the credential directory has it
+    c = aerial_config.load_dict(_with_file("mavlink-key"))
+    assert signing_key(c["link"]) == KEY
+    monkeypatch.delenv("CREDENTIALS_DIRECTORY")
+    with pytest.raises(ConfigError, match="cannot read mavlink-key: No such file"):
+        aerial_config.load_dict(_with_file("mavlink-key"))
+
+
+@pytest.mark.parametrize("content,mode,why", [
+    (KEY.hex().encode(), 0o644, "has mode 0644: group or others may use it"),
+    (KEY.hex().encode(), 0o640, "has mode 0640: group or others may use it"),
+    (KEY.hex()[:-2].encode(), 0o600, "holds 62 bytes that are neither 32 raw bytes nor 64 hex digits"),
+    (b"z" * 64, 0o600, "holds 64 bytes that are neither"),
+    (b"", 0o600, "holds 0 bytes"),
+], ids=["world-readable", "group-readable", "short", "not-hex", "empty"])
+def test_a_bad_key_file_is_refused_saying_what_is_wrong(tmp_path, content, mode, why):
+    with pytest.raises(ConfigError) as e:
+        aerial_config.load_dict(_with_file(_key_file(tmp_path / "k", content, mode)))
+    text = str(e.value)
+    assert "'link.signing_key_file'" in text and why in text and "chmod 600" in text, text
+
+
+def test_a_missing_key_file_or_a_directory_is_refused(tmp_path):
+    for value, why in ((tmp_path / "nope", "No such file"), (tmp_path, "is not a regular file")):
+        with pytest.raises(ConfigError, match=why):
+            aerial_config.load_dict(_with_file(value))
+
+
+def test_a_key_from_both_places_is_refused(tmp_path):
+    c = _with_file(_key_file(tmp_path / "k", KEY.hex().encode()))
+    c["link"]["signing_key_hex"] = KEY.hex()
+    with pytest.raises(ConfigError, match="link.signing_key_file.*one source for the key"):
+        aerial_config.load_dict(c)
+
+
+FAKETIME_LIB = "/usr/lib/x86_64-linux-gnu/faketime/libfaketime.so.1"
+DAY_IN_SIGNING_UNITS = 86400 * 100_000                 # signing timestamps count 10 us
+
+
+def test_a_controller_restarted_a_day_behind_is_taken_back_with_keys_from_files(tmp_path):
+    """Reliability row 22 on the signed MAVLink link, over the two real processes.  The vehicles
+    keep running while the controller flies, stops, and flies again with its wall clock a day
+    behind (libfaketime in that process alone; the host's clock is never touched), as a
+    companion computer without a real-time clock starts after a reboot.  Its signing
+    timestamps then start a day behind the stream the vehicles hold for it; the first signed
+    frame it hears from each vehicle must put its own timestamp past that, so that nothing it
+    sends is refused.  (With a receive parser apart from the sending link, the second flight
+    had 100+ frames refused and ended in FAULT, its arm command unanswered: 2026-12-16.)
+    The keys come from files: the vehicles' as a systemd credential (a relative name under
+    $CREDENTIALS_DIRECTORY), the controller's raw by absolute path; replay reads it again."""
+    import glob
+    import json
+    import signal
+    import subprocess
+    import sys
+    from datetime import datetime, timedelta
+
+    from drivers.children import popen_child, run_child
+    from drivers.mcap_read import read_mcap
+    if not os.path.exists(FAKETIME_LIB):
+        pytest.skip("libfaketime is not installed (Debian: faketime; make test installs it as root)")
+    bindir, config = os.path.dirname(sys.executable), os.path.join(ROOT, "config", "aerial.yaml")
+    creds = tmp_path / "credentials"
+    creds.mkdir()
+    _key_file(creds / "mavlink-key", KEY.hex().encode() + b"\n", 0o400)
+    own_key = _key_file(tmp_path / "controller.key", KEY)
+    ports = ["--set", "link.vehicle_base_port=24780", "--set", "link.client_base_port=24740"]
+    sim = popen_child([os.path.join(bindir, "sim-hil"), "multicopter", "--config", config, *ports,
+                       "--set", "link.signing_key_file=mavlink-key", "--set", f"logging.directory={tmp_path / 'sim'}"],
+                      env=dict(os.environ, CREDENTIALS_DIRECTORY=str(creds)),
+                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    runs = []
+    try:
+        assert sim.stdout.readline().strip() == "READY"
+        for n, clock in enumerate(({}, {"FAKETIME": "-1d", "DONT_FAKE_MONOTONIC": "1", "LD_PRELOAD": FAKETIME_LIB})):
+            fw = run_child([os.path.join(bindir, "firmware-py"), "run", "--config", config, "--duration", "3", *ports,
+                            "--set", f"link.signing_key_file={own_key}", "--set", f"logging.directory={tmp_path / str(n)}"],
+                           env=dict(os.environ, **clock), capture_output=True, text=True, timeout=120)
+            assert fw.returncode == 0, fw.stderr[-2000:]
+            runs.append(json.loads(fw.stdout.strip().splitlines()[-1]))
+    finally:
+        sim.send_signal(signal.SIGTERM)
+        sim.communicate(timeout=30)
+    for r in runs:
+        assert r["clients"] == [["FLYING", ""], ["FLYING", ""]], r["clients"]
+    logs = [read_mcap(r["log"]) for r in runs]
+    stamps = [datetime.strptime(os.path.basename(r["log"])[:16], "%Y%m%dT%H%M%SZ") for r in runs]
+    # the file names carry each process's own wall clock: the second flew later, a day earlier
+    assert timedelta(days=1) - timedelta(minutes=5) < stamps[0] - stamps[1] < timedelta(days=1), stamps
+    first_ts = [int(lg.metadata["software"]["signing_initial_timestamp"]) for lg in logs]
+    assert abs((first_ts[0] - first_ts[1]) - DAY_IN_SIGNING_UNITS) < 120 * 100_000, first_ts   # a day behind
+    vehicles = read_mcap(glob.glob(str(tmp_path / "sim" / "*_multicopter_*.mcap"))[0]).metadata["run_summary"]["vehicles"]
+    for v in vehicles:
+        assert v["counters"]["bad_signature"] == 0 and v["counters"]["setpoints"] > 2 * 100, v["counters"]
+    for lg in logs:
+        assert lg.metadata["config"]["resolved"]["link"]["signing_key_file"] == str(own_key)
+    rep = subprocess.run([os.path.join(bindir, "firmware-py"), "replay", runs[1]["log"], "--json"],
+                         capture_output=True, text=True, timeout=120)
+    r = json.loads(rep.stdout)
+    assert r["mismatched_cycles"] == 0 and r["cycles"] >= 150, r        # 3 s of 20 ms cycles and more
