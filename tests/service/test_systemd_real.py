@@ -3,7 +3,9 @@ of a systemd-nspawn container over the host's own root (--volatile=yes: a throw-
 from the host), the service deployed as `make install-service` deploys it (rig/install_service.py)
 to a prefix bound into the container, the simulator on the host (the container shares its
 network).  start -> READY, reload, a hang (SIGSTOP) killed by the watchdog and restarted into
-the safe state, stop.  Skips, saying why, where systemd-nspawn cannot run."""
+the safe state, stop; then the aerial controller as a transient unit taking its MAVLink signing
+key as a systemd credential (LoadCredential=).  Skips, saying why, where systemd-nspawn cannot run."""
+import json
 import os
 import shutil
 import signal
@@ -16,7 +18,7 @@ import pytest
 
 from drivers.children import popen_child
 from drivers.mcap_read import read_mcap
-from tests.conftest import CONFIG
+from tests.conftest import CONFIG, ROOT
 
 pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
@@ -88,8 +90,9 @@ class Container:
         self.console.close()
 
 
-@pytest.fixture
-def container(tmp_path):
+@pytest.fixture(scope="module")
+def container(tmp_path_factory):
+    tmp_path = tmp_path_factory.mktemp("systemd_real")
     if os.geteuid() != 0:
         pytest.skip("systemd-nspawn needs root")
     if shutil.which("systemd-nspawn") is None:
@@ -160,3 +163,55 @@ def test_start_reload_watchdog_restart_and_stop_under_real_systemd(container):
     assert len(cmds) > 150 and all(max(r["currents_ma"]) == 0.0 and not r["energise"] for r in cmds)
     summary = restarted.metadata["run_summary"]
     assert summary["final_state"] == "FAULT" and summary["fault_bits"] & 64, summary
+
+
+def _aerial_unit(c, name, *props, sets=()):
+    """The aerial controller as a transient unit under a dynamic user (no access to anything of
+    root's), for two seconds of trajectory; returns the unit's exit code and its journal."""
+    r = c.run("systemd-run", f"--unit={name}", "--wait", "--collect", "--quiet", "-p", "DynamicUser=yes",
+              "-p", f"LogsDirectory={name}", *[x for prop in props for x in ("-p", prop)],
+              f"{PREFIX}/venv/bin/firmware-py", "run", "--config", f"{PREFIX}/etc/aerial.yaml", "--duration", "2",
+              "--set", f"logging.directory=/var/log/{name}", *[x for kv in sets for x in ("--set", kv)],
+              check=False, timeout=120)
+    return r.returncode, c.run("journalctl", "-u", name, "--no-pager", "-o", "cat").stdout
+
+
+def test_the_aerial_controller_reads_its_signing_key_as_a_systemd_credential(container, tmp_path):
+    """LoadCredential= under a real systemd: PID 1 reads the root-only key file and hands the
+    service its own copy under $CREDENTIALS_DIRECTORY; `link.signing_key_file=mavlink-key`
+    finds it there.  The virtual vehicles on the host sign with the same key and refuse
+    nothing the controller sends; without the credential the same unit is refused at start."""
+    c = container
+    key = os.urandom(32).hex()
+    root_only = PREFIX / "etc" / "mavlink.key"
+    root_only.write_text(key + "\n")
+    os.chmod(root_only, 0o600)
+    shutil.copy(ROOT / "config" / "aerial.yaml", PREFIX / "etc" / "aerial.yaml")
+    os.chmod(PREFIX / "etc" / "aerial.yaml", 0o644)
+    vehicles_key = tmp_path / "vehicles.key"
+    vehicles_key.write_text(key)
+    os.chmod(vehicles_key, 0o600)
+    ports = ("link.vehicle_base_port=24880", "link.client_base_port=24840")
+    sim = popen_child([os.path.join(BIN, "sim-hil"), "multicopter", "--config", str(ROOT / "config" / "aerial.yaml"),
+                       *[x for kv in (*ports, f"link.signing_key_file={vehicles_key}",
+                                      f"logging.directory={tmp_path}") for x in ("--set", kv)]],
+                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert sim.stdout.readline().strip() == "READY"
+        rc, journal = _aerial_unit(c, "aerial-nocred", sets=(*ports, "link.signing_key_file=mavlink-key"))
+        assert rc == 2 and "link.signing_key_file" in journal and "cannot read mavlink-key" in journal, journal[-2000:]
+        rc, journal = _aerial_unit(c, "aerial-cred", f"LoadCredential=mavlink-key:{root_only}",
+                                   sets=(*ports, "link.signing_key_file=mavlink-key"))
+        assert rc == 0, journal[-3000:]
+        summary = json.loads(next(ln for ln in reversed(journal.splitlines()) if ln.startswith("{")))
+        assert summary["clients"] == [["FLYING", ""], ["FLYING", ""]], journal[-3000:]
+    finally:
+        sim.send_signal(signal.SIGTERM)
+        sim.communicate(timeout=30)
+    import glob
+    vehicles = read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0]).metadata["run_summary"]["vehicles"]
+    for v in vehicles:
+        assert v["counters"]["bad_signature"] == 0 and v["counters"]["setpoints"] > 100, v["counters"]
+    logs = sorted(c.path("/var/log/private/aerial-cred").glob("*_aerial_*.mcap"))
+    assert len(logs) == 1
+    assert read_mcap(str(logs[0])).metadata["config"]["resolved"]["link"]["signing_key_file"] == "mavlink-key"
