@@ -10,7 +10,13 @@ but it hides two of its quirks:
     socket with its own port, and a socket filter (classic BPF on the UDP source port) drops
     the datagrams from that port in the kernel, so they never wake the loop or cost a
     recvfrom; where the filter cannot be attached they are dropped after recvfrom instead;
-  * the default SO_RCVBUF holds ~256 frames; it is raised (SO_RCVBUFFORCE as root).
+  * the default SO_RCVBUF holds ~256 frames; it is raised (SO_RCVBUFFORCE as root);
+  * a python-can bus binds its port on every address and takes whatever arrives there: a unicast
+    datagram from anywhere on the network to this host's port, or the group's traffic from any
+    other machine on the LAN, lands on the bus as a CAN frame.  Here the receiving socket is
+    bound to the group address (no unicast reaches it), and a datagram whose source address is
+    not one of this host's is dropped and counted (rx_foreign_dropped; Linux itself drops an
+    arrival that claims a local source address).
 Multicast TTL is 0: datagrams are looped back on this host and never put on a wire.
 """
 from __future__ import annotations
@@ -43,10 +49,11 @@ class RawFrame:
 class BusStats:
     # rx_own_dropped counts own datagrams dropped after recvfrom; own_filter says the kernel
     # drops them first (then they are not counted: they never reach the socket)
-    __slots__ = ("tx", "tx_errors", "rx", "rx_own_dropped", "rx_undecodable", "own_filter")
+    # rx_foreign_dropped: udp_multicast datagrams from another machine (never a frame of this rig)
+    __slots__ = ("tx", "tx_errors", "rx", "rx_own_dropped", "rx_foreign_dropped", "rx_undecodable", "own_filter")
 
     def __init__(self):
-        self.tx = self.tx_errors = self.rx = self.rx_own_dropped = self.rx_undecodable = 0
+        self.tx = self.tx_errors = self.rx = self.rx_own_dropped = self.rx_foreign_dropped = self.rx_undecodable = 0
         self.own_filter = False
 
     def as_dict(self) -> dict:
@@ -99,7 +106,7 @@ class UdpMulticastBus:
                 rx.setsockopt(socket.SOL_SOCKET, 33, receive_buffer_bytes)  # SO_RCVBUFFORCE (root)
             except OSError:
                 rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer_bytes)
-            rx.bind(("", port))
+            rx.bind((group, port))     # the group's datagrams only: unicast to this port is not a frame
             gbin = socket.inet_pton(family, group)
             if family == socket.AF_INET:
                 rx.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, gbin + struct.pack("@I", socket.INADDR_ANY))
@@ -120,6 +127,7 @@ class UdpMulticastBus:
         self._rx, self._tx = rx, tx
         self._sink = self._sink_addr = None        # rehearse()'s loopback socket, made on first use
         self._own_port = tx.getsockname()[1]
+        self._source_is_local: dict = {}          # source address -> one of this host's?
         # where the filter cannot be attached, recv() drops them (and counts them)
         self.stats.own_filter = own_filter and attach_source_port_drop(rx, self._own_port)
         self.receive_buffer_bytes = rx.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
@@ -172,6 +180,12 @@ class UdpMulticastBus:
             if sender[1] == self._own_port:
                 self.stats.rx_own_dropped += 1
                 continue
+            local = self._source_is_local.get(sender[0])
+            if local is None:
+                local = self._check_source(sender)
+            if not local:
+                self.stats.rx_foreign_dropped += 1
+                continue
             try:
                 # the fields python-can's unpack_message would hand to can.Message, read directly
                 # (a datagram without an id or data is garbage here, not an empty frame with id 0)
@@ -183,6 +197,21 @@ class UdpMulticastBus:
                 continue
             self.stats.rx += 1
             return frame
+
+    def _check_source(self, sender: tuple) -> bool:
+        """Whether a datagram's source address is one of this host's: only then can a socket be
+        bound to it.  The answer is kept for the first 64 sources (a flood of forged ones costs
+        a bind each, not memory)."""
+        family = socket.AF_INET6 if len(sender) == 4 else socket.AF_INET
+        try:
+            with socket.socket(family, socket.SOCK_DGRAM) as probe:
+                probe.bind((sender[0], 0, 0, sender[3]) if family == socket.AF_INET6 else (sender[0], 0))
+            local = True
+        except OSError:
+            local = False
+        if len(self._source_is_local) < 64:
+            self._source_is_local[sender[0]] = local
+        return local
 
     def close(self) -> None:
         for s in (self._rx, self._tx, self._sink):

@@ -109,3 +109,68 @@ def test_undecodable_datagrams_are_counted_not_raised():
     finally:
         tx.close()
         b.close()
+
+
+def _local_addresses():
+    """This host's IPv4 addresses beside loopback (the one a route to an outside address uses)."""
+    import socket
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.connect(("192.0.2.1", 9))                # TEST-NET-1: no datagram is sent by connect
+        return {"127.0.0.1", s.getsockname()[0]}
+    except OSError:
+        return {"127.0.0.1"}
+    finally:
+        s.close()
+
+
+def _raw_udp(src: str, dst: str, sport: int, dport: int, payload: bytes) -> bytes:
+    """An IPv4 + UDP datagram with a source address of our choosing and TTL 0 (a multicast with
+    TTL 0 is looped back to this host's members and never transmitted)."""
+    import socket
+    import struct
+    udp = struct.pack("!HHHH", sport, dport, 8 + len(payload), 0) + payload      # checksum 0: none (IPv4)
+    hdr = struct.pack("!BBHHHBBH4s4s", 0x45, 0, 20 + len(udp), 0, 0, 0, socket.IPPROTO_UDP, 0,
+                      socket.inet_aton(src), socket.inet_aton(dst))
+    words = struct.unpack("!10H", hdr)
+    total = sum(words)
+    while total >> 16:
+        total = (total & 0xFFFF) + (total >> 16)
+    return hdr[:10] + struct.pack("!H", ~total & 0xFFFF) + hdr[12:] + udp
+
+
+def test_udp_multicast_takes_frames_from_this_host_only():
+    """A python-can udp_multicast bus takes a unicast datagram to its port from anywhere, and the
+    group's traffic from any machine on the LAN.  Ours takes neither: a well-formed frame sent
+    unicast to every address of this host on the bus's port, and one multicast to the group
+    from a foreign source address (a raw socket: as a LAN neighbour's would arrive), are not
+    frames; the first never reaches the socket, the second is counted.  A local sender's frame
+    still arrives, from loopback or from the host's own network address."""
+    import os
+    import socket
+    from can.interfaces.udp_multicast.utils import pack_message
+    port = PORT + 7
+    bus = UdpMulticastBus(GROUP, port, 1 << 20)
+    sender = UdpMulticastBus(GROUP, port, 1 << 20)
+    try:
+        frame = pack_message(can.Message(arbitration_id=0x0CFF0F80, data=bytes(8), is_extended_id=True))
+        for addr in sorted(_local_addresses()):
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as u:
+                u.sendto(frame, (addr, port))
+        forged = 0
+        if os.geteuid() == 0:
+            with socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW) as raw:
+                raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+                raw.sendto(_raw_udp("192.0.2.77", GROUP, 40000, port, frame), (GROUP, 0))
+            forged = 1
+        sender.send(0x0CFF2098, bytes(8))
+        got, t0 = [], time.monotonic()
+        while time.monotonic() - t0 < 1.0:
+            f = bus.recv()
+            if f is not None:
+                got.append(f.frame_id)
+        assert got == [0x0CFF2098], [hex(i) for i in got]
+        assert bus.stats.rx_foreign_dropped == forged and bus.stats.rx == 1, bus.stats.as_dict()
+    finally:
+        bus.close()
+        sender.close()
