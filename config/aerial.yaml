@@ -2,7 +2,9 @@
 # controller.  SI units, the unit in every key.  Values tagged [S] come from the paper (Table 1),
 # [A] are assumptions for a 600 mm, 15-inch-propeller X quadrotor.
 link:
-  host: 127.0.0.1                 # bind loopback only
+  host: 127.0.0.1                 # bind loopback only (a wildcard such as 0.0.0.0 is refused)
+  # another address needs signing on (below) or this explicit choice to take unsigned traffic from that network
+  allow_unsigned_beyond_loopback: false
   vehicle_base_port: 14580        # PX4 SITL: vehicle i listens on 14580+i ...
   client_base_port: 14540         # ... and talks to its offboard client on 14540+i
   # MAVLink 2 signing (both sides), the key from one of two places, '' in both: off.

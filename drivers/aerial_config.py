@@ -1,6 +1,7 @@
 """Schema of config/aerial.yaml (virtual PX4 vehicles; the collaborative controller adds its own)."""
 from __future__ import annotations
 
+import ipaddress
 from pathlib import Path
 
 from drivers.config import Bool, Choice, Num, Text, Vec, load_yaml, validate
@@ -101,6 +102,21 @@ class SigningKey:
         return value
 
 
+class BindAddress:
+    """The address both sides bind and talk on: an IP address literal of one interface.  A
+    wildcard (0.0.0.0, ::) is refused: it would listen on every network of the machine."""
+
+    def check(self, key, value):
+        try:
+            addr = ipaddress.ip_address(value)
+        except (TypeError, ValueError):
+            raise ConfigError(key, value, "an IP address of one interface, e.g. 127.0.0.1") from None
+        if addr.is_unspecified:
+            raise ConfigError(key, value, "the address of one interface (127.0.0.1 by default), not a wildcard "
+                                          "that listens on every network")
+        return value
+
+
 class SigningKeyFile:
     """'' or the path of a MAVLink signing key file (drivers/mavlink_signing.py: a relative name
     is a systemd credential under $CREDENTIALS_DIRECTORY when there is one); the file is read
@@ -131,7 +147,7 @@ class ParamTable:
 
 
 SCHEMA = {
-    "link": {"host": Text(), "vehicle_base_port": Num(1024, 65000, integer=True),
+    "link": {"host": BindAddress(), "allow_unsigned_beyond_loopback": Bool(), "vehicle_base_port": Num(1024, 65000, integer=True),
              "client_base_port": Num(1024, 65000, integer=True), "signing_key_hex": SigningKey(),
              "signing_key_file": SigningKeyFile()},
     "vehicles": VehicleList(),
@@ -176,6 +192,12 @@ def load_dict(cfg: dict) -> dict:
     if cfg["link"]["signing_key_hex"] and cfg["link"]["signing_key_file"]:
         raise ConfigError("link.signing_key_file", cfg["link"]["signing_key_file"],
                           "'' while link.signing_key_hex is set (one source for the key)")
+    link = cfg["link"]
+    if (not ipaddress.ip_address(link["host"]).is_loopback and not (link["signing_key_hex"] or link["signing_key_file"])
+            and not link["allow_unsigned_beyond_loopback"]):
+        raise ConfigError("link.host", link["host"], "a loopback address while signing is off: beyond it anyone on "
+                          "that network could command the vehicles (set link.signing_key_file, or "
+                          "link.allow_unsigned_beyond_loopback: true to accept that)")
     if s["physics_rate_hz"] % s["control_rate_hz"]:
         raise ConfigError("simulation.control_rate_hz", s["control_rate_hz"],
                           f"a divisor of physics_rate_hz ({s['physics_rate_hz']})")

@@ -21,7 +21,6 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
     cfg = dict(sim_cfg, controller=ctl)
     sim = MulticopterSim(sim_cfg, signing_timestamp=0, compiled=compiled_sim)   # fixed signing clocks: runs repeat
     app = AerialApp(cfg, law_name, dcc, takeoff_s, signing_timestamp=0)
-    n = len(sim.vehicles)
     every = int(round(ctl["period_s"] / sim.period_s))
     wall0 = time.perf_counter()
     clock = time.perf_counter_ns

@@ -13,7 +13,6 @@ the controller flying trajectory.task; the readings come back from its MCAP log.
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 

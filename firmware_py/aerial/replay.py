@@ -48,7 +48,8 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
     if "resolved" not in meta:
         raise ValueError(f"{path}: no recorded configuration (metadata 'config')")
     cfg = json.loads(meta["resolved"]) if isinstance(meta["resolved"], str) else meta["resolved"]
-    cfg["link"].setdefault("signing_key_file", "")          # recorded before the key file existed
+    cfg["link"].setdefault("signing_key_file", "")          # recorded before these keys existed
+    cfg["link"].setdefault("allow_unsigned_beyond_loopback", False)
     overrides = dict(overrides or {})
     hex_key, file_key = "link.signing_key_hex", "link.signing_key_file"
     for given, other in ((hex_key, file_key), (file_key, hex_key)):

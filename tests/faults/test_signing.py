@@ -219,3 +219,29 @@ def test_a_controller_restarted_a_day_behind_is_taken_back_with_keys_from_files(
                          capture_output=True, text=True, timeout=120)
     r = json.loads(rep.stdout)
     assert r["mismatched_cycles"] == 0 and r["cycles"] >= 150, r        # 3 s of 20 ms cycles and more
+
+
+def _with_host(host, **link):
+    c = aerial_config.load(os.path.join(ROOT, "config", "aerial.yaml"))
+    c["link"].update(host=host, **link)
+    return c
+
+
+@pytest.mark.parametrize("host,why", [("0.0.0.0", "not a wildcard"), ("::", "not a wildcard"),
+                                      ("localhost", "an IP address of one interface")])
+def test_a_wildcard_or_a_name_is_refused_as_the_link_address(host, why):
+    with pytest.raises(ConfigError, match=why) as e:
+        aerial_config.load_dict(_with_host(host))
+    assert "'link.host'" in str(e.value)
+
+
+def test_beyond_loopback_the_link_must_be_signed_or_unsigned_by_choice():
+    """The reference's rule: unsigned traffic only by explicit choice.  On loopback only this
+    machine's processes reach the ports; on any other address the whole network does."""
+    for host in ("127.0.0.1", "127.0.0.2", "::1"):
+        assert aerial_config.load_dict(_with_host(host))["link"]["host"] == host
+    with pytest.raises(ConfigError, match="a loopback address while signing is off") as e:
+        aerial_config.load_dict(_with_host("192.0.2.2"))
+    assert "'link.host'" in str(e.value) and "link.allow_unsigned_beyond_loopback" in str(e.value)
+    assert aerial_config.load_dict(_with_host("192.0.2.2", signing_key_hex=KEY.hex()))["link"]["host"] == "192.0.2.2"
+    assert aerial_config.load_dict(_with_host("192.0.2.2", allow_unsigned_beyond_loopback=True))["link"]["host"]

@@ -120,7 +120,7 @@ def test_a_driver_that_never_arms_holds_the_start_then_faults(base_cfg, recorded
 
 def test_a_late_arming_starts_the_run_on_the_first_cycle_both_groups_are_armed(base_cfg, recorded):
     inputs, states = recorded
-    ready, run = _first(states, READY), _first(states, RUN)
+    run = _first(states, RUN)
     late = run + 7           # group 1's status says not armed until then, armed from its next frame on
     fresh_after = next(k for k in range(late + 1, len(inputs) + 1) if inputs[k - 1].valve_fb[0][0] == 0)
 
