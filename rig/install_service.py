@@ -7,9 +7,12 @@ is invisible to it — the service would die with 203/EXEC.  Instead, idempotent
      /usr/bin/python3), with this checkout installed into it (not editable);
   2. the configuration and the DBC in <etc> (an existing configuration is kept: it is the
      operator's; the DBC is the protocol and is replaced);
-  3. the unit rendered from config/systemd/firmware-py.service, gated by `systemd-analyze
-     verify` (stderr must be empty) and `security --offline=true` (exposure <= 5.0), then
-     installed into <unit-dir> and systemd reloaded if it is running.
+  3. the units rendered from config/systemd/firmware-py.service (the excavator, started at boot)
+     and firmware-py-aerial.service (one flight per start, its MAVLink signing key a systemd
+     credential from <etc>/mavlink.key), each gated by `systemd-analyze verify` (stderr must be
+     empty) and `security --offline=true` (exposure <= 5.0), then installed into <unit-dir> and
+     systemd reloaded if it is running.  The aerial configuration goes to <etc> as well; the key
+     is the operator's to make (the unit's header says how) and is never written here.
 """
 from __future__ import annotations
 
@@ -23,6 +26,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 TEMPLATE = ROOT / "config" / "systemd" / "firmware-py.service"
+AERIAL_TEMPLATE = ROOT / "config" / "systemd" / "firmware-py-aerial.service"
 
 
 class InstallError(RuntimeError):
@@ -33,12 +37,16 @@ def say(msg: str) -> None:
     print(f"install-service: {msg}", flush=True)
 
 
-def render(prefix: Path, config: Path, extra_sets=(), install_section: bool = True) -> str:
-    text = TEMPLATE.read_text().replace("@PREFIX@", str(prefix)).replace("@CONFIG@", str(config))
-    text = text.replace("@DOCS@", str(prefix / "README.md"))
-    if extra_sets:
-        text = re.sub(r"^(ExecStart=.*)$", lambda m: m.group(1) + "".join(f" --set {s}" for s in extra_sets),
-                      text, count=1, flags=re.M)
+def render(prefix: Path, config: Path, extra_sets=(), install_section: bool = True, template: Path = TEMPLATE,
+           extra_args=()) -> str:
+    """A unit from its template: @PREFIX@, @CONFIG@, @ETC@ (the configuration's directory) and
+    @DOCS@ filled in; extra_sets as `--set` and extra_args as they are appended to ExecStart
+    (the last of an option given twice wins)."""
+    text = template.read_text().replace("@PREFIX@", str(prefix)).replace("@CONFIG@", str(config))
+    text = text.replace("@ETC@", str(config.parent)).replace("@DOCS@", str(prefix / "README.md"))
+    tail = "".join(f" --set {s}" for s in extra_sets) + "".join(f" {a}" for a in extra_args)
+    if tail:
+        text = re.sub(r"^(ExecStart=.*)$", lambda m: m.group(1) + tail, text, count=1, flags=re.M)
     if not install_section:
         text = text.split("[Install]")[0]
     return text
@@ -78,15 +86,16 @@ def deploy_venv(prefix: Path, python: str) -> Path:
     return venv
 
 
-def install_config(etc: Path) -> Path:
+def install_config(etc: Path, name: str = "excavator.yaml") -> Path:
     etc.mkdir(parents=True, exist_ok=True)
-    cfg = etc / "excavator.yaml"
-    src = ROOT / "config" / "excavator.yaml"
+    cfg = etc / name
+    src = ROOT / "config" / name
     if not cfg.exists():
         shutil.copy2(src, cfg)
     elif not filecmp.cmp(src, cfg, shallow=False):
         say(f"{cfg} differs from this checkout's and is kept (the operator's); compare with {src}")
-    shutil.copy2(ROOT / "config" / "excavator.dbc", etc / "excavator.dbc")
+    if name == "excavator.yaml":
+        shutil.copy2(ROOT / "config" / "excavator.dbc", etc / "excavator.dbc")
     return cfg
 
 
@@ -97,6 +106,8 @@ def main(argv=None) -> int:
     ap.add_argument("--unit-dir", default="/etc/systemd/system")
     ap.add_argument("--python", default="/usr/bin/python3")
     ap.add_argument("--set", action="append", default=[], help="a --set KEY=VALUE added to ExecStart")
+    ap.add_argument("--aerial-arg", action="append", default=[],
+                    help="an argument added to the aerial unit's ExecStart (e.g. '--duration 20')")
     ap.add_argument("--no-install-section", action="store_true", help="leave out [Install] (tests)")
     ap.add_argument("--no-reload", action="store_true")
     a = ap.parse_args(argv)
@@ -105,14 +116,20 @@ def main(argv=None) -> int:
         prefix.mkdir(parents=True, exist_ok=True)
         deploy_venv(prefix, a.python)
         cfg = install_config(etc)
+        aerial_cfg = install_config(etc, "aerial.yaml")
         unit_dir.mkdir(parents=True, exist_ok=True)
         unit = unit_dir / "firmware-py.service"
         unit.write_text(render(prefix, cfg, a.set, not a.no_install_section))
         score = gate(unit)
+        aerial = unit_dir / "firmware-py-aerial.service"
+        aerial.write_text(render(prefix, aerial_cfg, template=AERIAL_TEMPLATE, extra_args=a.aerial_arg))
+        aerial_score = gate(aerial)
     except (InstallError, OSError, subprocess.CalledProcessError) as exc:
         print(f"install-service: error: {exc}", file=sys.stderr)
         return 2
     say(f"{unit} installed (systemd-analyze verify clean, exposure {score:.1f})")
+    say(f"{aerial} installed (verify clean, exposure {aerial_score:.1f}); it needs {etc / 'mavlink.key'} "
+        f"(root-only) to start, and flies once per `systemctl start firmware-py-aerial`")
     if not a.no_reload and Path("/run/systemd/system").is_dir():
         subprocess.run(["systemctl", "daemon-reload"], check=False)
         say("systemd reloaded; start with: systemctl start firmware-py")

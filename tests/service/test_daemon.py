@@ -142,21 +142,22 @@ def test_ready_watchdog_reload_and_stop_as_systemd_sees_them(tmp_path):
     assert rep["mismatched_cycles"] == 0 and rep["cycles"] > 500, rep["first_mismatch"]
 
 
-def _render_unit(tmp_path):
-    """The unit as make install-service renders it, for a prefix whose venv has the binary
+def _render_unit(tmp_path, aerial=False):
+    """A unit as make install-service renders it, for a prefix whose venv has the binary
     (verify fails on a missing ExecStart binary)."""
-    from rig.install_service import render
+    from rig.install_service import AERIAL_TEMPLATE, render
     prefix = tmp_path / "opt"
     (prefix / "venv" / "bin").mkdir(parents=True)
     (prefix / "venv" / "bin" / "firmware-py").symlink_to(os.path.join(BIN, "firmware-py"))
-    unit = tmp_path / "firmware-py.service"
-    unit.write_text(render(prefix, CONFIG))
+    unit = tmp_path / ("firmware-py-aerial.service" if aerial else "firmware-py.service")
+    if aerial:
+        unit.write_text(render(prefix, CONFIG.parent / "aerial.yaml", template=AERIAL_TEMPLATE))
+    else:
+        unit.write_text(render(prefix, CONFIG))
     return unit
 
 
-@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze is not installed here")
-def test_unit_file_verifies_clean_and_is_hardened(tmp_path):
-    unit = _render_unit(tmp_path)
+def _gate(unit):
     v = subprocess.run(["systemd-analyze", "verify", str(unit)], capture_output=True, text=True, timeout=60)
     assert v.returncode == 0 and v.stderr.strip() == "", v.stderr        # verify exits 0 on typos: read stderr
     # --threshold counts in tenths of the 0-10 exposure score: 50 is the issue's 5.0
@@ -164,6 +165,30 @@ def test_unit_file_verifies_clean_and_is_hardened(tmp_path):
                        capture_output=True, text=True, timeout=60)
     score = float(re.search(r"Overall exposure level for \S+: ([0-9.]+)", s.stdout).group(1))
     assert s.returncode == 0 and score <= 5.0, s.stdout[-500:]
+
+
+@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze is not installed here")
+def test_the_aerial_unit_verifies_clean_is_hardened_and_never_starts_by_itself(tmp_path):
+    """One flight per operator's start: no [Install] section and no restart; the signing key a
+    credential from the root-only file beside the configuration."""
+    unit = _render_unit(tmp_path, aerial=True)
+    _gate(unit)
+    text = "\n".join(ln for ln in unit.read_text().splitlines() if not ln.startswith("#"))
+    assert "[Install]" not in text and "Restart=no" in text and "WantedBy" not in text
+    assert f"LoadCredential=mavlink-key:{CONFIG.parent}/mavlink.key" in text
+    assert "--set link.signing_key_file=mavlink-key" in text
+    assert not any(f"@{k}@" in text for k in ("PREFIX", "CONFIG", "ETC", "DOCS")), text
+    for key in ("Type=exec", "TimeoutStopSec=", "KillMode=mixed", "LogsDirectory=", "NoNewPrivileges=yes",
+                "ProtectSystem=strict", "ProtectHome=yes", "PrivateTmp=yes", "DynamicUser=yes", "UMask=0077",
+                "IPAddressAllow=localhost"):
+        assert key in text, key
+    assert "AF_CAN" not in text
+
+
+@pytest.mark.skipif(shutil.which("systemd-analyze") is None, reason="systemd-analyze is not installed here")
+def test_unit_file_verifies_clean_and_is_hardened(tmp_path):
+    unit = _render_unit(tmp_path)
+    _gate(unit)
     text = unit.read_text()
     for key in ("Type=notify", "NotifyAccess=main", "WatchdogSec=", "Restart=on-failure", "TimeoutStopSec=",
                 "KillMode=mixed", "ExecReload=", "LogsDirectory=", "NoNewPrivileges=yes", "ProtectSystem=strict",

@@ -3,8 +3,8 @@ of a systemd-nspawn container over the host's own root (--volatile=yes: a throw-
 from the host), the service deployed as `make install-service` deploys it (rig/install_service.py)
 to a prefix bound into the container, the simulator on the host (the container shares its
 network).  start -> READY, reload, a hang (SIGSTOP) killed by the watchdog and restarted into
-the safe state, stop; then the aerial controller as a transient unit taking its MAVLink signing
-key as a systemd credential (LoadCredential=).  Skips, saying why, where systemd-nspawn cannot run."""
+the safe state, stop; then the aerial unit, one flight per start, taking its MAVLink signing key
+as a systemd credential (LoadCredential=).  Skips, saying why, where systemd-nspawn cannot run."""
 import json
 import os
 import shutil
@@ -24,6 +24,7 @@ pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
 PORT = 43141
 PREFIX = Path("/opt/hil-nspawn-test")       # outside /tmp: the unit's PrivateTmp hides /tmp
+AERIAL_PORTS = ("--set link.vehicle_base_port=24880", "--set link.client_base_port=24840")
 
 
 def _children(pid):
@@ -34,11 +35,11 @@ def _children(pid):
 
 
 class Container:
-    def __init__(self, unit: Path, console: Path):
+    def __init__(self, units, console: Path):
         self.console = console.open("w")
         self.p = popen_child(["systemd-nspawn", "-D", "/", "--volatile=yes", "-b", "--register=no", "--keep-unit",
                                    "-M", f"hiltest{os.getpid()}", f"--bind-ro={PREFIX}",
-                                   f"--bind-ro={unit}:/etc/systemd/system/firmware-py.service",
+                                   *[f"--bind-ro={u}:/etc/systemd/system/{u.name}" for u in units],
                                    "--", "systemd.firstboot=off"],
                                   stdin=subprocess.DEVNULL, stdout=self.console, stderr=subprocess.STDOUT,
                                   start_new_session=True)
@@ -61,15 +62,15 @@ class Container:
             raise AssertionError(f"{' '.join(cmd)}: rc {r.returncode}: {r.stderr}")
         return r
 
-    def show(self, *props):
-        out = self.run("systemctl", "show", "-p", ",".join(props), "firmware-py").stdout
+    def show(self, *props, unit="firmware-py"):
+        out = self.run("systemctl", "show", "-p", ",".join(props), unit).stdout
         return dict(line.split("=", 1) for line in out.strip().splitlines())
 
-    def journal(self, wait_for: str = "", timeout_s: float = 10.0):
+    def journal(self, wait_for: str = "", timeout_s: float = 10.0, unit="firmware-py"):
         """The unit's journal; with wait_for, once that text is in it (journald lags the pipe)."""
         deadline = time.monotonic() + timeout_s
         while True:
-            text = self.run("journalctl", "-u", "firmware-py", "--no-pager", "-o", "cat").stdout
+            text = self.run("journalctl", "-u", unit, "--no-pager", "-o", "cat").stdout
             if not wait_for or wait_for in text or time.monotonic() > deadline:
                 return text
             time.sleep(0.3)
@@ -102,7 +103,8 @@ def container(tmp_path_factory):
     from rig.install_service import main as install
     rc = install(["--prefix", str(PREFIX), "--etc", str(PREFIX / "etc"), "--unit-dir", str(PREFIX / "unit"),
                   "--no-install-section", "--no-reload", "--set", f"bus.port={PORT}",
-                  "--set", "controller.exit_on_done=false"])
+                  "--set", "controller.exit_on_done=false",
+                  *[x for a in ("--duration 2", *AERIAL_PORTS) for x in ("--aerial-arg", a)]])
     assert rc == 0
     sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG),
                             "--set", f"logging.directory={tmp_path}", "--set", f"bus.port={PORT}"],
@@ -111,7 +113,8 @@ def container(tmp_path_factory):
     try:
         assert sim.stdout.readline().strip() == "READY"
         try:
-            c = Container(PREFIX / "unit" / "firmware-py.service", tmp_path / "console.log")
+            c = Container([PREFIX / "unit" / "firmware-py.service", PREFIX / "unit" / "firmware-py-aerial.service"],
+                          tmp_path / "console.log")
         except RuntimeError as exc:
             pytest.skip(f"systemd-nspawn could not boot systemd here: {exc}")
         yield c
@@ -165,53 +168,51 @@ def test_start_reload_watchdog_restart_and_stop_under_real_systemd(container):
     assert summary["final_state"] == "FAULT" and summary["fault_bits"] & 64, summary
 
 
-def _aerial_unit(c, name, *props, sets=()):
-    """The aerial controller as a transient unit under a dynamic user (no access to anything of
-    root's), for two seconds of trajectory; returns the unit's exit code and its journal."""
-    r = c.run("systemd-run", f"--unit={name}", "--wait", "--collect", "--quiet", "-p", "DynamicUser=yes",
-              "-p", f"LogsDirectory={name}", *[x for prop in props for x in ("-p", prop)],
-              f"{PREFIX}/venv/bin/firmware-py", "run", "--config", f"{PREFIX}/etc/aerial.yaml", "--duration", "2",
-              "--set", f"logging.directory=/var/log/{name}", *[x for kv in sets for x in ("--set", kv)],
-              check=False, timeout=120)
-    return r.returncode, c.run("journalctl", "-u", name, "--no-pager", "-o", "cat").stdout
 
-
-def test_the_aerial_controller_reads_its_signing_key_as_a_systemd_credential(container, tmp_path):
-    """LoadCredential= under a real systemd: PID 1 reads the root-only key file and hands the
-    service its own copy under $CREDENTIALS_DIRECTORY; `link.signing_key_file=mavlink-key`
-    finds it there.  The virtual vehicles on the host sign with the same key and refuse
-    nothing the controller sends; without the credential the same unit is refused at start."""
+def test_the_aerial_unit_takes_its_signing_key_as_a_credential_and_flies_once(container, tmp_path):
+    """firmware-py-aerial.service as make install-service renders it (here with a 2 s flight and
+    a port pair of its own appended to ExecStart), under a real systemd: without the root-only
+    key file the unit does not start (LoadCredential=, 243/CREDENTIALS); with it PID 1 hands the
+    service (a dynamic user) its own copy, `link.signing_key_file=mavlink-key` finds it under
+    $CREDENTIALS_DIRECTORY, and the flight runs to its end: both vehicles (on the host, signing
+    with the same key) flown, none of the controller's frames refused, exit 0, not restarted."""
     c = container
+    assert c.run("systemctl", "start", "firmware-py-aerial", check=False, timeout=60).returncode != 0
+    s = c.show("ActiveState", "ExecMainStatus", unit="firmware-py-aerial")
+    assert s["ActiveState"] == "failed" and s["ExecMainStatus"] == "243", s        # 243: EXIT_CREDENTIALS
+    c.run("systemctl", "reset-failed", "firmware-py-aerial", check=False)
     key = os.urandom(32).hex()
     root_only = PREFIX / "etc" / "mavlink.key"
     root_only.write_text(key + "\n")
     os.chmod(root_only, 0o600)
-    shutil.copy(ROOT / "config" / "aerial.yaml", PREFIX / "etc" / "aerial.yaml")
-    os.chmod(PREFIX / "etc" / "aerial.yaml", 0o644)
     vehicles_key = tmp_path / "vehicles.key"
     vehicles_key.write_text(key)
     os.chmod(vehicles_key, 0o600)
-    ports = ("link.vehicle_base_port=24880", "link.client_base_port=24840")
+    sets = [x for a in AERIAL_PORTS for x in a.split()]
     sim = popen_child([os.path.join(BIN, "sim-hil"), "multicopter", "--config", str(ROOT / "config" / "aerial.yaml"),
-                       *[x for kv in (*ports, f"link.signing_key_file={vehicles_key}",
-                                      f"logging.directory={tmp_path}") for x in ("--set", kv)]],
+                       *sets, "--set", f"link.signing_key_file={vehicles_key}", "--set", f"logging.directory={tmp_path}"],
                       stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         assert sim.stdout.readline().strip() == "READY"
-        rc, journal = _aerial_unit(c, "aerial-nocred", sets=(*ports, "link.signing_key_file=mavlink-key"))
-        assert rc == 2 and "link.signing_key_file" in journal and "cannot read mavlink-key" in journal, journal[-2000:]
-        rc, journal = _aerial_unit(c, "aerial-cred", f"LoadCredential=mavlink-key:{root_only}",
-                                   sets=(*ports, "link.signing_key_file=mavlink-key"))
-        assert rc == 0, journal[-3000:]
-        summary = json.loads(next(ln for ln in reversed(journal.splitlines()) if ln.startswith("{")))
-        assert summary["clients"] == [["FLYING", ""], ["FLYING", ""]], journal[-3000:]
+        c.run("systemctl", "start", "firmware-py-aerial", timeout=60)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            s = c.show("ActiveState", "Result", "ExecMainStatus", "NRestarts", unit="firmware-py-aerial")
+            if s["ActiveState"] in ("inactive", "failed"):
+                break
+            time.sleep(0.5)
     finally:
         sim.send_signal(signal.SIGTERM)
         sim.communicate(timeout=30)
+    journal = c.journal(unit="firmware-py-aerial")
+    assert s["ActiveState"] == "inactive" and s["Result"] == "success" and s["ExecMainStatus"] == "0", (s, journal[-3000:])
+    assert s["NRestarts"] == "0"
+    summary = json.loads(next(ln for ln in reversed(journal.splitlines()) if ln.startswith("{")))
+    assert summary["clients"] == [["FLYING", ""], ["FLYING", ""]] and summary["stopped_by"] == "duration", summary
     import glob
     vehicles = read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0]).metadata["run_summary"]["vehicles"]
     for v in vehicles:
         assert v["counters"]["bad_signature"] == 0 and v["counters"]["setpoints"] > 100, v["counters"]
-    logs = sorted(c.path("/var/log/private/aerial-cred").glob("*_aerial_*.mcap"))
+    logs = sorted(c.path("/var/log/private/firmware-py-aerial").glob("*_aerial_*.mcap"))
     assert len(logs) == 1
     assert read_mcap(str(logs[0])).metadata["config"]["resolved"]["link"]["signing_key_file"] == "mavlink-key"
