@@ -5,6 +5,8 @@ Sequence (../shared/reference/px4-offboard.md): raise LOCAL_POSITION_NED to the 
 OFFBOARD (176: 1, 6, 0), check every COMMAND_ACK and retry TEMPORARILY_REJECTED, confirm armed and
 OFFBOARD from the heartbeat, notice when the vehicle leaves OFFBOARD or its telemetry goes stale
 (then stop commanding, request Hold, and report FAULT).  Own system id 245.
+When the controller itself stops (SIGTERM), a vehicle it armed or flies is asked to Hold at once
+(`stop`), not left on its last setpoint until the offboard-loss failsafe (COM_OF_LOSS_T).
 Parameters the controller needs from the vehicle (`params_wanted`: name -> allowed range) are read
 with PARAM_REQUEST_READ while the setpoints pre-stream; it does not arm before it has them all.
 """
@@ -21,6 +23,8 @@ from drivers.rotations import quat_from_euler
 CLIENT_SYSID = 245
 OFFBOARD_MODE = 6 << 16
 WAIT, STREAM, ARMING, SWITCHING, FLYING, FAULT = "WAIT", "STREAM", "ARMING", "SWITCHING", "FLYING", "FAULT"
+STOPPING, HOLD = "STOPPING", "HOLD"
+HOLD_MODE = (3 << 24) | (4 << 16)        # PX4 custom mode AUTO (4) . LOITER (3): Hold
 
 
 class OffboardClient:
@@ -59,6 +63,9 @@ class OffboardClient:
         typ = msg.get_type()
         if typ == "HEARTBEAT":
             self.hb = (t, msg.custom_mode, bool(msg.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED))
+            if self.state == STOPPING and msg.custom_mode == HOLD_MODE:
+                self.pending = None
+                self._go(t, HOLD, "")             # the vehicle's own heartbeat says it holds
         elif typ == "LOCAL_POSITION_NED":
             vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
             if not all(math.isfinite(v) for v in vals):
@@ -79,6 +86,8 @@ class OffboardClient:
                     self._go(t, SWITCHING)
                 elif self.state == SWITCHING:
                     self._go(t, FLYING)
+                elif self.state == STOPPING:
+                    self._go(t, HOLD)             # accepted; the 1 Hz heartbeat would say so later
             elif msg.result == mav.MAV_RESULT_TEMPORARILY_REJECTED:
                 self.rejections += 1
                 self.pending = (self.pending[0], -math.inf, self.pending[2])   # retry next cycle
@@ -181,6 +190,22 @@ class OffboardClient:
         elif self.state == SWITCHING and (self.pending is None or t - self.pending[1] > 0.5):
             out += self._command(t, mav.MAV_CMD_DO_SET_MODE, float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 6.0, 0.0)
         return out
+
+    def stop(self, t: float) -> list:
+        """The controller is stopping: ask a vehicle it armed or flies to Hold.  Called every
+        period; the request is re-sent every 0.1 s, five times at most, until the vehicle
+        accepts it (COMMAND_ACK) or its heartbeat reports Hold (state HOLD).  A vehicle never
+        armed by us is left alone."""
+        if self.state in (ARMING, SWITCHING, FLYING):
+            self._go(t, STOPPING, "controller stopping: Hold requested")
+            self.pending = None
+        if self.state != STOPPING or (self.pending and t - self.pending[1] < 0.1):
+            return []
+        tries = self.pending[2] + 1 if self.pending else 1
+        if tries > 5:
+            return []
+        self.pending = (mav.MAV_CMD_DO_SET_MODE, t, tries)
+        return [self._hold()]
 
     def _hold(self):
         return self.mav.command_long_encode(self.target, 1, mav.MAV_CMD_DO_SET_MODE, 0,

@@ -4,7 +4,8 @@ One 20 ms loop (periodic timerfd + one epoll wait on the vehicles' sockets) driv
 client i listens on host:client_base_port+i and talks to the vehicle at host:vehicle_base_port+i.
 After `--duration` seconds of the trajectory it stops commanding (the vehicles' offboard-loss
 failsafe takes over, as it would on a rig) and prints a JSON summary with the IAE/ITAE/ISE of
-the run; states and errors go to its MCAP file.
+the run; states and errors go to its MCAP file.  On SIGTERM it asks every vehicle it flies to
+Hold at once (`hold_vehicles`) before it exits.
 """
 from __future__ import annotations
 
@@ -34,7 +35,39 @@ CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:
                                        "MavlinkDatagram"),
             "/mavlink/tx": json_schema({"seq": "integer", "t_s": "number", "vehicle": "integer", "data": "string"},
                                        "MavlinkDatagram"),
-            "/aerial/cycle": json_schema({"seq": "integer", "cycle": "integer", "t_s": "number"}, "AerialCycle")}
+            "/aerial/cycle": json_schema({"seq": "integer", "cycle": "integer", "t_s": "number"}, "AerialCycle"),
+            # after SIGTERM, outside the cycles replay re-runs: the Hold requests and where each vehicle ended
+            "/aerial/stop": json_schema({"t_s": "number", "vehicle": "integer", "state": "string", "data": "string"},
+                                        "AerialStop")}
+
+
+def hold_vehicles(app, socks, peers, drain, t0: float, logger, rx_batch, limit_s: float = 0.6) -> None:
+    """SIGTERM: every vehicle we armed or fly is asked to Hold and watched until its heartbeat
+    says so (or limit_s runs out), so none is left on our last attitude setpoint for the
+    offboard-loss failsafe's second.  The requests and the end state of each are logged."""
+    deadline = time.monotonic() + limit_s
+    while True:
+        now = time.monotonic() - t0
+        drain()
+        batch, pending = rx_batch[:], False
+        rx_batch.clear()
+        for i, c in enumerate(app.clients):
+            for m in c.stop(now):
+                data = m.pack(c.mav)
+                socks[i].sendto(data, peers[i])
+                batch.append(("/aerial/stop", time.monotonic_ns(), {"t_s": now, "vehicle": i, "state": c.state,
+                                                                    "data": data.hex()}))
+            pending = pending or c.state == "STOPPING"
+        logger.log_batch(batch)
+        if not pending or time.monotonic() > deadline:
+            break
+        time.sleep(0.02)
+    ends = [("/aerial/stop", time.monotonic_ns(), {"t_s": time.monotonic() - t0, "vehicle": i, "state": c.state,
+                                                    "data": ""}) for i, c in enumerate(app.clients)]
+    logger.log_batch(ends)
+    for i, c in enumerate(app.clients):
+        log_event("info" if c.state in ("HOLD", "FAULT", "WAIT", "STREAM") else "warning",
+                  f"vehicle {i + 1}: {c.state} at stop {c.reason}".rstrip())
 
 
 def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool = True, duration_s: float = 40.0) -> int:
@@ -131,6 +164,8 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                 log_event("error", "the vehicles did not come up within 60 s")
                 exit_code = 3
                 break
+        if stop.signal_name:
+            hold_vehicles(app, socks, peers, drain, t0, logger, rx_batch)
     finally:
         waiter.close()
         summary = {"law": law, "dcc": dcc, "experiment_s": (app.rows[-1]["t_s"] if app.rows else 0.0),

@@ -404,3 +404,46 @@ def test_after_an_unclean_stop_the_aerial_controller_does_not_arm(tmp_path):
     assert (run_dir / "running").exists()
     for v in summary["vehicles"]:
         assert v["armed"] is False and v["counters"]["commands"] == 0 and v["counters"]["setpoints"] == 0, v
+
+
+def test_sigterm_asks_every_vehicle_to_hold_before_the_failsafe_would(tmp_path):
+    """Reliability row 14 for the aerial controller (DESIGN: SIGTERM -> the vehicles asked to
+    Hold): stopped in mid-flight, it does not leave both vehicles on its last attitude setpoint
+    for the offboard-loss failsafe's COM_OF_LOSS_T; it asks each to Hold, watches their
+    heartbeats say so, logs it and exits 0.  The vehicles' own logs show Hold and no failsafe."""
+    import threading
+    with vehicles(tmp_path, VPORT + 80, CPORT + 80, 60) as sim_p:
+        fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
+                          "--set", f"link.vehicle_base_port={VPORT + 80}", "--set", f"link.client_base_port={CPORT + 80}",
+                          "--set", f"logging.directory={tmp_path}", "--duration", "40"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        lines = []
+        reader = threading.Thread(target=lambda: lines.extend(iter(fw.stderr.readline, "")), daemon=True)
+        reader.start()
+        deadline = time.monotonic() + 45
+        while sum("FLYING" in ln for ln in lines) < 2 and time.monotonic() < deadline and fw.poll() is None:
+            time.sleep(0.1)
+        assert sum("FLYING" in ln for ln in lines) == 2, lines
+        time.sleep(1.0)
+        fw.send_signal(signal.SIGTERM)
+        out, _ = fw.communicate(timeout=20)
+        time.sleep(1.5)                      # past COM_OF_LOSS_T: a failsafe would have shown by now
+        _finish(sim_p)
+    assert fw.returncode == 0, lines[-10:]
+    s = json.loads(out.strip().splitlines()[-1])
+    assert s["clients"] == [["HOLD", ""], ["HOLD", ""]] and s["stopped_by"] == "SIGTERM", s["clients"]
+    import glob
+    fw_log = read_mcap(glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0])
+    stops = [r for _, r in fw_log.topic("/aerial/stop")]
+    for i in (0, 1):
+        mine = [r for r in stops if r["vehicle"] == i]
+        assert mine[0]["data"] and mine[0]["state"] == "STOPPING" and mine[-1]["state"] == "HOLD", mine
+    sim_log = read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0])
+    events = [(r["sysid"], r["text"]) for _, r in sim_log.topic("/sim/events")]
+    for sysid in (1, 2):
+        texts = [t for v, t in events if v == sysid]
+        assert "mode HOLD" in texts and not any(t.startswith("failsafe") for t in texts), texts
+    rep = subprocess.run([os.path.join(BIN, "firmware-py"), "replay", s["log"], "--json"], capture_output=True,
+                         text=True, timeout=120)
+    r = json.loads(rep.stdout)
+    assert r["mismatched_cycles"] == 0 and r["cycles"] > 100, r        # the stop's requests lie outside the cycles
