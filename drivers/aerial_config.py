@@ -103,14 +103,14 @@ class SigningKey:
 
 
 class BindAddress:
-    """The address both sides bind and talk on: an IP address literal of one interface.  A
-    wildcard (0.0.0.0, ::) is refused: it would listen on every network of the machine."""
+    """The address both sides bind and talk on: the IPv4 address of one interface (the sockets
+    are IPv4).  A wildcard (0.0.0.0) is refused: it would listen on every network of the machine."""
 
     def check(self, key, value):
         try:
-            addr = ipaddress.ip_address(value)
+            addr = ipaddress.IPv4Address(value)
         except (TypeError, ValueError):
-            raise ConfigError(key, value, "an IP address of one interface, e.g. 127.0.0.1") from None
+            raise ConfigError(key, value, "the IPv4 address of one interface, e.g. 127.0.0.1") from None
         if addr.is_unspecified:
             raise ConfigError(key, value, "the address of one interface (127.0.0.1 by default), not a wildcard "
                                           "that listens on every network")

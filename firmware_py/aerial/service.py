@@ -42,7 +42,7 @@ CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:
 
 
 def hold_vehicles(app, socks, peers, drain, t0: float, logger, rx_batch, limit_s: float = 0.6) -> None:
-    """SIGTERM: every vehicle we armed or fly is asked to Hold and watched until its heartbeat
+    """SIGTERM: every vehicle we armed or fly is asked to Hold until it accepts or its heartbeat
     says so (or limit_s runs out), so none is left on our last attitude setpoint for the
     offboard-loss failsafe's second.  The requests and the end state of each are logged."""
     deadline = time.monotonic() + limit_s
