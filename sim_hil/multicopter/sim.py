@@ -21,7 +21,8 @@ from sim_hil.multicopter.quad import GRAVITY, QuadParams, QuadState, fly
 
 
 class Vehicle:
-    def __init__(self, index: int, cfg: dict, rng: random.Random, signing_timestamp: int = 0):
+    def __init__(self, index: int, cfg: dict, rng: random.Random, signing_timestamp: int = 0,
+                 key: bytes | None = None):
         a, v = cfg["airframe"], cfg["vehicles"][index]
         self.index = index
         self.sysid = index + 1
@@ -32,7 +33,7 @@ class Vehicle:
                               a["torque_coeff"], a["motor_tau_s"], w_max, a["drag_n_s_m"], a["arm"]["mass_kg"])
         self.state = QuadState(v["start_ned_m"])
         params = {"MPC_THR_HOVER": 1.0 / a["thrust_to_weight"], **cfg["simulation"]["px4_params"]}
-        self.link = Px4Link(self.sysid, params, signing_key(cfg["link"]), signing_timestamp)
+        self.link = Px4Link(self.sysid, params, key, signing_timestamp)
         self.arm = a["arm"]
         # the arm's motion for the compiled stepping: rest point, swing amplitude, angular frequency
         swing_w = 2 * math.pi / self.arm["swing_period_s"] if self.arm["swing"] else 0.0
@@ -60,7 +61,9 @@ class MulticopterSim:
         self.compiled = compiled
         ts = now_timestamp() if signing_timestamp is None else signing_timestamp
         s, env = cfg["simulation"], cfg["environment"]
-        self.vehicles = [Vehicle(i, cfg, random.Random(env["seed"] + 1000 * i), ts) for i in range(len(cfg["vehicles"]))]
+        key = signing_key(cfg["link"])          # read once (it may be a file), shared by every vehicle
+        self.vehicles = [Vehicle(i, cfg, random.Random(env["seed"] + 1000 * i), ts, key)
+                         for i in range(len(cfg["vehicles"]))]
         self.dt = 1.0 / s["physics_rate_hz"]
         self.substeps = s["physics_rate_hz"] // s["control_rate_hz"]
         self.period_s = self.substeps * self.dt
