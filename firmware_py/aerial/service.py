@@ -2,10 +2,11 @@
 
 One 20 ms loop (periodic timerfd + one epoll wait on the vehicles' sockets) drives every vehicle:
 client i listens on host:client_base_port+i and talks to the vehicle at host:vehicle_base_port+i.
-After `--duration` seconds of the trajectory it stops commanding (the vehicles' offboard-loss
-failsafe takes over, as it would on a rig) and prints a JSON summary with the IAE/ITAE/ISE of
-the run; states and errors go to its MCAP file.  On SIGTERM it asks every vehicle it flies to
-Hold at once (`hold_vehicles`) before it exits.
+However the loop ends -- `--duration` seconds of the trajectory flown, SIGTERM, one vehicle's
+FAULT, or the vehicles not coming up -- every vehicle it armed or flies is asked to Hold at once
+(`hold_vehicles`), so none is left on the last setpoint for the offboard-loss failsafe.  It then
+prints a JSON summary with the IAE/ITAE/ISE of the run (`at_stop`: each client's state when the
+loop ended; `clients`: after the Hold); states and errors go to its MCAP file.
 """
 from __future__ import annotations
 
@@ -36,15 +37,16 @@ CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:
             "/mavlink/tx": json_schema({"seq": "integer", "t_s": "number", "vehicle": "integer", "data": "string"},
                                        "MavlinkDatagram"),
             "/aerial/cycle": json_schema({"seq": "integer", "cycle": "integer", "t_s": "number"}, "AerialCycle"),
-            # after SIGTERM, outside the cycles replay re-runs: the Hold requests and where each vehicle ended
+            # after the loop, outside the cycles replay re-runs: the Hold requests and where each vehicle ended
             "/aerial/stop": json_schema({"t_s": "number", "vehicle": "integer", "state": "string", "data": "string"},
                                         "AerialStop")}
 
 
-def hold_vehicles(app, socks, peers, drain, t0: float, logger, rx_batch, limit_s: float = 0.6) -> None:
-    """SIGTERM: every vehicle we armed or fly is asked to Hold until it accepts or its heartbeat
+def hold_vehicles(app, socks, peers, drain, wait, t0: float, logger, rx_batch, limit_s: float = 0.6) -> None:
+    """The loop has ended: every vehicle we armed or fly is asked to Hold until it accepts or its heartbeat
     says so (or limit_s runs out), so none is left on our last attitude setpoint for the
-    offboard-loss failsafe's second.  The requests and the end state of each are logged."""
+    offboard-loss failsafe's second.  The requests and the end state of each are logged.
+    wait() is the loop's own cycle wait (timerfd + epoll), which drains replies as they come."""
     deadline = time.monotonic() + limit_s
     while True:
         now = time.monotonic() - t0
@@ -61,7 +63,7 @@ def hold_vehicles(app, socks, peers, drain, t0: float, logger, rx_batch, limit_s
         logger.log_batch(batch)
         if not pending or time.monotonic() > deadline:
             break
-        time.sleep(0.02)
+        wait()
     ends = [("/aerial/stop", time.monotonic_ns(), {"t_s": time.monotonic() - t0, "vehicle": i, "state": c.state,
                                                     "data": ""}) for i, c in enumerate(app.clients)]
     logger.log_batch(ends)
@@ -127,6 +129,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
         log_event("error", f"restarted after an unclean stop ({previous}): the vehicles are not armed; "
                            f"stop and start the service to fly again")
     k = 0
+    at_stop = None
     try:
         while not stop.signal_name:
             n, wake, release = waiter.wait()
@@ -164,11 +167,13 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                 log_event("error", "the vehicles did not come up within 60 s")
                 exit_code = 3
                 break
-        if stop.signal_name:
-            hold_vehicles(app, socks, peers, drain, t0, logger, rx_batch)
+        at_stop = [(c.state, c.reason) for c in app.clients]
+        # a FAULT on one vehicle already asked that one to Hold; the others are still flying
+        hold_vehicles(app, socks, peers, drain, waiter.wait, t0, logger, rx_batch)
     finally:
         waiter.close()
         summary = {"law": law, "dcc": dcc, "experiment_s": (app.rows[-1]["t_s"] if app.rows else 0.0),
+                   "at_stop": at_stop,
                    "clients": [(c.state, c.reason) for c in app.clients], "attitude_lead_s": app.leads(),
                    "timing": stats.summary(),
                    "metrics": metrics(app.rows, app.n, period), "log": str(logger.path),

@@ -191,7 +191,7 @@ def test_hil_and_lockstep_are_comparable(aerial_hil):
     checked in tests/experiments/test_aerial_experiments.py."""
     from rig.aerial import metrics, run
     hil, cfg, ctl = aerial_hil["hil"], aerial_hil["cfg"], aerial_hil["ctl"]
-    assert hil["rc"] == 0 and hil["clients"] == [["FLYING", ""], ["FLYING", ""]], hil
+    assert hil["rc"] == 0 and hil["at_stop"] == [["FLYING", ""], ["FLYING", ""]], hil
     locks = [metrics(run(cfg, ctl, "ntsm", True, duration_s=16.0, phase_ticks=ph)["rows"], 2, ctl["period_s"])
              for ph in range(5)]
     for k in ("Xe1", "Ye1", "Xe2", "Ye2"):
@@ -331,7 +331,7 @@ def test_a_signed_hil_flight_keeps_its_key_out_of_the_logs_and_replays_with_it(t
     sets = (f"link.vehicle_base_port={VPORT + 40}", f"link.client_base_port={CPORT + 40}",
             f"logging.directory={tmp_path}", f"link.signing_key_hex={key}")
     hil = hil_run(os.path.join(ROOT, "config", "aerial.yaml"), "NTSM", "ntsm", True, False, 3.0, sets)
-    assert hil["rc"] == 0 and hil["clients"] == [["FLYING", ""], ["FLYING", ""]], hil
+    assert hil["rc"] == 0 and hil["at_stop"] == [["FLYING", ""], ["FLYING", ""]], hil
     fw_log = glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0]
     sim_log = glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0]
     for p in (fw_log, sim_log):
@@ -406,16 +406,28 @@ def test_after_an_unclean_stop_the_aerial_controller_does_not_arm(tmp_path):
         assert v["armed"] is False and v["counters"]["commands"] == 0 and v["counters"]["setpoints"] == 0, v
 
 
-def test_sigterm_asks_every_vehicle_to_hold_before_the_failsafe_would(tmp_path):
+# How a flight ends: (the controller's --duration, the vehicles' scenario, the ending's name, the
+# end state of each client, its exit code).  Telemetry of vehicle 2 cut 8 s in: its client is FAULT
+# (stale) and asks it to Hold itself; the loop then ends and vehicle 1 is asked to Hold as well.
+ENDINGS = {"sigterm": (40, (), "SIGTERM", [["HOLD", ""], ["HOLD", ""]], 0),
+           "duration": (3, (), "duration", [["HOLD", ""], ["HOLD", ""]], 0),
+           "fault": (40, ('faults=[{"kind": "telemetry_drop", "vehicle": 1, "at_s": 8.0, "duration_s": 30.0}]',),
+                     "fault", [["HOLD", ""], ["FAULT", "vehicle telemetry stale"]], 3)}
+
+
+@pytest.mark.parametrize("ending", list(ENDINGS))
+def test_however_the_flight_ends_every_vehicle_is_asked_to_hold_before_the_failsafe_would(tmp_path, ending):
     """Reliability row 14 for the aerial controller (DESIGN: SIGTERM -> the vehicles asked to
-    Hold): stopped in mid-flight, it does not leave both vehicles on its last attitude setpoint
-    for the offboard-loss failsafe's COM_OF_LOSS_T; it asks each to Hold, watches their
-    heartbeats say so, logs it and exits 0.  The vehicles' own logs show Hold and no failsafe."""
+    Hold), and the same at the end of --duration and after one vehicle's FAULT: the controller
+    does not leave a vehicle on its last attitude setpoint for the offboard-loss failsafe's
+    COM_OF_LOSS_T; it asks each to Hold, watches their heartbeats say so, logs it and exits.  The
+    vehicles' own logs show Hold and no failsafe, 1.5 s later still."""
     import threading
-    with vehicles(tmp_path, VPORT + 80, CPORT + 80, 60) as sim_p:
+    fw_duration, sim_sets, stopped_by, end_states, rc = ENDINGS[ending]
+    with vehicles(tmp_path, VPORT + 80, CPORT + 80, 60, sim_sets) as sim_p:
         fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
                           "--set", f"link.vehicle_base_port={VPORT + 80}", "--set", f"link.client_base_port={CPORT + 80}",
-                          "--set", f"logging.directory={tmp_path}", "--duration", "40"],
+                          "--set", f"logging.directory={tmp_path}", "--duration", str(fw_duration)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         lines = []
         reader = threading.Thread(target=lambda: lines.extend(iter(fw.stderr.readline, "")), daemon=True)
@@ -424,18 +436,21 @@ def test_sigterm_asks_every_vehicle_to_hold_before_the_failsafe_would(tmp_path):
         while sum("FLYING" in ln for ln in lines) < 2 and time.monotonic() < deadline and fw.poll() is None:
             time.sleep(0.1)
         assert sum("FLYING" in ln for ln in lines) == 2, lines
-        time.sleep(1.0)
-        fw.send_signal(signal.SIGTERM)
-        out, _ = fw.communicate(timeout=20)
+        if ending == "sigterm":
+            time.sleep(1.0)
+            fw.send_signal(signal.SIGTERM)
+        out, _ = fw.communicate(timeout=60)
         time.sleep(1.5)                      # past COM_OF_LOSS_T: a failsafe would have shown by now
         _finish(sim_p)
-    assert fw.returncode == 0, lines[-10:]
+    assert fw.returncode == rc, lines[-10:]
     s = json.loads(out.strip().splitlines()[-1])
-    assert s["clients"] == [["HOLD", ""], ["HOLD", ""]] and s["stopped_by"] == "SIGTERM", s["clients"]
+    assert s["clients"] == end_states and s["stopped_by"] == stopped_by, (s["clients"], s["stopped_by"])
+    assert s["at_stop"][0] == ["FLYING", ""], s["at_stop"]
     import glob
     fw_log = read_mcap(glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0])
     stops = [r for _, r in fw_log.topic("/aerial/stop")]
-    for i in (0, 1):
+    held_at_stop = (0,) if ending == "fault" else (0, 1)
+    for i in held_at_stop:
         mine = [r for r in stops if r["vehicle"] == i]
         assert mine[0]["data"] and mine[0]["state"] == "STOPPING" and mine[-1]["state"] == "HOLD", mine
     sim_log = read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0])

@@ -203,7 +203,8 @@ def test_a_controller_restarted_a_day_behind_is_taken_back_with_keys_from_files(
         sim.send_signal(signal.SIGTERM)
         sim.communicate(timeout=30)
     for r in runs:
-        assert r["clients"] == [["FLYING", ""], ["FLYING", ""]], r["clients"]
+        assert r["at_stop"] == [["FLYING", ""], ["FLYING", ""]], r["at_stop"]
+        assert r["clients"] == [["HOLD", ""], ["HOLD", ""]], r["clients"]       # and left in Hold
     logs = [read_mcap(r["log"]) for r in runs]
     stamps = [datetime.strptime(os.path.basename(r["log"])[:16], "%Y%m%dT%H%M%SZ") for r in runs]
     # the file names carry each process's own wall clock: the second flew later, a day earlier

@@ -208,7 +208,8 @@ def test_the_aerial_unit_takes_its_signing_key_as_a_credential_and_flies_once(co
     assert s["ActiveState"] == "inactive" and s["Result"] == "success" and s["ExecMainStatus"] == "0", (s, journal[-3000:])
     assert s["NRestarts"] == "0"
     summary = json.loads(next(ln for ln in reversed(journal.splitlines()) if ln.startswith("{")))
-    assert summary["clients"] == [["FLYING", ""], ["FLYING", ""]] and summary["stopped_by"] == "duration", summary
+    assert summary["at_stop"] == [["FLYING", ""], ["FLYING", ""]] and summary["stopped_by"] == "duration", summary
+    assert summary["clients"] == [["HOLD", ""], ["HOLD", ""]], summary
     import glob
     vehicles = read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0]).metadata["run_summary"]["vehicles"]
     for v in vehicles:
