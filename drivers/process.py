@@ -21,6 +21,9 @@ _PRIO = {"error": 3, "warning": 4, "info": 6}
 CAN_CHANNELS = {
     "/can/rx": json_schema({"id": "integer", "data": "string", "rx_ns": "integer", "result": "string"}, "CanRxFrame"),
     "/can/tx": json_schema({"id": "integer", "data": "string", "ok": "boolean", "tx_ns": "integer"}, "CanTxFrame"),
+    # datagrams from another machine on a udp_multicast bus, dropped (drivers.can.bus.ForeignAlarm)
+    "/bus/alarm": json_schema({"rx_foreign_dropped": "integer", "last_source": "string", "text": "string"},
+                              "BusAlarm"),
 }
 
 

@@ -10,6 +10,7 @@ import json
 import math
 import time
 
+from drivers.can.bus import ForeignAlarm
 from drivers.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms, scene_update
 from drivers.mcap_log import json_schema
 from drivers.process import CAN_CHANNELS, EventLog, StopFlag, start_node
@@ -99,6 +100,7 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
     next_scene_ns = 0
     print("READY", flush=True)
     exit_code = 0
+    foreign = ForeignAlarm()
     while not stop.signal_name and (duration <= 0 or sim.t_ns < duration * 1e9):
         n, wake, release = waiter.wait()
         batch = []
@@ -131,6 +133,7 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
             break
         end = time.monotonic_ns()
         stats.record(n, wake, release, end)
+        foreign.poll(bus.stats, wake, batch, log_event)
         batch.append(("/sim/timing", wake, {"tick": sim.k, "expirations": n, "wake_latency_us": (wake - release) / 1e3,
                                             "compute_us": (end - wake) / 1e3}))
         logger.log_batch(batch)

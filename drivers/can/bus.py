@@ -50,14 +50,44 @@ class BusStats:
     # rx_own_dropped counts own datagrams dropped after recvfrom; own_filter says the kernel
     # drops them first (then they are not counted: they never reach the socket)
     # rx_foreign_dropped: udp_multicast datagrams from another machine (never a frame of this rig)
-    __slots__ = ("tx", "tx_errors", "rx", "rx_own_dropped", "rx_foreign_dropped", "rx_undecodable", "own_filter")
+    __slots__ = ("tx", "tx_errors", "rx", "rx_own_dropped", "rx_foreign_dropped", "last_foreign_source",
+                 "rx_undecodable", "own_filter")
 
     def __init__(self):
         self.tx = self.tx_errors = self.rx = self.rx_own_dropped = self.rx_foreign_dropped = self.rx_undecodable = 0
+        self.last_foreign_source = ""          # "address:port" of the latest one
         self.own_filter = False
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__slots__}
+
+
+class ForeignAlarm:
+    """Says so when datagrams from another machine reach the CAN group (they are dropped and
+    counted by the bus, never seen as frames): at the 1st, 10th, 100th, ... one, so a flood
+    costs a line per decade.  Something on the network is sending to the rig's bus: a
+    colleague's replay, a second rig on the same group, or an attack.  Cheap enough to ask
+    every cycle (one comparison until the next decade)."""
+
+    def __init__(self):
+        self.next = 1
+
+    def check(self, stats: BusStats) -> dict | None:
+        n = stats.rx_foreign_dropped
+        if n < self.next:
+            return None
+        while self.next <= n:
+            self.next *= 10
+        return {"rx_foreign_dropped": n, "last_source": stats.last_foreign_source,
+                "text": f"ALARM: {n} datagram(s) from another machine on the CAN group dropped "
+                        f"(latest from {stats.last_foreign_source}); something on the network sends to this bus"}
+
+    def poll(self, stats: BusStats, stamp_ns: int, batch: list, log_event) -> None:
+        """Each cycle: when an alarm is due, add it to the cycle's log batch and the journal."""
+        if stats.rx_foreign_dropped >= self.next:
+            alarm = self.check(stats)
+            batch.append(("/bus/alarm", stamp_ns, alarm))
+            log_event("warning", alarm["text"])
 
 
 def pack_frame(frame_id: int, data: bytes, timestamp: float) -> bytes:
@@ -185,6 +215,7 @@ class UdpMulticastBus:
                 local = self._check_source(sender)
             if not local:
                 self.stats.rx_foreign_dropped += 1
+                self.stats.last_foreign_source = f"{sender[0]}:{sender[1]}"
                 continue
             try:
                 # the fields python-can's unpack_message would hand to can.Message, read directly

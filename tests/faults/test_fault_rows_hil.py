@@ -39,9 +39,10 @@ def _request(spec: bytes) -> dict:
         c.close()
 
 
-def hil_fault_run(tmp_path, spec: dict, extra_requests=()):
-    """Both processes, one fault mid-line; returns (controller summary, simulator summary,
-    controller log, simulator log, replies to extra_requests)."""
+def hil_fault_run(tmp_path, spec: dict | None, extra_requests=(), inject=None):
+    """Both processes, one fault mid-line (spec through the control socket, or inject() called);
+    returns (controller summary, simulator summary, controller log, simulator log, replies to
+    extra_requests)."""
     sets = ["--set", f"logging.directory={tmp_path}", "--set", f"bus.port={BUS_PORT}"]
     sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG), *sets,
                             "--set", f"simulation.fault_control_port={CONTROL_PORT}"],
@@ -53,9 +54,9 @@ def hil_fault_run(tmp_path, spec: dict, extra_requests=()):
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         wait_until_started(fw)
         time.sleep(LINE_UNDER_WAY_S)
-        reply = _request(json.dumps(spec).encode())
+        reply = _request(json.dumps(spec).encode()) if spec is not None else inject()
         extra = [_request(r) for r in extra_requests]
-        out, _ = fw.communicate(timeout=40)
+        out, fw_err = fw.communicate(timeout=40)
     finally:
         if fw is not None and fw.poll() is None:
             fw.kill()
@@ -63,7 +64,7 @@ def hil_fault_run(tmp_path, spec: dict, extra_requests=()):
         sim_out, _ = sim.communicate(timeout=30)
     assert reply.get("ok"), reply
     fw_sum, sim_sum = json.loads(out.strip().splitlines()[-1]), json.loads(sim_out.strip().splitlines()[-1])
-    return fw_sum, sim_sum, read_mcap(fw_sum["log"]), read_mcap(sim_sum["log"]), extra
+    return fw_sum, sim_sum, read_mcap(fw_sum["log"]), read_mcap(sim_sum["log"]), extra + [fw_err]
 
 
 @pytest.mark.parametrize("row, kind, message, bit, deadline", ROWS, ids=[r[0] for r in ROWS])
@@ -95,7 +96,7 @@ def test_fault_row_over_the_bus_reaches_safe_within_its_deadline(tmp_path, row, 
 
 def test_unknown_ids_over_the_bus_are_counted_and_the_run_goes_on(tmp_path):
     """Row 6's other half, and the control channel's answer to a request it cannot read."""
-    fw_sum, sim_sum, fw_log, _, (bad,) = hil_fault_run(tmp_path, {"kind": "unknown_id", "duration_s": 1.0},
+    fw_sum, sim_sum, fw_log, _, (bad, _) = hil_fault_run(tmp_path, {"kind": "unknown_id", "duration_s": 1.0},
                                                        extra_requests=[b"{not json"])
     assert "error" in bad
     assert fw_sum["final_state"] == "DONE" and fw_sum["fault_bits"] == 0
@@ -103,3 +104,44 @@ def test_unknown_ids_over_the_bus_are_counted_and_the_run_goes_on(tmp_path):
     assert n > 0 and fw_sum["frames"]["rejects"]["unknown_id"] == n
     rejected = [r for _, r in fw_log.topic("/can/rx") if r["result"] == "unknown_id"]
     assert len(rejected) == n
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="forging a source address takes a raw socket (root)")
+def test_frames_from_another_machine_are_dropped_alarmed_and_the_run_goes_on(tmp_path):
+    """Row 6 for a bus that is a network: 12 well-formed frames with the controller's own valve
+    command id (taken as frames, they would FAULT the controller within 2T), multicast to the rig's group from a foreign source address (a raw socket, TTL
+    0: as a LAN neighbour's replay would arrive, and it never leaves this host).  Neither process
+    takes any of them as a frame, both count all 12, and each says so in its journal and its log
+    at the 1st and the 10th; the line finishes DONE."""
+    from can.interfaces.udp_multicast.utils import pack_message
+    import can
+    import yaml
+    from tests.unit.test_bus import _raw_udp
+    group = yaml.safe_load(open(CONFIG))["bus"]["channel"]
+    valve_cmd_1 = 0x0CFF3080
+    frame = pack_message(can.Message(arbitration_id=valve_cmd_1, data=bytes(8), is_extended_id=True))
+
+    def inject():
+        with socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW) as raw:
+            raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
+            for _ in range(12):
+                raw.sendto(_raw_udp("192.0.2.77", group, 40000, BUS_PORT, frame), (group, 0))
+                time.sleep(0.01)
+        return {"ok": True}
+
+    fw_sum, sim_sum, fw_log, sim_log, (fw_err,) = hil_fault_run(tmp_path, None, inject=inject)
+    assert fw_sum["final_state"] == "DONE" and fw_sum["fault_bits"] == 0, fw_sum["reason"]
+    for summary, log in ((fw_sum, fw_log), (sim_sum, sim_log)):
+        bus = summary["frames"]["bus"]
+        assert bus["rx_foreign_dropped"] == 12 and bus["last_foreign_source"] == "192.0.2.77:40000", bus
+        alarms = [r for _, r in log.topic("/bus/alarm")]
+        assert [a["rx_foreign_dropped"] for a in alarms] == [1, 10], alarms
+        assert all(a["last_source"] == "192.0.2.77:40000" for a in alarms)
+    # none reached the frame layer: the controller received no frame with its own id, and the
+    # simulator exactly the valve commands the controller sent
+    assert not [r for _, r in fw_log.topic("/can/rx") if r["id"] == valve_cmd_1]
+    sent = sum(1 for _, r in fw_log.topic("/can/tx") if r["id"] == valve_cmd_1 and r["ok"])
+    received = sum(1 for _, r in sim_log.topic("/can/rx") if r["id"] == valve_cmd_1)
+    assert sent > 250 and received == sent, (sent, received)
+    alarm_lines = [ln for ln in fw_err.splitlines() if "ALARM" in ln]
+    assert len(alarm_lines) == 2 and alarm_lines[0].startswith("<4>") and "192.0.2.77:40000" in alarm_lines[0], alarm_lines

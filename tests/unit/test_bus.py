@@ -174,3 +174,19 @@ def test_udp_multicast_takes_frames_from_this_host_only():
     finally:
         bus.close()
         sender.close()
+
+
+def test_foreign_datagrams_alarm_once_per_decade():
+    """1st, 10th, 100th, 1000th: a flood costs one journal line per decade, and a count that jumps
+    past several decades between two cycles raises one alarm, not a burst."""
+    from drivers.can.bus import BusStats, ForeignAlarm
+    stats, alarm, raised = BusStats(), ForeignAlarm(), []
+    for n in (0, 1, 2, 9, 10, 11, 150, 999, 1000, 5000):
+        stats.rx_foreign_dropped, stats.last_foreign_source = n, f"192.0.2.9:{n}"
+        batch = []
+        alarm.poll(stats, n, batch, lambda level, text: raised.append((level, text)))
+        if batch:
+            assert batch[0][0] == "/bus/alarm" and batch[0][2]["last_source"] == f"192.0.2.9:{n}"
+            assert batch[0][2]["rx_foreign_dropped"] == n
+    assert [int(t.split()[1]) for _, t in raised] == [1, 10, 150, 1000]
+    assert all(level == "warning" for level, _ in raised)
