@@ -48,16 +48,17 @@ def load_config(path: str, overrides: dict) -> dict:
 
 
 class StopFlag:
-    """SIGTERM / SIGINT (and, with reload=True, SIGHUP) handlers that only set flags; the loop
-    acts at its next boundary."""
+    """SIGTERM / SIGINT / SIGHUP handlers that only set flags; the loop acts at its next boundary.
+    With reload=True SIGHUP asks for a reload; otherwise it stops the process like SIGTERM: its
+    default action would kill it on the spot (a dropped ssh session hangs up a controller run by
+    hand), with no safe stop, no finished log and the run marker left as after a crash."""
 
     def __init__(self, reload: bool = False):
         self.signal_name = None
         self.reload_requests = 0
         signal.signal(signal.SIGTERM, self._on)
         signal.signal(signal.SIGINT, self._on)
-        if reload:
-            signal.signal(signal.SIGHUP, self._on_hup)
+        signal.signal(signal.SIGHUP, self._on_hup if reload else self._on)
 
     def _on(self, signum, _frame):
         self.signal_name = signal.Signals(signum).name

@@ -410,6 +410,7 @@ def test_after_an_unclean_stop_the_aerial_controller_does_not_arm(tmp_path):
 # end state of each client, its exit code).  Telemetry of vehicle 2 cut 8 s in: its client is FAULT
 # (stale) and asks it to Hold itself; the loop then ends and vehicle 1 is asked to Hold as well.
 ENDINGS = {"sigterm": (40, (), "SIGTERM", [["HOLD", ""], ["HOLD", ""]], 0),
+           "sighup": (40, (), "SIGHUP", [["HOLD", ""], ["HOLD", ""]], 0),     # a dropped ssh session
            "duration": (3, (), "duration", [["HOLD", ""], ["HOLD", ""]], 0),
            "fault": (40, ('faults=[{"kind": "telemetry_drop", "vehicle": 1, "at_s": 8.0, "duration_s": 30.0}]',),
                      "fault", [["HOLD", ""], ["FAULT", "vehicle telemetry stale"]], 3)}
@@ -436,12 +437,15 @@ def test_however_the_flight_ends_every_vehicle_is_asked_to_hold_before_the_fails
         while sum("FLYING" in ln for ln in lines) < 2 and time.monotonic() < deadline and fw.poll() is None:
             time.sleep(0.1)
         assert sum("FLYING" in ln for ln in lines) == 2, lines
-        if ending == "sigterm":
+        if stopped_by.startswith("SIG"):
             time.sleep(1.0)
-            fw.send_signal(signal.SIGTERM)
+            fw.send_signal(getattr(signal, stopped_by))
         out, _ = fw.communicate(timeout=60)
         time.sleep(1.5)                      # past COM_OF_LOSS_T: a failsafe would have shown by now
-        _finish(sim_p)
+        sim_p.send_signal(getattr(signal, stopped_by) if stopped_by.startswith("SIG") else signal.SIGTERM)
+        sim_out, _ = sim_p.communicate(timeout=20)
+    sim_summary = json.loads(sim_out.strip().splitlines()[-1])      # the simulator stops cleanly on it too
+    assert sim_summary["stopped_by"] == (stopped_by if stopped_by.startswith("SIG") else "SIGTERM"), sim_summary
     assert fw.returncode == rc, lines[-10:]
     s = json.loads(out.strip().splitlines()[-1])
     assert s["clients"] == end_states and s["stopped_by"] == stopped_by, (s["clients"], s["stopped_by"])
