@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 _FINISH = "__finish__"
+ERROR_TEXT_BYTES = 512
 
 
 def json_schema(properties: dict, title: str) -> dict:
@@ -39,7 +40,7 @@ def json_schema(properties: dict, title: str) -> dict:
 
 
 def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_period_s: float,
-                 parent_pid: int = 0, degraded=None) -> None:
+                 parent_pid: int = 0, degraded=None, error_text=None) -> None:
     import signal
 
     from mcap.writer import CompressionType, Writer
@@ -51,30 +52,40 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     written = 0
     error = ""
-    f = open(path, "wb")
-    writer = Writer(f, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
-    writer.start(profile="", library="hil-excavator mcap_log")
-    # one chunk per flush: keep their indexes on disk, not in memory (drivers/mcap_index_spill.py)
-    spill = attach_index_spill(writer, os.path.dirname(os.path.abspath(path)))
+    f = writer = spill = None
     ids = {}
-    for name, schema in channels.items():
-        sid = writer.register_schema(name=schema.get("title", name), encoding="jsonschema",
-                                     data=json.dumps(schema).encode())
-        ids[name] = writer.register_channel(topic=name, message_encoding="json", schema_id=sid)
-    for name, data in metadata.items():
-        writer.add_metadata(name, {k: (v if isinstance(v, str) else json.dumps(v)) for k, v in data.items()})
-    add = fast_adder(writer) or (lambda cid, t, data, sq: writer.add_message(cid, log_time=t, publish_time=t,
-                                                                              sequence=sq, data=data))
+
+    def fail(exc) -> str:
+        # the reason first, in shared memory, then the flag: the owner reads both without waiting
+        # (a notice on the result queue could still sit in this side's feeder thread)
+        if error_text is not None:
+            error_text.value = str(exc).encode(errors="replace")[:ERROR_TEXT_BYTES - 1]
+        if degraded is not None:
+            degraded.set()
+        return str(exc)
+
+    try:
+        f = open(path, "wb")
+        writer = Writer(f, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
+        writer.start(profile="", library="hil-excavator mcap_log")
+        # one chunk per flush: keep their indexes on disk, not in memory (drivers/mcap_index_spill.py)
+        spill = attach_index_spill(writer, os.path.dirname(os.path.abspath(path)))
+        for name, schema in channels.items():
+            sid = writer.register_schema(name=schema.get("title", name), encoding="jsonschema",
+                                         data=json.dumps(schema).encode())
+            ids[name] = writer.register_channel(topic=name, message_encoding="json", schema_id=sid)
+        for name, data in metadata.items():
+            writer.add_metadata(name, {k: (v if isinstance(v, str) else json.dumps(v)) for k, v in data.items()})
+    except OSError as exc:
+        # the disk was full (or the file could not be made) before the first record: degraded from
+        # the start, and still draining, or the owner's queue fills and it hangs at exit
+        error = fail(exc)
+    add = None if error else fast_adder(writer) or (
+        lambda cid, t, data, sq: writer.add_message(cid, log_time=t, publish_time=t, sequence=sq, data=data))
     seq = 0
     encode = json.JSONEncoder(separators=(",", ":"), check_circular=False).encode   # ~17 % faster than dumps
     next_flush = time.monotonic() + flush_period_s
     summary = {}
-
-    def fail(exc) -> str:
-        if degraded is not None:
-            degraded.set()
-        result_q.put({"writer_error": str(exc)})      # the owner reads it when it sees `degraded`
-        return str(exc)
 
     def write(batch) -> None:
         nonlocal seq, written, error
@@ -122,11 +133,16 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
                 break
     try:
         summary = dict(summary, records_written=written, writer_error=error)
-        writer.add_metadata("run_summary", {k: json.dumps(v) for k, v in summary.items()})
-        writer.finish()
-        f.close()
+        if writer is not None:
+            writer.add_metadata("run_summary", {k: json.dumps(v) for k, v in summary.items()})
+            writer.finish()
     except OSError as exc:
         error = error or str(exc)
+    if f is not None:
+        try:
+            f.close()
+        except OSError as exc:
+            error = error or str(exc)
     if spill is not None:
         spill.close()
     result_q.put({"records_written": written, "writer_error": error})
@@ -141,9 +157,10 @@ class McapLogger:
         self._q = ctx.Queue(maxsize=queue_records)
         self._result_q = ctx.Queue()
         self._degraded = ctx.Event()
+        self._error_text = ctx.Array("c", ERROR_TEXT_BYTES, lock=False)
         self._proc = ctx.Process(target=_writer_main, name="mcap-writer",
                                  args=(self.path, channels, metadata, self._q, self._result_q, flush_period_s,
-                                       os.getpid(), self._degraded))
+                                       os.getpid(), self._degraded, self._error_text))
         self._proc.start()
         self.dropped = 0
         self.enqueued = 0
@@ -155,12 +172,14 @@ class McapLogger:
         """True once the writer could not write (disk full...); `error` then says why.  Cheap
         enough to ask once a second from the loop."""
         if not self._degraded.is_set():
-            return False
+            if self._finished is not None or self._proc.is_alive():
+                return False
+            # the writer died without saying so (a bug, or killed): nothing more is written
+            self.error = f"the MCAP writer process exited with code {self._proc.exitcode}"
+            self._degraded.set()
+            return True
         if not self.error:
-            try:
-                self.error = self._result_q.get_nowait().get("writer_error", "") or "write failed"
-            except queue.Empty:
-                self.error = "write failed"
+            self.error = self._error_text.value.decode(errors="replace") or "write failed"
         return True
 
     def log(self, channel: str, log_ns: int, payload: dict) -> None:
@@ -179,18 +198,33 @@ class McapLogger:
     def finish(self, summary: dict | None = None, timeout_s: float = 10.0) -> dict:
         if self._finished is not None:
             return self._finished
+        t_start = time.monotonic()
         summary = dict(summary or {}, records_dropped=self.dropped, records_enqueued=self.enqueued)
-        result = {"records_written": 0, "writer_error": "writer did not finish"}
+        result = {}
         try:
-            self._q.put((_FINISH, summary), timeout=timeout_s)
-            result = self._result_q.get(timeout=timeout_s)
-            while "records_written" not in result:          # an earlier error notice
-                result = self._result_q.get(timeout=timeout_s)
-        except (queue.Full, queue.Empty):
+            if self._proc.is_alive():       # a dead writer's queue may be full: no 10 s wait to say so
+                self._q.put((_FINISH, summary), timeout=timeout_s)
+            while self._proc.is_alive() or not self._result_q.empty():
+                try:
+                    result = self._result_q.get(timeout=0.1)
+                except queue.Empty:
+                    if time.monotonic() - t_start > timeout_s:
+                        break
+                    continue
+                if "records_written" in result:
+                    break
+        except queue.Full:
             pass
+        if "records_written" not in result:
+            code = self._proc.exitcode
+            result = {"records_written": 0, "writer_error": self.error or (
+                f"the MCAP writer process exited with code {code}" if code is not None else "writer did not finish")}
         self._proc.join(timeout=timeout_s)
         if self._proc.is_alive():
             self._proc.kill()
+        # nobody reads the queue any more: never let the exit wait on its feeder thread (with a dead
+        # writer it blocks on a full pipe for ever)
+        self._q.cancel_join_thread()
         self._finished = dict(result, records_dropped=self.dropped, path=self.path)
         return self._finished
 

@@ -47,6 +47,24 @@ def load_config(path: str, overrides: dict) -> dict:
     return cfg
 
 
+class DegradedLogNotice:
+    """Reliability row 21: when a node's MCAP writer stops writing (disk full...), say so once,
+    as an error line naming the cause, and keep the loop going.  poll() is meant for about once a
+    second (every_cycles), not every cycle: asking the logger is cheap, not free."""
+
+    def __init__(self, logger, log_event, every_cycles: int):
+        self.logger, self.log_event, self.every = logger, log_event, max(1, every_cycles)
+        self.said = False
+
+    def poll(self, cycle: int) -> bool:
+        """True once degraded (from the poll that noticed it on)."""
+        if not self.said and cycle % self.every == 0 and self.logger.degraded:
+            self.said = True
+            self.log_event("error", f"MCAP log degraded, no more records are written ({self.logger.error}); "
+                                    "control continues")
+        return self.said
+
+
 class StopFlag:
     """SIGTERM / SIGINT / SIGHUP handlers that only set flags; the loop acts at its next boundary.
     With reload=True SIGHUP asks for a reload; otherwise it stops the process like SIGTERM: its

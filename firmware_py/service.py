@@ -19,7 +19,7 @@ from drivers.can import fast_encoder, fast_receiver
 from drivers.can.bus import ForeignAlarm
 from drivers.mcap_log import json_schema
 from drivers.run_marker import RunMarker
-from drivers.process import CAN_CHANNELS, EventLog, StopFlag, load_config, start_node
+from drivers.process import CAN_CHANNELS, DegradedLogNotice, EventLog, StopFlag, load_config, start_node
 from drivers.sdnotify import Notifier
 from drivers.timing import CycleWaiter, ScheduledGc, TimingStats, apply_realtime
 from firmware_py import __version__
@@ -167,6 +167,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     reload_job = None
     stopping_sent = False
     log_degraded = False
+    log_notice = DegradedLogNotice(logger, log_event, 1)    # asked at the STATUS= period
     marker = RunMarker.from_environment()
     previous = marker.previous()
     marker.arm("running")
@@ -251,9 +252,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
             sd.pet(end)
         collector.after_cycle()
         if k % status_every == 0 and not stopping_sent:
-            if not log_degraded and logger.degraded:       # disk full: say so, keep controlling
-                log_degraded = True
-                log_event("error", f"MCAP log degraded, no more records are written ({logger.error}); control continues")
+            log_degraded = log_notice.poll(k)              # disk full: say so, keep controlling
             sd.status(f"{STATE_NAMES[app.state]} cycle {k}, overruns {stats.overruns}, rx rejected {core.hw.rx.rejected}"
                       + (f", log drops {logger.dropped}" if logger.dropped else "")
                       + (f", FOREIGN DATAGRAMS {bus.stats.rx_foreign_dropped}" if bus.stats.rx_foreign_dropped else "")

@@ -13,7 +13,7 @@ import time
 from drivers.can.bus import ForeignAlarm
 from drivers.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms, scene_update
 from drivers.mcap_log import json_schema
-from drivers.process import CAN_CHANNELS, EventLog, StopFlag, start_node
+from drivers.process import CAN_CHANNELS, DegradedLogNotice, EventLog, StopFlag, start_node
 from drivers.timing import CycleWaiter, TimingStats, apply_realtime
 from sim_hil import __version__
 from sim_hil.ecu.excavator_can import bus_names as ecu_names
@@ -101,6 +101,7 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
     print("READY", flush=True)
     exit_code = 0
     foreign = ForeignAlarm()
+    log_notice = DegradedLogNotice(logger, log_event, int(round(1.0 / tick_s)))
     while not stop.signal_name and (duration <= 0 or sim.t_ns < duration * 1e9):
         n, wake, release = waiter.wait()
         batch = []
@@ -137,6 +138,7 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
         batch.append(("/sim/timing", wake, {"tick": sim.k, "expirations": n, "wake_latency_us": (wake - release) / 1e3,
                                             "compute_us": (end - wake) / 1e3}))
         logger.log_batch(batch)
+        log_notice.poll(sim.k)
     sim.state = SIM_STOPPING
     # tell the controller we are going (logged too: every frame sent is in the log)
     logger.log_batch([("/can/tx", time.monotonic_ns(), sim.send(*sim.ecu.heartbeat_frame(SIM_STOPPING, sim.t_ns)))

@@ -17,7 +17,7 @@ import time
 from drivers import aerial_config
 from drivers.mavlink_signing import now_timestamp
 from drivers.mcap_log import json_schema
-from drivers.process import EventLog, StopFlag
+from drivers.process import DegradedLogNotice, EventLog, StopFlag
 from drivers.run_marker import RunMarker
 from drivers.timing import CycleWaiter, TimingStats
 from firmware_py.aerial.app import AerialApp
@@ -115,6 +115,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     waiter = CycleWaiter(period, [s.fileno() for s in socks], drain)
     stats = TimingStats(int(round(period * 1e9)))
     stop = StopFlag()
+    log_notice = DegradedLogNotice(logger, log_event, int(round(1.0 / period)))
     seen = [None] * app.n
     log_event("info", f"aerial controller: {app.n} vehicles, law {law}{' + DCC' if dcc and law == 'ntsm' else ''}, "
                       f"{period * 1e3:.0f} ms loop, log {logger.path}")
@@ -157,6 +158,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                                                          "sample_age_s": list(r["age_s"])}))
             stats.record(n, wake, release, time.monotonic_ns())
             logger.log_batch(batch)
+            log_notice.poll(k)
             k += 1
             if app.faulted:
                 exit_code = 3

@@ -13,7 +13,7 @@ import time
 
 from drivers import aerial_config
 from drivers.mcap_log import json_schema
-from drivers.process import EventLog, StopFlag
+from drivers.process import DegradedLogNotice, EventLog, StopFlag
 from drivers.timing import CycleWaiter, TimingStats
 from sim_hil.multicopter.sim import MulticopterSim
 
@@ -62,6 +62,7 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
                     s.sendto(msg.pack(sim.vehicles[i].link.mav), addr)
 
     stop = StopFlag()
+    log_notice = DegradedLogNotice(logger, log_event, int(round(1.0 / sim.period_s)))
     waiter = CycleWaiter(sim.period_s, [s.fileno() for s in socks], drain)
     stats = TimingStats(int(round(sim.period_s * 1e9)))
     n_events = [0] * len(socks)
@@ -97,6 +98,7 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
                                                                   "armed": v.link.armed, "mode": v.link.mode_name}))
             stats.record(n, wake, release, time.monotonic_ns())
             logger.log_batch(batch)
+            log_notice.poll(sim.k)
     except Exception as exc:       # whatever went wrong, the log is finished and the sockets closed
         log_event("error", f"simulator stopped by {type(exc).__name__}: {exc}")
         exit_code = 5

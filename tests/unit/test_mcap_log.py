@@ -164,3 +164,66 @@ def test_fast_add_writes_the_same_bytes_as_the_stock_add_message(tmp_path):
     with open(tmp_path / "fast.mcap", "rb") as f:
         got = [(m.channel_id, m.log_time, m.data) for _, _, m in make_reader(f).iter_messages(log_time_order=False)]
     assert len(got) == len(msgs)
+
+
+# A process that owns a logger, logs a run's worth of batches and exits: it must exit, whatever
+# became of its writer.  The owner's queue feeds a pipe; with nobody reading it the queue's feeder
+# thread blocks on the full pipe, and the interpreter used to wait for that thread at exit for ever
+# (a controller that had printed its summary and then hung: found 2026-12-16 with the disk full
+# before the first record, where the writer died on the file's metadata).
+OWNER = r'''
+import json, sys, time
+from drivers.mcap_log import McapLogger, json_schema
+log = McapLogger(sys.argv[1], {"/x": json_schema({"k": "integer"}, "X")}, {"config": {"a": "b" * 4096}},
+                 flush_period_s=0.05)
+if sys.argv[2] == "kill":
+    log._proc.kill()
+    log._proc.join()
+t0 = time.monotonic()
+degraded_at = None
+for k in range(3000):
+    log.log_batch([("/x", k, {"k": k, "pad": "p" * 200})])
+    if degraded_at is None and log.degraded:
+        degraded_at = k
+    time.sleep(0.0005)
+res = log.finish()
+print(json.dumps({"degraded_at": degraded_at, "error": log.error, "res": res, "finish_s": time.monotonic() - t0}))
+'''
+
+
+def _owner(path: str, mode: str) -> dict:
+    import json
+    import subprocess
+    import sys
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    r = subprocess.run([sys.executable, "-c", OWNER, path, mode], capture_output=True, text=True, timeout=60,
+                       cwd=root, env=dict(os.environ, PYTHONPATH=root))
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def test_an_owner_whose_writer_died_says_so_and_still_exits(tmp_path):
+    out = _owner(str(tmp_path / "k.mcap"), "kill")
+    assert out["degraded_at"] == 0 and "exited with code -9" in out["error"], out
+    assert out["res"]["records_written"] == 0 and "exited with code -9" in out["res"]["writer_error"], out
+
+
+def test_an_owner_on_a_disk_full_from_the_start_says_so_and_still_exits(tmp_path):
+    import subprocess
+    if os.geteuid() != 0:
+        import pytest
+        pytest.skip("mounting a small tmpfs needs root")
+    d = tmp_path / "full"
+    d.mkdir()
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(d)], check=True)
+    try:
+        with open(d / "filler", "wb") as f:
+            try:
+                f.write(bytes(128 * 1024))
+            except OSError:
+                pass
+        out = _owner(str(d / "f.mcap"), "run")
+    finally:
+        subprocess.run(["umount", "-l", str(d)])
+    assert out["degraded_at"] is not None and "No space left on device" in out["error"], out
+    assert "No space left on device" in out["res"]["writer_error"], out
