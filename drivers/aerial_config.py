@@ -227,7 +227,11 @@ def start(config_path: str, overrides: dict, role: str, software: dict, channels
     logged = json.loads(json.dumps(cfg))
     if logged["link"]["signing_key_hex"]:
         logged["link"]["signing_key_hex"] = "<redacted>"       # a secret stays out of the log
-    logger = McapLogger(run_log_path(cfg["logging"]["directory"], role), channels,
-                        {"config": {"resolved": json.dumps(logged), "path": str(config_path)}, "software": software},
-                        cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
+    try:
+        logger = McapLogger(run_log_path(cfg["logging"]["directory"], role), channels,
+                            {"config": {"resolved": json.dumps(logged), "path": str(config_path)}, "software": software},
+                            cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
+    except ConfigError as exc:
+        log_event("error", f"configuration refused: {exc}")
+        return 2
     return cfg, logger

@@ -179,3 +179,20 @@ def parse_overrides(items) -> dict:
         key, value = item.split("=", 1)
         out[key] = parse_yaml(value)
     return out
+
+
+def cli_number(what: str, lo: float, lo_open: bool = True):
+    """An argparse type: a finite number above lo (or at least lo), else a usage error that says
+    what was given and what is allowed (argparse's own 'invalid float value' says neither)."""
+    import argparse
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        if not math.isfinite(v) or v < lo or (lo_open and v == lo):
+            raise argparse.ArgumentTypeError(f"{text!r}: expected {what} {'>' if lo_open else '>='} {lo:g}")
+        return v
+    return parse
+

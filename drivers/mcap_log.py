@@ -152,7 +152,7 @@ class McapLogger:
     def __init__(self, path: str | Path, channels: dict, metadata: dict, flush_period_s: float = 0.1,
                  queue_records: int = 20000):
         self.path = str(path)
-        Path(self.path).parent.mkdir(parents=True, exist_ok=True)
+        check_log_directory(Path(self.path).parent)
         ctx = mp.get_context("spawn")
         self._q = ctx.Queue(maxsize=queue_records)
         self._result_q = ctx.Queue()
@@ -249,6 +249,23 @@ class NullLogger:
 
     def finish(self, summary: dict | None = None, timeout_s: float = 10.0) -> dict:
         return {"records_written": 0, "writer_error": "", "records_dropped": 0, "path": "", "disabled": True}
+
+
+def check_log_directory(directory: str | Path) -> None:
+    """Make the directory if need be; raise ConfigError naming logging.directory when no log file
+    can be made there (missing parent on a read-only or pseudo file system, no write permission),
+    so a node refuses to start instead of running with a writer that dies on its first open."""
+    from drivers.errors import ConfigError
+    d = Path(directory)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError("logging.directory", str(directory),
+                          f"a writable directory (cannot make it: {exc.strerror})") from None
+    if not d.is_dir():
+        raise ConfigError("logging.directory", str(directory), "a writable directory (this is not a directory)")
+    if not os.access(d, os.W_OK | os.X_OK):
+        raise ConfigError("logging.directory", str(directory), "a writable directory (not writable by this process)")
 
 
 def run_log_path(directory: str | Path, role: str) -> Path:

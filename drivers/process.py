@@ -114,10 +114,14 @@ def start_node(config_path: str, dbc_path: str | None, overrides: dict, role: st
         return 2
     dbc = dbc_path or _default_dbc(config_path)
     make_logger = McapLogger if cfg["logging"].get("enabled", True) else NullLogger
-    logger = make_logger(run_log_path(cfg["logging"]["directory"], role), channels,
-                        {"config": {"resolved": json.dumps(cfg), "path": str(config_path)},
-                         "software": dict(software, dbc=dbc)},
-                        cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
+    try:
+        logger = make_logger(run_log_path(cfg["logging"]["directory"], role), channels,
+                             {"config": {"resolved": json.dumps(cfg), "path": str(config_path)},
+                              "software": dict(software, dbc=dbc)},
+                             cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
+    except ConfigError as exc:
+        log_event("error", f"configuration refused: {exc}")
+        return 2
     try:
         codec = Codec(dbc)
         names = bus_names(cfg) if callable(bus_names) else bus_names

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from drivers.config import cli_number
 from drivers.config import parse_overrides as _overrides
 
 
@@ -16,7 +17,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key, e.g. bus.channel=vcan0")
     r.add_argument("--law", choices=("ntsm", "pid"), default="ntsm", help="aerial configs: the position law")
     r.add_argument("--no-dcc", action="store_true", help="aerial configs: switch the deviation coupling off")
-    r.add_argument("--duration", type=float, default=40.0, help="aerial configs: seconds of the trajectory")
+    r.add_argument("--duration", type=cli_number("seconds", 0.0), default=40.0, help="aerial configs: seconds of the trajectory")
     d = sub.add_parser("demo", help="run simulator + controller as two processes and summarise the run")
     d.add_argument("--config", default="config/excavator.yaml")
     d.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (both processes)")
