@@ -74,7 +74,7 @@ class CycleWaiter:
     runs then: a rehearsal of the cycle's code on scratch data.  On this VM a thread that slept
     10 ms wakes to caches the host has emptied, and its first ~100 us of work run up to 10x
     slower (packing one frame: 37 us p50 right after the sleep, 4.7 us after a rehearsal 300 us
-    earlier; README, Performance).  The rehearsal pays that refill outside the deadline.
+    earlier; docs/performance.md).  The rehearsal pays that refill outside the deadline.
     """
 
     def __init__(self, period_s: float, bus_fds: list, on_readable, prewarm_ns: int = 0, on_prewarm=None):

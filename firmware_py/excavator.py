@@ -355,7 +355,7 @@ class ExcavatorController:
         l, jac = self.geo.piston_displacements(q[0], q[1], q[2])
         ld = [jac[j] * inp.rate_rad_s[j] for j in range(3)]
         a = self.accel_alpha
-        # l_dd(t - L): backward difference of the piston speed over L, first-order low-pass (see README)
+        # l_dd(t - L): backward difference of the piston speed over L, first-order low-pass (see docs/controller.md)
         ld_old, span = self.ld_hist[0], self.tde_cycles * T
         for j in range(3):
             self.accel[j] += a * ((ld[j] - ld_old[j]) / span - self.accel[j])

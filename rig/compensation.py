@@ -180,7 +180,7 @@ def write_report(out: str, r: dict) -> list:
     met = [k for k in units if r["reduction"][k] >= PAPER[k]]
     why = ("  With the bypass shut past the overlap, the speed of a resisting load is set by the positive-flow "
            "pumps whatever the load; only an overrunning load changes the opening the speed needs, and the "
-           "baseline's largest errors are not of that kind (README, Compensation).") if "before_pump_map" not in r else ""
+           "baseline's largest errors are not of that kind (docs/excavator-experiments.md, Compensation).") if "before_pump_map" not in r else ""
     lines += ["", f"**Paper's reductions reached: {len(met)} of 4** ({', '.join(met) or 'none'})." + ("" if len(met) == 4 else why)]
     if "before_pump_map" in r:
         lines += ["", "Against the conventional pump map (which knows neither the bypass nor the load) as the before:", "",

@@ -43,7 +43,7 @@ def render(prefix: Path, config: Path, extra_sets=(), install_section: bool = Tr
     @DOCS@ filled in; extra_sets as `--set` and extra_args as they are appended to ExecStart
     (the last of an option given twice wins)."""
     text = template.read_text().replace("@PREFIX@", str(prefix)).replace("@CONFIG@", str(config))
-    text = text.replace("@ETC@", str(config.parent)).replace("@DOCS@", str(prefix / "README.md"))
+    text = text.replace("@ETC@", str(config.parent)).replace("@DOCS@", str(prefix / "docs" / "systemd.md"))
     tail = "".join(f" --set {s}" for s in extra_sets) + "".join(f" {a}" for a in extra_args)
     if tail:
         text = re.sub(r"^(ExecStart=.*)$", lambda m: m.group(1) + tail, text, count=1, flags=re.M)
@@ -83,6 +83,7 @@ def deploy_venv(prefix: Path, python: str) -> Path:
     if r.returncode != 0:
         raise InstallError(f"pip install into {venv} failed:\n{r.stderr[-1500:]}")
     shutil.copy2(ROOT / "README.md", prefix / "README.md")
+    shutil.copytree(ROOT / "docs", prefix / "docs", dirs_exist_ok=True)     # the units' Documentation=
     return venv
 
 

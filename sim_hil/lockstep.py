@@ -51,7 +51,7 @@ class LateDelivery:
     next.  Never two short drains in a row (the loop's phase drifts, it does not stop: the
     controller's sensor timeout is not what this exercises).  Seeded: a run is still exact.
     (Over udp_multicast on this VM, one HIL run: 10.6 % of the cycles found no frame, 1.2 % the
-    boom's alone; README, payload tracking over the bus.)"""
+    boom's alone; docs/excavator-experiments.md, payload tracking.)"""
 
     def __init__(self, bus: MemoryBus, seed: int, p_none: float, p_partial: float):
         self.bus = bus

@@ -7,7 +7,7 @@ In motion the measured joint torque (Eq. 6, from the chamber pressures) carries 
 
 with v_j = E_j qd_j the piston speed and Fc, Fv each seal's Coulomb and viscous friction.  Three
 choices make this identifiable in seconds where a free six-group fit on the same data is not
-(README: a batch fit over a 40 s sweep put Q1 47 % off):
+(docs/excavator-experiments.md: a batch fit over a 40 s sweep put Q1 47 % off):
 
 - The unknown is the payload, not six free groups.  A payload rides in the bucket, so with the
   empty machine's groups theta0 known (the static identification) it changes exactly
@@ -38,7 +38,7 @@ readings either side, so a stall is not read as a burst of acceleration.  Steppi
 control period instead, as this tracker first did, cost nothing while the loop kept time, but in
 a clean CI run whose controller slept through 76 samples in 30 s (VM stalls) the estimate
 reset twice more after it had settled and ended with P3 185 % off; replayed on the sensors'
-time base, the same logged readings settle within 2.5 %, as the runs without stalls do (README).
+time base, the same logged readings settle within 2.5 %, as the runs without stalls do (docs/excavator-experiments.md).
 
 A chamber at 0 Pa gauge is a real reading in motion: the low side of a cylinder falls to tank
 pressure, the transducer's range floor.  Non-finite, negative or saturated readings are refused

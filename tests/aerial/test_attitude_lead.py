@@ -103,7 +103,7 @@ def test_a_vehicle_that_never_answers_ends_in_fault_after_five_requests():
 
 def test_on_px4s_default_attitude_gain_the_lead_takes_ntsm_out_of_its_limit_cycle(cfg):
     """MC_ROLL_P = MC_PITCH_P = 6.5 (PX4's default, no override): without the lead Table 2's NTSM
-    falls into the 0.5 Hz cycle (README: IAE 870-1120 cm s); with 1/MC_ROLL_P read from the
+    falls into the 0.5 Hz cycle (docs/aerial.md: IAE 870-1120 cm s); with 1/MC_ROLL_P read from the
     vehicle each axis is below a fifth of that, and below the configured gain-12 vehicles'
     NTSM without the lead."""
     def iae(c):

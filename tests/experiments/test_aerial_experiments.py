@@ -2,7 +2,7 @@
 of Table 2 as configured: the TDE-PID baseline in PX4's velocity-loop form
 (`controller.pid_form: velocity`, whose gains are PX4's defaults for vehicle 2) and NTSM + TDE +
 DCC, on the virtual vehicles of config/aerial.yaml (attitude gains MC_ROLL_P / MC_PITCH_P = 12,
-an assumption: README).  The paper's figures are the reference values; where this build misses
+an assumption: docs/aerial.md).  The paper's figures are the reference values; where this build misses
 one the test is a strict expected failure, so the suite says so the day it passes."""
 import math
 
@@ -38,7 +38,7 @@ def test_the_table_2_tde_pid_flies_the_circle(runs):
 
 def test_ntsm_beats_tde_pid_by_the_papers_margins(runs):
     """Exp. 1: IAE, ITAE and ISE reduced by at least Table 3's smallest reductions on every axis
-    (means over the seeds; one seed alone can miss on one axis: README)."""
+    (means over the seeds; one seed alone can miss on one axis: docs/aerial.md)."""
     pid, ntsm = runs["exp1"]["TDE-PID"]["metrics"], runs["exp1"]["NTSM"]["metrics"]
     for k in AXES:
         for index, least in PAPER_MIN_REDUCTION.items():
@@ -53,7 +53,7 @@ def test_removing_the_deviation_coupling_raises_the_synchronisation_error(runs):
 
 
 @pytest.mark.xfail(strict=True, reason="the assumed arm swing (0.35 kg, +-15 cm in x at 0.5 Hz) tilts the platform "
-                                        "and raises NTSM's IAE in x 3-5 fold here; y is unaffected (README, Aerial)")
+                                        "and raises NTSM's IAE in x 3-5 fold here; y is unaffected (docs/aerial.md)")
 def test_the_arm_swing_raises_ntsm_iae_by_at_most_the_papers_18_percent(runs):
     still, swing = runs["exp2"]["NTSM, arm still"]["metrics"], runs["exp2"]["NTSM, arm swinging"]["metrics"]
     for k in AXES:

@@ -41,7 +41,7 @@ def test_the_large_gravity_groups_within_three_percent(result):
 
 
 @pytest.mark.xfail(strict=True, reason="the load feed-forward barely changes the digging errors on this plant "
-                                       "(positive-flow pumps set the speed of a resisting load): README, Compensation")
+                                       "(positive-flow pumps set the speed of a resisting load): docs/excavator-experiments.md, Compensation")
 def test_reductions_at_least_the_papers(result):
     r, _ = result
     assert all(r["reduction"][k] >= PAPER[k] for k in PAPER), r["reduction"]
@@ -75,7 +75,7 @@ def test_open_centre_reductions_reached(open_centre):
 
 
 @pytest.mark.xfail(strict=True, reason="open-centre machine: the arm's maximum falls 36 % (paper 58.44 %); no "
-                                       "baseline of the commissioning grid reaches it: README, Compensation")
+                                       "baseline of the commissioning grid reaches it: docs/excavator-experiments.md, Compensation")
 def test_open_centre_all_four_reductions(open_centre):
     red = open_centre["reduction"]
     assert all(red[k] >= PAPER[k] for k in PAPER), red
@@ -83,6 +83,6 @@ def test_open_centre_all_four_reductions(open_centre):
 
 def test_open_centre_identified_feed_forward_tightens_the_straight_line(open_centre):
     # on the open-centre machine the identified load, fed forward whole, halves TDCSA-ISS's
-    # straight-line error on every incline (measured 0.46-0.51 of it; README, Compensation)
+    # straight-line error on every incline (measured 0.46-0.51 of it; docs/excavator-experiments.md, Compensation)
     for row in open_centre["straight_line"]:
         assert row["tdcsa_iss_plus_ff_share1"]["max_abs_cm"] < 0.6 * row["tdcsa_iss"]["max_abs_cm"], row

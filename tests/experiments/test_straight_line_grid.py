@@ -19,7 +19,7 @@ from rig.experiment import INCLINES, LAWS, run_grid
 from rig.report import welch_psd
 
 BOUND_M = 0.04
-# Known gaps of this build (issue 3; README, Results).  All three laws carry the same flow
+# Known gaps of this build (issue 3; docs/excavator-experiments.md, Results).  All three laws carry the same flow
 # feed-forward with its preview and the same pressure damping (beyond the paper); with them TDC no
 # longer depends on the incline (4.1 / 3.6 / 4.1 cm) and TDCSA-PDSS stays within the bound too.
 # Strict: the day one of them passes, the suite says so.

@@ -114,7 +114,7 @@ def test_followed_as_the_bus_delivers_on_a_loaded_host(base_cfg, groups0):
 def test_the_growing_memory_settles_sooner_than_a_fixed_short_one(base_cfg, groups0, report):
     """The forgetting's memory grows from memory_s after the reset to memory_max_s; held at the
     short memory_s the settled estimate follows the residual's wander and stays out of the 3 %
-    band longer (from the identified groups, seed 20021: 6.6 s against 5.1 s; README)."""
+    band longer (from the identified groups, seed 20021: 6.6 s against 5.1 s; docs/excavator-experiments.md)."""
     rc = base_cfg["identification"]["recursive"]
     fixed = with_overrides(base_cfg, {"identification.recursive.memory_max_s": rc["memory_s"]})
     short = recursive_report(fixed, fixed, groups0)
