@@ -10,8 +10,9 @@ Flushes at least every `flush_period_s` (a kill -9 of the writer loses at most t
 `finish()` writes the summary so the file is complete; records that did not fit the queue are
 counted as dropped, never waited for.  If the process that owns the logger dies (kill -9),
 the writer notices within one flush period, writes what reached it and finishes the file
-itself.  A write error (disk full) stops writing but never the draining, and raises
-`degraded` for the caller to report; control goes on.
+itself.  A write error (disk full), from the file's first bytes on, stops writing but never the
+draining, and raises `degraded` for the caller to report; so does a writer that died.  Control
+goes on, and the owner never waits at exit on a queue nobody reads.
 """
 from __future__ import annotations
 
