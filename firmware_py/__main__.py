@@ -15,9 +15,10 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--config", default="config/excavator.yaml")
     r.add_argument("--dbc", default=None, help="DBC file (default: excavator.dbc beside the config)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key, e.g. bus.channel=vcan0")
-    r.add_argument("--law", choices=("ntsm", "pid"), default="ntsm", help="aerial configs: the position law")
+    r.add_argument("--law", choices=("ntsm", "pid"), default=None, help="aerial configs: the position law (default ntsm)")
     r.add_argument("--no-dcc", action="store_true", help="aerial configs: switch the deviation coupling off")
-    r.add_argument("--duration", type=cli_number("seconds", 0.0), default=40.0, help="aerial configs: seconds of the trajectory")
+    r.add_argument("--duration", type=cli_number("seconds", 0.0), default=None,
+                   help="aerial configs: seconds of the trajectory (default 40)")
     d = sub.add_parser("demo", help="run simulator + controller as two processes and summarise the run")
     d.add_argument("--config", default="config/excavator.yaml")
     d.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (both processes)")
@@ -81,8 +82,16 @@ def main(argv: list[str] | None = None) -> int:
         return replay_main(args.mcap, _overrides(args.set), args.json)
     if args.cmd == "run" and _is_aerial(args.config):
         from firmware_py.aerial.service import run_aerial
-        return run_aerial(args.config, _overrides(args.set), args.law, not args.no_dcc, args.duration)
+        return run_aerial(args.config, _overrides(args.set), args.law or "ntsm", not args.no_dcc,
+                          40.0 if args.duration is None else args.duration)
     if args.cmd == "run":
+        aerial_only = [o for o, given in (("--duration", args.duration is not None), ("--law", args.law is not None),
+                                          ("--no-dcc", args.no_dcc)) if given]
+        if aerial_only:
+            # silently ignored, they would let a user believe the excavator ran as asked
+            print(f"firmware-py run: {', '.join(aerial_only)}: only for an aerial configuration; "
+                  f"{args.config} is an excavator's (its task sets the run's length and law)", file=sys.stderr)
+            return 2
         from firmware_py.service import run
         return run(args.config, args.dbc, _overrides(args.set))
     return 2

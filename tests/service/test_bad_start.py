@@ -2,7 +2,7 @@
 what is allowed: exit 2, one line, nothing half-started.  Until 2026-12-16 a log directory that
 could not be made ended every node in a Python traceback (exit 1), a read-only one started the
 node with a writer that died on its first write, and a negative --duration ran the aerial
-controller until its 60 s bring-up limit."""
+controller until its 60 s bring-up limit, and the aerial-only options were ignored on the excavator."""
 import os
 import subprocess
 import sys
@@ -62,3 +62,10 @@ def test_a_read_only_log_directory_is_refused_by_name(node, read_only_dir):
 def test_a_bad_number_on_the_command_line_is_refused_with_what_is_allowed(argv, bad, allowed):
     r = _run(argv, bad)
     assert r.returncode == 2 and f"'{bad}': expected {allowed}" in r.stderr, r.stderr[-2000:]
+
+
+@pytest.mark.parametrize("flags", [["--duration", "5"], ["--law", "ntsm"], ["--no-dcc"]])
+def test_aerial_only_options_on_the_excavator_are_refused_not_ignored(flags):
+    """They used to be accepted and ignored: `--duration 5` ran the excavator's whole task."""
+    r = _run(NODES["controller"], *flags)
+    assert r.returncode == 2 and f"{flags[0]}: only for an aerial configuration" in r.stderr, r.stderr[-2000:]
