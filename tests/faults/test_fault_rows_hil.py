@@ -41,8 +41,8 @@ def _request(spec: bytes) -> dict:
 
 def hil_fault_run(tmp_path, spec: dict | None, extra_requests=(), inject=None):
     """Both processes, one fault mid-line (spec through the control socket, or inject() called);
-    returns (controller summary, simulator summary, controller log, simulator log, replies to
-    extra_requests)."""
+    returns (controller summary, simulator summary, controller log, simulator log, the replies to
+    extra_requests followed by the controller's stderr)."""
     sets = ["--set", f"logging.directory={tmp_path}", "--set", f"bus.port={BUS_PORT}"]
     sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG), *sets,
                             "--set", f"simulation.fault_control_port={CONTROL_PORT}"],
