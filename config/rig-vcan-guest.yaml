@@ -16,6 +16,9 @@ simulation:
   # the same stalls, of the controller's whole process: one of 382 ms of wall time (48 ms of
   # simulated time at x8, 4 expirations slept through) ran the valve driver's 50 ms out in a clean
   # CI run (2026-12-16); the driver then waits, as designed, for a neutral command that a RUNning
-  # controller never sends, and the run ended in FAULT (ANG_BUCKET frozen).  The driver timeout is
-  # the host rig's to test (tests/faults); here it gets 100 ms, 800 ms of the guest's wall time.
-  valve_driver_timeout_s: 0.100
+  # controller never sends, and the run ended in FAULT (ANG_BUCKET frozen).  At 100 ms (800 ms of
+  # wall time) two more CI runs of the same day ended so: a 514 ms cycle and 7 periods slept
+  # through left a 713 ms gap between commands on candump, more as the simulator saw it.  The
+  # driver timeout is the host rig's to test (tests/faults); here it gets 250 ms, 2 s of wall time,
+  # still short of the controller's own status timeout (valve_fb_timeout_s, 0.35 s).
+  valve_driver_timeout_s: 0.250

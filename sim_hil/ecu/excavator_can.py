@@ -5,7 +5,8 @@
   counter), drives the six coils, reports VALVE_FB_1/2 every 100 ms, and drops its coils to
   0 mA by itself when commands stop for `valve_driver_timeout_s`.  After a timeout, a
   disable, or at power-up it is 'not armed': it energises again only after a neutral
-  (all 0 mA) command with enable = 0xA, so nothing moves on its own after a fault;
+  (all 0 mA) command with enable = 0xA, so nothing moves on its own after a fault.  Its
+  'cmd_timeout' status stays set from the timeout until that re-arm;
 * the simulator heartbeat SIM_HB.
 Time is the simulator's own (ns since start), so the same code runs in lockstep and HIL.
 """
@@ -47,11 +48,13 @@ class ValveDriver:
 
     def command(self, group: int, currents_ma: tuple, enable: int, t_ns: int) -> None:
         self.last_rx_ns[group] = t_ns
-        self.timed_out[group] = False
         if enable != ENABLE_ENERGISE:
             self.armed[group] = False
         elif not self.armed[group] and all(c == 0.0 for c in currents_ma):
             self.armed[group] = True
+            # the timeout stays latched in the status until the driver re-arms: commands that
+            # resume after it must not turn "cmd_timeout" into a bare "not_armed", which hides why
+            self.timed_out[group] = False
         for i, c in enumerate(currents_ma):
             self.setpoint_ma[3 * group + i] = min(max(c, 0.0), self.max_ma) if self.armed[group] else 0.0
 

@@ -17,9 +17,12 @@ def test_driver_needs_a_neutral_command_to_arm_and_times_out_on_its_own():
     assert d.timed_out[0] and not d.armed[0] and d.timeouts == 1
     d.command(0, (400.0, 0.0, 0.0), 0xA, 80 * MS)       # commands resume: still needs neutral first
     assert d.coil_currents_a(81 * MS)[0] == 0.0
+    assert d.timed_out[0]                               # and the status still says why
     d.command(0, (0.0, 0.0, 0.0), 0, 90 * MS)           # disable keeps it disarmed
     d.command(0, (400.0, 0.0, 0.0), 0xA, 100 * MS)
-    assert d.coil_currents_a(101 * MS)[0] == 0.0
+    assert d.coil_currents_a(101 * MS)[0] == 0.0 and d.timed_out[0]
+    d.command(0, (0.0, 0.0, 0.0), 0xA, 110 * MS)        # the neutral re-arm clears it
+    assert d.armed[0] and not d.timed_out[0] and d.timeouts == 1
 
 
 def test_driver_limits_current():
