@@ -5,6 +5,9 @@ Sequence (../shared/reference/px4-offboard.md): raise LOCAL_POSITION_NED to the 
 OFFBOARD (176: 1, 6, 0), check every COMMAND_ACK and retry TEMPORARILY_REJECTED, confirm armed and
 OFFBOARD from the heartbeat, notice when the vehicle leaves OFFBOARD or its telemetry goes stale
 (then stop commanding, request Hold, and report FAULT).  Own system id 245.
+The FAULT's Hold request is re-sent every 0.1 s, five times at most, until the vehicle answers it
+(COMMAND_ACK or a Hold heartbeat): a link that lost the telemetry may lose the first request too,
+and one lost datagram must not leave the vehicle to the offboard-loss failsafe.
 When the controller itself stops (SIGTERM), a vehicle it armed or flies is asked to Hold at once
 (`stop`), not left on its last setpoint until the offboard-loss failsafe (COM_OF_LOSS_T).
 Parameters the controller needs from the vehicle (`params_wanted`: name -> allowed range) are read
@@ -52,6 +55,8 @@ class OffboardClient:
         self.params_wanted = dict(params_wanted or {})     # name -> (lo, hi)
         self.params: dict = {}                             # name -> value, as the vehicle reported it
         self._param_asks: dict = {}                        # name -> (last request t, requests)
+        self.fault_hold = None     # the FAULT's Hold request while unanswered: (last sent t, tries)
+        self.fault_hold_answer = None   # how it was answered: "heartbeat" or the COMMAND_ACK result
 
     def _go(self, t, state, reason=""):
         self.state, self.t_state, self.reason = state, t, reason
@@ -66,6 +71,8 @@ class OffboardClient:
             if self.state == STOPPING and msg.custom_mode == HOLD_MODE:
                 self.pending = None
                 self._go(t, HOLD, "")             # the vehicle's own heartbeat says it holds
+            elif self.fault_hold and msg.custom_mode == HOLD_MODE:
+                self.fault_hold, self.fault_hold_answer = None, "heartbeat"
         elif typ == "LOCAL_POSITION_NED":
             vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
             if not all(math.isfinite(v) for v in vals):
@@ -79,6 +86,13 @@ class OffboardClient:
             self._track_offset(t - stamp, t)
         elif typ == "PARAM_VALUE":
             self._param_value(msg, t)
+        elif typ == "COMMAND_ACK" and self.fault_hold and msg.command == mav.MAV_CMD_DO_SET_MODE:
+            # answered, whatever the answer: a refusal is the vehicle's to make (FAULT stays FAULT)
+            if msg.result == mav.MAV_RESULT_TEMPORARILY_REJECTED:
+                self.rejections += 1
+                self.fault_hold = (-math.inf, self.fault_hold[1])
+            else:
+                self.fault_hold, self.fault_hold_answer = None, int(msg.result)
         elif typ == "COMMAND_ACK" and self.pending and msg.command == self.pending[0]:
             if msg.result == mav.MAV_RESULT_ACCEPTED:
                 self.pending = None
@@ -162,7 +176,7 @@ class OffboardClient:
         """Called by the loop every period with this period's setpoint message; returns what to send."""
         out = []
         if self.state == FAULT:
-            return out
+            return self._ask_hold_again(t)
         if self.state == WAIT:
             if self.hb is not None:
                 out.append(self.mav.command_long_encode(self.target, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
@@ -173,11 +187,9 @@ class OffboardClient:
         # telemetry freshness and mode, once flying
         if self.pos is None or t - self.pos[0] > self.stale_s:
             if self.state in (FLYING, SWITCHING) or (self.pos is not None and self.state != STREAM):
-                self._go(t, FAULT, "vehicle telemetry stale")
-                return [self._hold()]
+                return self._fault_hold(t, "vehicle telemetry stale")
         if self.state == FLYING and self.hb and self.hb[1] != OFFBOARD_MODE and t - self.t_state > 2.0:
-            self._go(t, FAULT, f"vehicle left OFFBOARD (custom mode 0x{self.hb[1]:08x})")
-            return [self._hold()]
+            return self._fault_hold(t, f"vehicle left OFFBOARD (custom mode 0x{self.hb[1]:08x})")
         out.append(setpoint_msg)            # the stream comes from the loop, every period
         if self.state == STREAM:
             out += self._ask_params(t)
@@ -195,7 +207,9 @@ class OffboardClient:
         """The controller is stopping: ask a vehicle it armed or flies to Hold.  Called every
         period; the request is re-sent every 0.1 s, five times at most, until the vehicle
         accepts it (COMMAND_ACK) or its heartbeat reports Hold (state HOLD).  A vehicle never
-        armed by us is left alone."""
+        armed by us is left alone; a FAULT's unanswered Hold request goes on being re-sent."""
+        if self.state == FAULT:
+            return self._ask_hold_again(t)
         if self.state in (ARMING, SWITCHING, FLYING):
             self._go(t, STOPPING, "controller stopping: Hold requested")
             self.pending = None
@@ -205,6 +219,23 @@ class OffboardClient:
         if tries > 5:
             return []
         self.pending = (mav.MAV_CMD_DO_SET_MODE, t, tries)
+        return [self._hold()]
+
+    @property
+    def hold_unanswered(self) -> bool:
+        """A Hold request is out that has had neither an answer nor all its tries."""
+        return self.state == STOPPING or (self.fault_hold is not None and self.fault_hold[1] < 5)
+
+    def _fault_hold(self, t: float, reason: str) -> list:
+        self._go(t, FAULT, reason)
+        self.pending = None
+        self.fault_hold = (t, 1)
+        return [self._hold()]
+
+    def _ask_hold_again(self, t: float) -> list:
+        if self.fault_hold is None or self.fault_hold[1] >= 5 or t - self.fault_hold[0] < 0.1:
+            return []
+        self.fault_hold = (t, self.fault_hold[1] + 1)
         return [self._hold()]
 
     def _hold(self):

@@ -59,7 +59,7 @@ def hold_vehicles(app, socks, peers, drain, wait, t0: float, logger, rx_batch, l
                 socks[i].sendto(data, peers[i])
                 batch.append(("/aerial/stop", time.monotonic_ns(), {"t_s": now, "vehicle": i, "state": c.state,
                                                                     "data": data.hex()}))
-            pending = pending or c.state == "STOPPING"
+            pending = pending or c.hold_unanswered
         logger.log_batch(batch)
         if not pending or time.monotonic() > deadline:
             break

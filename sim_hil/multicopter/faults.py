@@ -1,7 +1,8 @@
 """Link faults of the virtual PX4 vehicles (reliability rows 16-19), from the scenario in the
 configuration (`faults: [{kind, vehicle, at_s, duration_s, message}]`):
 
-  telemetry_drop  the vehicle sends nothing (or only not `message`, e.g. LOCAL_POSITION_NED) —
+  telemetry_drop  the vehicle sends nothing, its command answers included (or only not
+                  `message`, e.g. LOCAL_POSITION_NED) —
                   the offboard client must notice stale telemetry, stop streaming, ask for Hold
   inbound_drop    what the client sends never arrives (a pause of the setpoint stream) — the
                   vehicle's own offboard-loss failsafe (COM_OF_LOSS_T, then COM_OBL_RC_ACT)
@@ -79,14 +80,20 @@ class LinkFaults:
             return False
         return True
 
+    def replies(self, i: int, t: float, msgs: list) -> list:
+        """Vehicle i's answers to what it received (COMMAND_ACK, PARAM_VALUE, ...) leave on the same
+        outbound link as its telemetry: a telemetry_drop loses them too."""
+        f = self._on("telemetry_drop", i, t) if self.faults else None
+        if not f:
+            return msgs
+        kept = [m for m in msgs if f.message and m.get_type() != f.message]
+        self.applied["telemetry_drop"] += len(msgs) - len(kept)
+        return kept
+
     def outgoing(self, i: int, t: float, msgs: list) -> list:
         if not self.faults:
             return msgs
-        f = self._on("telemetry_drop", i, t)
-        if f:
-            kept = [m for m in msgs if f.message and m.get_type() != f.message]
-            self.applied["telemetry_drop"] += len(msgs) - len(kept)
-            msgs = kept
+        msgs = self.replies(i, t, msgs)
         if self._on("nan_position", i, t):
             nan = float("nan")
             out = []

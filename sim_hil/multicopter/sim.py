@@ -99,7 +99,7 @@ class MulticopterSim:
             except Exception as exc:   # a message we mishandle is counted and dropped, never fatal
                 v.link.counters["handler_errors"] += 1
                 v.link._event(self.t, f"error handling {msg.get_type()}: {type(exc).__name__}: {exc}")
-        return out
+        return self.faults.replies(index, self.t, out)
 
     def tick(self) -> list:
         """One control period: supervise, fly, integrate; returns [(index, [messages to send])]."""

@@ -413,7 +413,13 @@ ENDINGS = {"sigterm": (40, (), "SIGTERM", [["HOLD", ""], ["HOLD", ""]], 0),
            "sighup": (40, (), "SIGHUP", [["HOLD", ""], ["HOLD", ""]], 0),     # a dropped ssh session
            "duration": (3, (), "duration", [["HOLD", ""], ["HOLD", ""]], 0),
            "fault": (40, ('faults=[{"kind": "telemetry_drop", "vehicle": 1, "at_s": 8.0, "duration_s": 30.0}]',),
-                     "fault", [["HOLD", ""], ["FAULT", "vehicle telemetry stale"]], 3)}
+                     "fault", [["HOLD", ""], ["FAULT", "vehicle telemetry stale"]], 3),
+           # the link of vehicle 2 drops both ways; what the vehicle receives comes back after
+           # 0.45 s: the first three Hold requests (telemetry stale at 8.2 s, 0.1 s apart) are lost,
+           # the fourth lands before the failsafe would (no setpoint since 8.0 s + COM_OF_LOSS_T)
+           "fault_lossy": (40, ('faults=[{"kind": "telemetry_drop", "vehicle": 1, "at_s": 8.0, "duration_s": 30.0},'
+                                ' {"kind": "inbound_drop", "vehicle": 1, "at_s": 8.0, "duration_s": 0.45}]',),
+                           "fault", [["HOLD", ""], ["FAULT", "vehicle telemetry stale"]], 3)}
 
 
 @pytest.mark.parametrize("ending", list(ENDINGS))
@@ -453,10 +459,15 @@ def test_however_the_flight_ends_every_vehicle_is_asked_to_hold_before_the_fails
     import glob
     fw_log = read_mcap(glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0])
     stops = [r for _, r in fw_log.topic("/aerial/stop")]
-    held_at_stop = (0,) if ending == "fault" else (0, 1)
+    held_at_stop = (0,) if ending.startswith("fault") else (0, 1)
     for i in held_at_stop:
         mine = [r for r in stops if r["vehicle"] == i]
         assert mine[0]["data"] and mine[0]["state"] == "STOPPING" and mine[-1]["state"] == "HOLD", mine
+    if ending.startswith("fault"):
+        # the faulted vehicle cannot answer (no telemetry): its Hold request went out five times,
+        # the first in the faulting cycle, four more after the loop
+        again = [r for r in stops if r["vehicle"] == 1 and r["data"]]
+        assert len(again) == 4 and all(r["state"] == "FAULT" for r in again), again
     sim_log = read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0])
     events = [(r["sysid"], r["text"]) for _, r in sim_log.topic("/sim/events")]
     for sysid in (1, 2):
