@@ -8,7 +8,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from drivers import excavator_config
+from drivers import excavator_config, start_signals
 from drivers.config import set_path
 from drivers.can.bus import open_bus
 from drivers.can.codec import Codec
@@ -69,14 +69,18 @@ class StopFlag:
     """SIGTERM / SIGINT / SIGHUP handlers that only set flags; the loop acts at its next boundary.
     With reload=True SIGHUP asks for a reload; otherwise it stops the process like SIGTERM: its
     default action would kill it on the spot (a dropped ssh session hangs up a controller run by
-    hand), with no safe stop, no finished log and the run marker left as after a crash."""
+    hand), with no safe stop, no finished log and the run marker left as after a crash.  Signals
+    kept while the node started (drivers/start_signals.py) are acted on as if they came now."""
 
     def __init__(self, reload: bool = False):
         self.signal_name = None
         self.reload_requests = 0
+        hup = self._on_hup if reload else self._on
         signal.signal(signal.SIGTERM, self._on)
         signal.signal(signal.SIGINT, self._on)
-        signal.signal(signal.SIGHUP, self._on_hup if reload else self._on)
+        signal.signal(signal.SIGHUP, hup)
+        for signum in start_signals.take():      # arrived while the node was starting
+            (hup if signum == signal.SIGHUP else self._on)(signum, None)
 
     def _on(self, signum, _frame):
         self.signal_name = signal.Signals(signum).name

@@ -42,6 +42,9 @@ def main(argv: list[str] | None = None) -> int:
                                    "--recursive: follow a payload in slow motion", add_help=False)
     sub.add_parser("busload", help="bus load of the message set per rate and bit rate, classic and FD", add_help=False)
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["run"]:
+        from drivers import start_signals
+        start_signals.keep_until_loop()     # the loop acts on a stop or hangup sent while it starts
     if argv[:1] == ["identify"]:
         from rig.identify import main as identify_main
         return identify_main(argv[1:])

@@ -32,6 +32,10 @@ def main(argv: list[str] | None = None) -> int:
                                         "step and at a 4x finer one, compare bucket tips")
     a.add_argument("mcap", help="a simulator log (logs/*_sim_*.mcap)")
     a.add_argument("--config", default=None, help="default: the configuration recorded in the log")
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] in (["excavator"], ["multicopter"]):
+        from drivers import start_signals
+        start_signals.keep_until_loop()     # the loop acts on a stop or hangup sent while it starts
     args = ap.parse_args(argv)
     if args.cmd == "accuracy":
         return _accuracy(args.mcap, args.config)
