@@ -1,7 +1,8 @@
 """YAML configuration with a schema: every error names the key, the value and what is allowed.
 
 The schema is a nested dict whose leaves are `Spec`s.  Unknown keys are refused too, so a
-typo never silently falls back to a default.
+typo never silently falls back to a default, and so is a key given twice in one mapping (named
+with both lines), which plain YAML loading resolves silently to the last.
 """
 from __future__ import annotations
 
@@ -18,9 +19,39 @@ import yaml
 from drivers.errors import ConfigError
 
 
+class DuplicateKey(yaml.YAMLError):
+    def __init__(self, path: str, line: int, first_line: int):
+        super().__init__(f"key {path!r} at line {line} was given already at line {first_line}")
+        self.path, self.line, self.first_line = path, line, first_line
+
+
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
     """SafeLoader that also reads '3.0e4' as a float (YAML 1.1 insists on '3.0e+4').  libyaml's
     parser where PyYAML has it: 5.5 against 40.6 ms for config/excavator.yaml, the same values."""
+
+
+def _refuse_duplicates(node, path: str, seen_nodes: set) -> None:
+    """A key given twice in one mapping: YAML loaders keep the last one silently, so a gain pasted
+    twice, or a second `controller:` block that replaces the whole first one, would load."""
+    if id(node) in seen_nodes:
+        return
+    seen_nodes.add(id(node))
+    if isinstance(node, yaml.MappingNode):
+        lines = {}
+        for key_node, value in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                _refuse_duplicates(value, path, seen_nodes)     # '<<' merged keys may be overridden
+                continue
+            key = key_node.value if isinstance(key_node, yaml.ScalarNode) else "<complex key>"
+            dotted = f"{path}.{key}" if path else str(key)
+            line = key_node.start_mark.line + 1
+            if isinstance(key_node, yaml.ScalarNode) and key in lines:
+                raise DuplicateKey(dotted, line, lines[key])
+            lines[key] = line
+            _refuse_duplicates(value, dotted, seen_nodes)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _refuse_duplicates(item, f"{path}[{i}]", seen_nodes)
 
 
 _Loader.add_implicit_resolver(
@@ -32,7 +63,15 @@ _Loader.add_implicit_resolver(
 
 
 def parse_yaml(text: str):
-    return yaml.load(text, Loader=_Loader)
+    loader = _Loader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _refuse_duplicates(node, "", set())
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
 
 
 @dataclass(frozen=True)
@@ -141,6 +180,9 @@ def read_yaml(path: str | Path, _depth: int = 0) -> dict:
         raw = parse_yaml(p.read_text())
     except FileNotFoundError:
         raise ConfigError(str(p), "<file>", "an existing YAML file") from None
+    except DuplicateKey as exc:
+        raise ConfigError(f"{p}: {exc.path}", f"<line {exc.line}>",
+                          f"a key given once (it is already at line {exc.first_line})") from None
     except yaml.YAMLError as exc:
         raise ConfigError(str(p), "<file>", f"valid YAML ({exc})") from None
     if isinstance(raw, dict) and "base" in raw:
@@ -174,11 +216,26 @@ def parse_overrides(items) -> dict:
     """['a.b=1', 'bus.channel=vcan0'] -> {'a.b': 1, 'bus.channel': 'vcan0'} (values parsed as YAML)."""
     out = {}
     for item in items or []:
-        if "=" not in item:
-            raise ConfigError("--set", item, "key=value")
-        key, value = item.split("=", 1)
-        out[key] = parse_yaml(value)
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ConfigError("--set", item, "KEY=VALUE, e.g. bus.channel=vcan0")
+        try:
+            out[key] = parse_yaml(value)
+        except yaml.YAMLError as exc:
+            why = " ".join(str(exc).split())
+            raise ConfigError(f"--set {key}", value, f"a YAML value ({why})") from None
     return out
+
+
+def override_arg(item: str) -> str:
+    """An argparse type for `--set KEY=VALUE`: a malformed one is a usage error (exit 2) that
+    names it and what is allowed, before anything starts (it was a Python traceback)."""
+    import argparse
+    try:
+        parse_overrides([item])
+    except ConfigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return item
 
 
 def cli_number(what: str, lo: float, lo_open: bool = True):

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from drivers.config import cli_number
+from drivers.config import cli_number, override_arg
 from drivers.config import parse_overrides as _overrides
 
 
@@ -14,21 +14,21 @@ def main(argv: list[str] | None = None) -> int:
     r = sub.add_parser("run", help="run the excavator controller loop on the configured bus")
     r.add_argument("--config", default="config/excavator.yaml")
     r.add_argument("--dbc", default=None, help="DBC file (default: excavator.dbc beside the config)")
-    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key, e.g. bus.channel=vcan0")
+    r.add_argument("--set", type=override_arg, action="append", metavar="KEY=VALUE", help="override a config key, e.g. bus.channel=vcan0")
     r.add_argument("--law", choices=("ntsm", "pid"), default=None, help="aerial configs: the position law (default ntsm)")
     r.add_argument("--no-dcc", action="store_true", help="aerial configs: switch the deviation coupling off")
     r.add_argument("--duration", type=cli_number("seconds", 0.0), default=None,
                    help="aerial configs: seconds of the trajectory (default 40)")
     d = sub.add_parser("demo", help="run simulator + controller as two processes and summarise the run")
     d.add_argument("--config", default="config/excavator.yaml")
-    d.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (both processes)")
+    d.add_argument("--set", type=override_arg, action="append", metavar="KEY=VALUE", help="override a config key (both processes)")
     d.add_argument("--json", action="store_true", help="print the summary as JSON")
     e = sub.add_parser("experiment", help="the paper's experiment grids (lockstep), e.g. excavator-straight-line",
                        add_help=False)
     e.add_argument("name", choices=("excavator-straight-line", "excavator-compensation", "aerial-collaborative"))
     rp = sub.add_parser("replay", help="re-run the controller on a recorded log's inputs and compare outputs")
     rp.add_argument("mcap", help="a controller log (logs/*_firmware_*.mcap)")
-    rp.add_argument("--set", action="append", metavar="KEY=VALUE", help="change a config key for the replay")
+    rp.add_argument("--set", type=override_arg, action="append", metavar="KEY=VALUE", help="change a config key for the replay")
     rp.add_argument("--json", action="store_true")
     ex = sub.add_parser("export", help="a run's raw CAN frames as candump -L text or BLF")
     ex.add_argument("mcap")

@@ -10,7 +10,7 @@ import time
 
 from drivers import aerial_config
 from drivers.errors import ConfigError
-from drivers.config import parse_overrides
+from drivers.config import override_arg, parse_overrides
 from rig.aerial import EXPERIMENTS, PAPER, change, run_experiments
 from rig.cells import ROOT
 from drivers.children import popen_child, run_child
@@ -101,7 +101,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--out", default=None)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--hil", action="store_true")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+    ap.add_argument("--set", type=override_arg, action="append", default=[], metavar="KEY=VALUE",
                     help="override a config key for every run (with --hil: in both processes), "
                          "e.g. controller.attitude_lead_s=from_vehicle")
     a = ap.parse_args(argv)

@@ -24,6 +24,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from drivers.config import override_arg
+
 ROOT = Path(__file__).resolve().parents[1]
 TEMPLATE = ROOT / "config" / "systemd" / "firmware-py.service"
 AERIAL_TEMPLATE = ROOT / "config" / "systemd" / "firmware-py-aerial.service"
@@ -106,7 +108,7 @@ def main(argv=None) -> int:
     ap.add_argument("--etc", default="/etc/firmware-py")
     ap.add_argument("--unit-dir", default="/etc/systemd/system")
     ap.add_argument("--python", default="/usr/bin/python3")
-    ap.add_argument("--set", action="append", default=[], help="a --set KEY=VALUE added to ExecStart")
+    ap.add_argument("--set", type=override_arg, action="append", default=[], help="a --set KEY=VALUE added to ExecStart")
     ap.add_argument("--aerial-arg", action="append", default=[],
                     help="an argument added to the aerial unit's ExecStart (e.g. '--duration 20')")
     ap.add_argument("--no-install-section", action="store_true", help="leave out [Install] (tests)")

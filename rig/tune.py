@@ -17,6 +17,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 from drivers import excavator_config
+from drivers.config import override_arg
 from firmware_py.excavator import DONE
 from rig.cells import ROOT, run_cell, with_overrides
 
@@ -88,7 +89,7 @@ def main(argv=None) -> int:
     ap.add_argument("--phases", default="0.002,0.007")
     ap.add_argument("--contact", default="free", help="free, contact or free,contact (the leveling task)")
     ap.add_argument("--variants", default="", help="comma-separated plant variant names to include")
-    ap.add_argument("--set", action="append", default=[], help="fixed override key=value (YAML value)")
+    ap.add_argument("--set", type=override_arg, action="append", default=[], help="fixed override key=value (YAML value)")
     ap.add_argument("--evals", type=int, default=100)
     ap.add_argument("--sigma", type=float, default=0.15)
     ap.add_argument("--sigma-min", type=float, default=0.03, help="floor of the step size (keeps exploring)")

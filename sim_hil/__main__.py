@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from drivers.config import cli_number
+from drivers.config import cli_number, override_arg
 from drivers.config import parse_overrides as _overrides
 
 
@@ -15,11 +15,11 @@ def main(argv: list[str] | None = None) -> int:
     e.add_argument("--config", default="config/excavator.yaml")
     e.add_argument("--dbc", default=None)
     e.add_argument("--duration", type=cli_number("seconds", 0.0, lo_open=False), default=None, help="seconds of simulated time (default: config; 0: until SIGTERM)")
-    e.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key")
+    e.add_argument("--set", type=override_arg, action="append", metavar="KEY=VALUE", help="override a config key")
     m = sub.add_parser("multicopter", help="N virtual PX4 vehicles on MAVLink/UDP (PX4 SITL ports)")
     m.add_argument("--config", default="config/aerial.yaml")
     m.add_argument("--duration", type=cli_number("seconds", 0.0, lo_open=False), default=0.0, help="seconds (0: until SIGTERM)")
-    m.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key")
+    m.add_argument("--set", type=override_arg, action="append", metavar="KEY=VALUE", help="override a config key")
     pl = sub.add_parser("play", help="play a run's recorded CAN frames onto the configured bus (like canplayer), "
                                      "or an aerial run's MAVLink datagrams onto UDP")
     pl.add_argument("mcap")
@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
                                                    "config/aerial.yaml for an aerial log)")
     pl.add_argument("--rate", type=cli_number("a speed-up factor", 0.0), default=1.0, help="speed-up factor (2 = twice as fast)")
     pl.add_argument("--directions", default="tx", help="rx, tx or rx,tx: which of the recorded frames to send")
-    pl.add_argument("--set", action="append", metavar="KEY=VALUE")
+    pl.add_argument("--set", type=override_arg, action="append", metavar="KEY=VALUE")
     a = sub.add_parser("accuracy", help="integration error: replay a run's coil currents at the configured "
                                         "step and at a 4x finer one, compare bucket tips")
     a.add_argument("mcap", help="a simulator log (logs/*_sim_*.mcap)")

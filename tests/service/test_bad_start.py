@@ -69,3 +69,16 @@ def test_aerial_only_options_on_the_excavator_are_refused_not_ignored(flags):
     """They used to be accepted and ignored: `--duration 5` ran the excavator's whole task."""
     r = _run(NODES["controller"], *flags)
     assert r.returncode == 2 and f"{flags[0]}: only for an aerial configuration" in r.stderr, r.stderr[-2000:]
+
+
+@pytest.mark.parametrize("node", list(NODES) + ["experiment", "replay"])
+def test_a_malformed_override_is_a_usage_error_not_a_traceback(node):
+    """`--set` with a value that is not YAML, or with no '=', ended every node in a traceback
+    (exit 1) until 2026-12-16."""
+    argv = {"experiment": ["firmware-py", "experiment", "aerial-collaborative"],
+            "replay": ["firmware-py", "replay", "x.mcap"]}.get(node) or NODES[node]
+    for item, allowed in (("controller.boom.zeta=[0.9,", "expected a YAML value"),
+                          ("controller.boom.zeta", "expected KEY=VALUE")):
+        r = _run(argv, "--set", item)
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
+        assert "argument --set" in r.stderr and allowed in r.stderr, r.stderr[-2000:]

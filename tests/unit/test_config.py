@@ -58,3 +58,58 @@ def test_machines_change_plant_and_valve_datasheet_only(base_cfg):
     with pytest.raises(ConfigError, match=r"machines.open_centre: controller.load_ff.open_centre.bypass_closed_frac.arm.extend"):
         excavator_config.check(bad)
     assert base_cfg["machines"]["open_centre"]["controller.load_ff.open_centre.enabled"] is True
+
+
+# A key given twice in one mapping: YAML loaders keep the last one silently.  Until 2026-12-16 a
+# second `controller:` block appended to a file replaced the whole first one and a gain pasted
+# twice loaded its second value, without a word.
+def test_a_key_given_twice_is_refused_with_its_path_and_both_lines(tmp_path):
+    p = tmp_path / "dup.yaml"
+    p.write_text("bus:\n  interface: virtual\ncontroller:\n  boom:\n    zeta: 0.9\n    omega: 3.0\n    zeta: 1.2\n")
+    with pytest.raises(ConfigError) as err:
+        excavator_config.load(p)
+    assert err.value.key == f"{p}: controller.boom.zeta"
+    assert "line 7" in str(err.value) and "already at line 5" in str(err.value)
+    with pytest.raises(ConfigError, match=r"z\[1\]\.k.*already at line 3"):
+        parse_yaml_file(tmp_path, "z:\n  - {k: 1}\n  - {k: 1, k: 2}\n")
+    with pytest.raises(ConfigError, match=r": controller' .*line 3.*already at line 1"):
+        parse_yaml_file(tmp_path, "controller: {a: 1}\nbus: {b: 2}\ncontroller: {a: 3}\n")
+
+
+def parse_yaml_file(tmp_path, text):
+    from drivers.config import read_yaml
+    p = tmp_path / "t.yaml"
+    p.write_text(text)
+    return read_yaml(p)
+
+
+def test_merge_keys_may_still_be_overridden_and_the_same_key_in_two_mappings_is_fine(tmp_path):
+    got = parse_yaml_file(tmp_path, "x: &A {p: 1, q: 2}\ny:\n  <<: *A\n  p: 5\nz: {p: 7}\n")
+    assert got == {"x": {"p": 1, "q": 2}, "y": {"p": 5, "q": 2}, "z": {"p": 7}}
+
+
+def test_a_reload_of_a_file_with_a_key_given_twice_is_refused_and_the_running_configuration_stays(tmp_path, base_cfg):
+    from firmware_py.service import reload_config
+    from tests.conftest import ROOT
+    p = tmp_path / "rig.yaml"
+    p.write_text(f"base: {ROOT / 'config' / 'excavator.yaml'}\ncontroller:\n  boom:\n    zeta: 0.9\n    zeta: 1.2\n")
+    new, why = reload_config(base_cfg, str(p), {})
+    assert new is None and "controller.boom.zeta" in why and "already at line 4" in why, why
+
+
+@pytest.mark.parametrize("item, named, allowed", [
+    ("a=[1,", "--set a", "a YAML value"),
+    ("novalue", "--set", "KEY=VALUE"),
+    ("=3", "--set", "KEY=VALUE"),
+    ("controller={a: 1, a: 2}", "--set controller", "given already"),
+])
+def test_a_malformed_override_is_a_usage_error_that_names_it(item, named, allowed):
+    import argparse
+
+    from drivers.config import override_arg, parse_overrides
+    with pytest.raises(ConfigError) as err:
+        parse_overrides([item])
+    assert err.value.key == named and allowed in str(err.value)
+    with pytest.raises(argparse.ArgumentTypeError, match=allowed.replace("[", r"\[")):
+        override_arg(item)
+    assert override_arg("bus.channel=vcan0") == "bus.channel=vcan0"
