@@ -62,6 +62,11 @@ logging:
   directory: logs
   flush_period_s: 0.1
   queue_records: 200000
+  # a run's log cut into parts of about this size (each a whole MCAP file), and the directory's
+  # run logs kept under a total, the oldest deleted first (0: one file / keep all).  A daemon held
+  # safe after an unclean restart logs ~110 kB/s; the systemd units set a total for /var/log.
+  max_file_mb: 256
+  keep_total_mb: 0
 
 # The collaborative controller (firmware side): 20 ms loop, L = 20 ms, phi = I (section 4), the
 # gains of Table 2 per vehicle [S]; the TDE-PID baseline of Table 2 [S].

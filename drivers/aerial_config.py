@@ -4,7 +4,7 @@ from __future__ import annotations
 import ipaddress
 from pathlib import Path
 
-from drivers.config import Bool, Choice, Num, Text, Vec, load_yaml, validate
+from drivers.config import LOG_BUDGET_SCHEMA, Bool, Choice, Num, Text, Vec, load_yaml, validate
 from drivers.errors import ConfigError
 
 
@@ -172,7 +172,8 @@ SCHEMA = {
                    "pid_form": Choice(("velocity", "position")), "extrapolate_telemetry": Bool(),
                    "attitude_lead_s": AttitudeLead()},
     "faults": FaultList(),
-    "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True)},
+    "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True),
+                **LOG_BUDGET_SCHEMA},
 }
 
 
@@ -218,7 +219,7 @@ def start(config_path: str, overrides: dict, role: str, software: dict, channels
     process.  Returns (cfg, logger), or the exit code 2 after saying what was wrong."""
     import json
 
-    from drivers.mcap_log import McapLogger, run_log_path
+    from drivers.mcap_log import McapLogger, log_budget, run_log_path
     try:
         cfg = load_with(config_path, overrides)
     except ConfigError as exc:
@@ -230,7 +231,8 @@ def start(config_path: str, overrides: dict, role: str, software: dict, channels
     try:
         logger = McapLogger(run_log_path(cfg["logging"]["directory"], role), channels,
                             {"config": {"resolved": json.dumps(logged), "path": str(config_path)}, "software": software},
-                            cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
+                            cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"],
+                            *log_budget(cfg["logging"]))
     except ConfigError as exc:
         log_event("error", f"configuration refused: {exc}")
         return 2

@@ -146,6 +146,12 @@ class Overrides:
         return copy.deepcopy(value)
 
 
+# logging.max_file_mb: cut a run's log into parts of about this size, 0: one file;
+# logging.keep_total_mb: the directory's run logs kept under this total, oldest deleted first,
+# 0: keep everything (drivers/mcap_log.py)
+LOG_BUDGET_SCHEMA = {"max_file_mb": Num(0.0, 1e6), "keep_total_mb": Num(0.0, 1e9)}
+
+
 def validate(data: Any, schema: Any, path: str = "") -> Any:
     """Return a validated deep copy of `data`; raise ConfigError on the first problem."""
     if isinstance(schema, dict):

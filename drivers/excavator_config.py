@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from drivers.config import Bool, Choice, Num, Overrides, Text, Vec, load_yaml, set_path, validate
+from drivers.config import LOG_BUDGET_SCHEMA, Bool, Choice, Num, Overrides, Text, Vec, load_yaml, set_path, validate
 
 POS = Num(0.0)
 
@@ -191,7 +191,7 @@ SCHEMA = {
                  "gc_freeze": Bool(), "gc_scheduled": Bool(), "mlockall": Bool(), "cpu_dma_latency_zero": Bool(),
                  "time_scale": Num(1.0, 100.0), "prewarm_us": Num(0, 100_000, integer=True)},
     "logging": {"directory": Text(), "flush_period_s": Num(0.001, 0.1), "queue_records": Num(100, 10**7, integer=True),
-                "enabled": Bool()},
+                "enabled": Bool(), **LOG_BUDGET_SCHEMA},
 }
 
 

@@ -13,6 +13,12 @@ the writer notices within one flush period, writes what reached it and finishes 
 itself.  A write error (disk full), from the file's first bytes on, stops writing but never the
 draining, and raises `degraded` for the caller to report; so does a writer that died.  Control
 goes on, and the owner never waits at exit on a queue nobody reads.
+
+A node that runs for days (a daemon held safe after an unclean restart logs ~110 kB/s, 9 GB a
+day) can cut its log into parts (`max_file_bytes`: each part a whole MCAP file with every channel,
+the run's metadata and a `log_part` record naming the first and previous part) and keep the
+directory's run logs under a total (`keep_total_bytes`: the oldest go first, never the part
+being written), as journald's SystemMaxUse does.
 """
 from __future__ import annotations
 
@@ -20,6 +26,7 @@ import json
 import multiprocessing as mp
 import os
 import queue
+import re
 import time
 from pathlib import Path
 
@@ -40,8 +47,51 @@ def json_schema(properties: dict, title: str) -> dict:
     return {"title": title, "type": "object", "properties": props}
 
 
+RUN_LOG = re.compile(r"^\d{8}T\d{6}Z_.+\.mcap$")     # run_log_path's names and their parts
+
+
+def part_path(path: str, part: int) -> str:
+    """The file of a run's part (1: the run's own path; then <stem>.part<n>.mcap)."""
+    if part == 1:
+        return path
+    stem, ext = os.path.splitext(path)
+    return f"{stem}.part{part}{ext}"
+
+
+def enforce_budget(directory: str, keep_total_bytes: int, writing: str) -> list:
+    """Delete the oldest run logs in directory (by modification time) until the run logs there
+    take at most keep_total_bytes, never the file being written; returns what was deleted.  Only
+    names run_log_path makes are touched, and nothing else in the directory."""
+    if keep_total_bytes <= 0:
+        return []
+    files = []
+    for name in os.listdir(directory):
+        full = os.path.join(directory, name)
+        if RUN_LOG.match(name) and os.path.isfile(full):
+            try:
+                st = os.stat(full)
+            except OSError:
+                continue
+            files.append((st.st_mtime_ns, name, full, st.st_size))
+    total = sum(f[3] for f in files)
+    deleted = []
+    for _, _, full, size in sorted(files):
+        if total <= keep_total_bytes:
+            break
+        if os.path.abspath(full) == os.path.abspath(writing):
+            continue
+        try:
+            os.unlink(full)
+        except OSError:
+            continue
+        total -= size
+        deleted.append(full)
+    return deleted
+
+
 def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_period_s: float,
-                 parent_pid: int = 0, degraded=None, error_text=None) -> None:
+                 parent_pid: int = 0, degraded=None, error_text=None, max_file_bytes: int = 0,
+                 keep_total_bytes: int = 0) -> None:
     import signal
 
     from mcap.writer import CompressionType, Writer
@@ -53,8 +103,11 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     written = 0
     error = ""
-    f = writer = spill = None
+    f = writer = spill = add = None
     ids = {}
+    parts: list = []
+    deleted: list = []
+    directory = os.path.dirname(os.path.abspath(path))
 
     def fail(exc) -> str:
         # the reason first, in shared memory, then the flag: the owner reads both without waiting
@@ -65,24 +118,52 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
             degraded.set()
         return str(exc)
 
-    try:
-        f = open(path, "wb")
+    def open_part() -> None:
+        """The next file of the run, self-describing: every channel, the run's metadata and
+        which part of the run it is."""
+        nonlocal f, writer, spill, add
+        n = len(parts) + 1
+        name = part_path(path, n)
+        f = open(name, "wb")
+        parts.append(name)
         writer = Writer(f, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
         writer.start(profile="", library="hil-excavator mcap_log")
         # one chunk per flush: keep their indexes on disk, not in memory (drivers/mcap_index_spill.py)
-        spill = attach_index_spill(writer, os.path.dirname(os.path.abspath(path)))
-        for name, schema in channels.items():
-            sid = writer.register_schema(name=schema.get("title", name), encoding="jsonschema",
+        spill = attach_index_spill(writer, directory)
+        ids.clear()
+        for cname, schema in channels.items():
+            sid = writer.register_schema(name=schema.get("title", cname), encoding="jsonschema",
                                          data=json.dumps(schema).encode())
-            ids[name] = writer.register_channel(topic=name, message_encoding="json", schema_id=sid)
-        for name, data in metadata.items():
-            writer.add_metadata(name, {k: (v if isinstance(v, str) else json.dumps(v)) for k, v in data.items()})
+            ids[cname] = writer.register_channel(topic=cname, message_encoding="json", schema_id=sid)
+        for mname, data in metadata.items():
+            writer.add_metadata(mname, {k: (v if isinstance(v, str) else json.dumps(v)) for k, v in data.items()})
+        if max_file_bytes:
+            writer.add_metadata("log_part", {"part": str(n), "first": os.path.basename(path),
+                                             "previous": os.path.basename(parts[-2]) if n > 1 else ""})
+        add = fast_adder(writer) or (
+            lambda cid, t, data, sq: writer.add_message(cid, log_time=t, publish_time=t, sequence=sq, data=data))
+        deleted.extend(enforce_budget(directory, keep_total_bytes, name))
+
+    def close_part(extra: dict) -> None:
+        nonlocal f, writer, spill
+        try:
+            if writer is not None:
+                for mname, data in extra.items():
+                    writer.add_metadata(mname, {k: json.dumps(v) for k, v in data.items()})
+                writer.finish()
+        finally:
+            if f is not None:
+                f.close()
+            if spill is not None:
+                spill.close()
+            f = writer = spill = None
+
+    try:
+        open_part()
     except OSError as exc:
         # the disk was full (or the file could not be made) before the first record: degraded from
         # the start, and still draining, or the owner's queue fills and it hangs at exit
         error = fail(exc)
-    add = None if error else fast_adder(writer) or (
-        lambda cid, t, data, sq: writer.add_message(cid, log_time=t, publish_time=t, sequence=sq, data=data))
     seq = 0
     encode = json.JSONEncoder(separators=(",", ":"), check_circular=False).encode   # ~17 % faster than dumps
     next_flush = time.monotonic() + flush_period_s
@@ -118,6 +199,10 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
                     writer.flush()
                     f.flush()
                     os.fsync(f.fileno())
+                    if max_file_bytes and f.tell() >= max_file_bytes:
+                        # a long-running daemon's log is cut into parts, each a whole MCAP file
+                        close_part({"log_part_end": {"next": os.path.basename(part_path(path, len(parts) + 1))}})
+                        open_part()
                 except OSError as exc:
                     error = fail(exc)
             if parent_pid and os.getppid() != parent_pid:
@@ -134,24 +219,19 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
                 break
     try:
         summary = dict(summary, records_written=written, writer_error=error)
-        if writer is not None:
-            writer.add_metadata("run_summary", {k: json.dumps(v) for k, v in summary.items()})
-            writer.finish()
+        if max_file_bytes:
+            summary["parts"] = [os.path.basename(p) for p in parts]
+        close_part({"run_summary": summary})
     except OSError as exc:
         error = error or str(exc)
-    if f is not None:
-        try:
-            f.close()
-        except OSError as exc:
-            error = error or str(exc)
-    if spill is not None:
-        spill.close()
-    result_q.put({"records_written": written, "writer_error": error})
+    result_q.put({"records_written": written, "writer_error": error, "parts": parts, "deleted": deleted})
 
 
 class McapLogger:
     def __init__(self, path: str | Path, channels: dict, metadata: dict, flush_period_s: float = 0.1,
-                 queue_records: int = 20000):
+                 queue_records: int = 20000, max_file_bytes: int = 0, keep_total_bytes: int = 0):
+        """max_file_bytes: cut the run's log into parts of about this size (0: one file);
+        keep_total_bytes: delete the directory's oldest run logs beyond this total (0: keep all)."""
         self.path = str(path)
         check_log_directory(Path(self.path).parent)
         ctx = mp.get_context("spawn")
@@ -161,7 +241,8 @@ class McapLogger:
         self._error_text = ctx.Array("c", ERROR_TEXT_BYTES, lock=False)
         self._proc = ctx.Process(target=_writer_main, name="mcap-writer",
                                  args=(self.path, channels, metadata, self._q, self._result_q, flush_period_s,
-                                       os.getpid(), self._degraded, self._error_text))
+                                       os.getpid(), self._degraded, self._error_text, int(max_file_bytes),
+                                       int(keep_total_bytes)))
         self._proc.start()
         self.dropped = 0
         self.enqueued = 0
@@ -219,7 +300,8 @@ class McapLogger:
         if "records_written" not in result:
             code = self._proc.exitcode
             result = {"records_written": 0, "writer_error": self.error or (
-                f"the MCAP writer process exited with code {code}" if code is not None else "writer did not finish")}
+                f"the MCAP writer process exited with code {code}" if code is not None else "writer did not finish"),
+                "parts": [self.path], "deleted": []}
         self._proc.join(timeout=timeout_s)
         if self._proc.is_alive():
             self._proc.kill()
@@ -249,7 +331,13 @@ class NullLogger:
     error = ""
 
     def finish(self, summary: dict | None = None, timeout_s: float = 10.0) -> dict:
-        return {"records_written": 0, "writer_error": "", "records_dropped": 0, "path": "", "disabled": True}
+        return {"records_written": 0, "writer_error": "", "records_dropped": 0, "path": "", "disabled": True,
+                "parts": [], "deleted": []}
+
+
+def log_budget(logging_cfg: dict) -> tuple[int, int]:
+    """(max_file_bytes, keep_total_bytes) from a configuration's logging section."""
+    return (int(logging_cfg.get("max_file_mb", 0.0) * 1e6), int(logging_cfg.get("keep_total_mb", 0.0) * 1e6))
 
 
 def check_log_directory(directory: str | Path) -> None:

@@ -1,11 +1,14 @@
 """Read our MCAP logs back with the mcap library's own reader, tolerating a cut-off file.
 
 A file left by kill -9 has no summary section; reading it in stream order yields every
-complete record up to the cut, and the caller is told how it ended.
+complete record up to the cut, and the caller is told how it ended.  A run logged in parts
+(logging.max_file_mb) is read whole from its first file: each part names the next
+(`log_part_end`); a part that is gone (deleted by logging.keep_total_mb) is said, not skipped.
 """
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 
 from mcap.exceptions import McapError
@@ -18,6 +21,7 @@ class McapContents:
     metadata: dict = field(default_factory=dict)   # name -> dict (JSON values decoded where possible)
     complete: bool = True
     warning: str = ""
+    parts: list = field(default_factory=list)      # the files read, in order
 
     def topic(self, name: str) -> list:
         return self.messages.get(name, [])
@@ -37,7 +41,26 @@ def _decode_meta(data: dict) -> dict:
     return out
 
 
-def read_mcap(path: str) -> McapContents:
+def read_mcap(path: str, follow_parts: bool = True) -> McapContents:
+    out = _read_one(path)
+    out.parts = [path]
+    while follow_parts and isinstance(out.metadata.get("log_part_end"), dict):
+        nxt = os.path.join(os.path.dirname(path), str(out.metadata.pop("log_part_end").get("next", "")))
+        if not os.path.isfile(nxt):
+            out.complete = False
+            out.warning = (out.warning + "; " if out.warning else "") + f"{nxt}: the next part of the run is missing"
+            break
+        part = _read_one(nxt)
+        for topic, records in part.messages.items():
+            out.messages.setdefault(topic, []).extend(records)
+        out.metadata.update(part.metadata)          # the run's own metadata is the same in each part
+        out.complete = out.complete and part.complete
+        out.warning = "; ".join(w for w in (out.warning, part.warning) if w)
+        out.parts.append(nxt)
+    return out
+
+
+def _read_one(path: str) -> McapContents:
     out = McapContents()
     with open(path, "rb") as f:
         try:

@@ -13,7 +13,7 @@ from drivers.config import set_path
 from drivers.can.bus import open_bus
 from drivers.can.codec import Codec
 from drivers.errors import BusInitError, ConfigError
-from drivers.mcap_log import McapLogger, NullLogger, json_schema, run_log_path
+from drivers.mcap_log import McapLogger, NullLogger, json_schema, log_budget, run_log_path
 
 _PRIO = {"error": 3, "warning": 4, "info": 6}
 
@@ -122,7 +122,8 @@ def start_node(config_path: str, dbc_path: str | None, overrides: dict, role: st
         logger = make_logger(run_log_path(cfg["logging"]["directory"], role), channels,
                              {"config": {"resolved": json.dumps(cfg), "path": str(config_path)},
                               "software": dict(software, dbc=dbc)},
-                             cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"])
+                             cfg["logging"]["flush_period_s"], cfg["logging"]["queue_records"],
+                             *log_budget(cfg["logging"]))
     except ConfigError as exc:
         log_event("error", f"configuration refused: {exc}")
         return 2

@@ -1,0 +1,123 @@
+"""A long run's log cut into parts, and the log directory kept under a total (drivers/mcap_log.py).
+
+A daemon held safe after an unclean restart stays up until an operator comes and logs ~110 kB/s
+the whole time (9 GB a day into /var/log).  Every part must be a whole MCAP file that the mcap
+library reads on its own, with every channel and the run's metadata; together the parts hold
+every record once, in order.  The budget deletes the oldest run logs first, never the part being
+written and never a file that is not a run log."""
+import json
+import os
+import time
+
+import pytest
+from mcap.reader import make_reader
+
+from drivers.mcap_log import McapLogger, enforce_budget, json_schema, part_path
+
+CHANNELS = {"/x": json_schema({"k": "integer", "pad": "string"}, "X"), "/y": json_schema({"k": "integer"}, "Y")}
+META = {"config": {"resolved": {"a": 1}, "path": "cfg.yaml"}}
+
+
+def _read(path):
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        summary = r.get_summary()
+        msgs = [(ch.topic, m.log_time, m.data) for _, ch, m in r.iter_messages(log_time_order=False)]
+        meta = {m.name: dict(m.metadata) for m in r.iter_metadata()}
+    return summary, msgs, meta
+
+
+def _log_in_parts(tmp_path, records=4000, max_file_bytes=60_000, keep_total_bytes=0):
+    path = str(tmp_path / "20261216T120000Z_firmware_1.mcap")
+    log = McapLogger(path, CHANNELS, META, flush_period_s=0.01, max_file_bytes=max_file_bytes,
+                     keep_total_bytes=keep_total_bytes)
+    rnd = os.urandom(records * 16).hex()            # incompressible padding: the file really grows
+    for k in range(records):
+        log.log_batch([("/x", k, {"k": k, "pad": rnd[32 * k:32 * k + 32]})])
+        if k % 200 == 0:
+            time.sleep(0.015)                        # let flushes (and so cuts) happen along the way
+    return path, log.finish({"note": "end"})
+
+
+def test_a_long_log_is_cut_into_whole_mcap_files_that_hold_every_record_once(tmp_path):
+    path, res = _log_in_parts(tmp_path)
+    parts = res["parts"]
+    assert res["records_written"] == 4000 and not res["writer_error"] and len(parts) >= 3, res
+    assert parts[0] == path and parts[1] == part_path(path, 2) == path[:-5] + ".part2.mcap"
+    seen = []
+    for n, p in enumerate(parts, 1):
+        summary, msgs, meta = _read(p)
+        assert summary is not None and {c.topic for c in summary.channels.values()} == {"/x", "/y"}, p
+        assert meta["config"]["path"] == "cfg.yaml"                       # self-describing
+        assert meta["log_part"]["part"] == str(n) and meta["log_part"]["first"] == os.path.basename(path)
+        assert meta["log_part"]["previous"] == (os.path.basename(parts[n - 2]) if n > 1 else "")
+        if n < len(parts):
+            assert "run_summary" not in meta and os.path.basename(parts[n]) in meta["log_part_end"]["next"]
+            assert os.path.getsize(p) < 60_000 + 40_000       # cut at the first flush past the size
+        seen += [t for topic, t, _ in msgs]
+    assert seen == list(range(4000))
+    last = _read(parts[-1])[2]["run_summary"]          # only in the last part
+    assert json.loads(last["note"]) == "end" and json.loads(last["parts"]) == [os.path.basename(p) for p in parts]
+
+
+def test_without_a_size_the_log_stays_one_file(tmp_path):
+    path, res = _log_in_parts(tmp_path, records=500, max_file_bytes=0)
+    assert res["parts"] == [path] and "log_part" not in _read(path)[2]
+
+
+def _file(d, name, size, age_s):
+    p = d / name
+    p.write_bytes(b"\0" * size)
+    t = time.time() - age_s
+    os.utime(p, (t, t))
+    return p
+
+
+def test_the_budget_deletes_the_oldest_run_logs_first_and_nothing_else(tmp_path):
+    old = _file(tmp_path, "20261201T000000Z_sim_5.mcap", 40_000, 300)
+    older_part = _file(tmp_path, "20261201T000000Z_firmware_6.part2.mcap", 40_000, 400)
+    mid = _file(tmp_path, "20261210T000000Z_firmware_7.mcap", 40_000, 200)
+    new = _file(tmp_path, "20261215T000000Z_firmware_8.mcap", 40_000, 100)
+    mine = _file(tmp_path, "20261216T000000Z_firmware_9.mcap", 40_000, 500)      # oldest, but being written
+    keep = [_file(tmp_path, "notes.mcap", 90_000, 1000), _file(tmp_path, "gravity_identified.yaml", 90_000, 1000)]
+    deleted = enforce_budget(str(tmp_path), 100_000, str(mine))
+    # 200 kB of run logs, 100 kB allowed: the three oldest but the one being written go
+    assert sorted(deleted) == sorted(str(p) for p in (older_part, old, mid))
+    assert mine.exists() and new.exists() and all(p.exists() for p in keep)
+    assert enforce_budget(str(tmp_path), 0, str(mine)) == [] and new.exists()          # 0: keep all
+
+
+def test_a_run_that_outgrows_the_budget_deletes_its_own_oldest_parts_not_the_current_one(tmp_path):
+    stale = _file(tmp_path, "20261201T000000Z_sim_5.mcap", 50_000, 1000)
+    path, res = _log_in_parts(tmp_path, records=6000, max_file_bytes=60_000, keep_total_bytes=150_000)
+    assert str(stale) in res["deleted"] and not stale.exists()
+    left = [p for p in res["parts"] if os.path.exists(p)]
+    assert res["parts"][-1] in left and len(left) < len(res["parts"]), res
+    assert sum(os.path.getsize(p) for p in left[:-1]) <= 150_000
+    # what is left is still whole and in order
+    times = [t for p in left for _, t, _ in _read(p)[1]]
+    assert times == sorted(times) and times[-1] == 5999
+
+
+@pytest.mark.parametrize("key, bad", [("logging.max_file_mb", -1), ("logging.keep_total_mb", "lots")])
+def test_a_bad_budget_is_refused_by_name(base_cfg, key, bad):
+    from drivers import excavator_config
+    from drivers.config import set_path
+    from drivers.errors import ConfigError
+    with pytest.raises(ConfigError) as err:
+        excavator_config.check(set_path(base_cfg, key, bad))
+    assert err.value.key == key
+
+
+def test_the_reader_reads_a_run_in_parts_whole_and_says_when_a_part_is_gone(tmp_path):
+    from drivers.mcap_read import read_mcap
+    path, res = _log_in_parts(tmp_path)
+    whole = read_mcap(path)
+    assert whole.parts == res["parts"] and whole.complete and not whole.warning
+    assert [t for t, _ in whole.topic("/x")] == list(range(4000))
+    assert whole.metadata["run_summary"]["note"] == "end" and whole.metadata["config"]["path"] == "cfg.yaml"
+    assert len(read_mcap(path, follow_parts=False).topic("/x")) < 4000
+    os.unlink(res["parts"][2])
+    cut = read_mcap(path)
+    assert not cut.complete and "the next part of the run is missing" in cut.warning and res["parts"][2] in cut.warning
+    assert cut.parts == res["parts"][:2] and [t for t, _ in cut.topic("/x")] == list(range(len(cut.topic("/x"))))
