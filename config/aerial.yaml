@@ -64,7 +64,7 @@ logging:
   queue_records: 200000
   # a run's log cut into parts of about this size (each a whole MCAP file), and the directory's
   # run logs kept under a total, the oldest deleted first (0: one file / keep all).  A daemon held
-  # safe after an unclean restart logs ~110 kB/s; the systemd units set a total for /var/log.
+  # safe after an unclean restart logs ~62 kB/s; the systemd units set a total for /var/log.
   max_file_mb: 256
   keep_total_mb: 0
 

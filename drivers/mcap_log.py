@@ -14,7 +14,7 @@ itself.  A write error (disk full), from the file's first bytes on, stops writin
 draining, and raises `degraded` for the caller to report; so does a writer that died.  Control
 goes on, and the owner never waits at exit on a queue nobody reads.
 
-A node that runs for days (a daemon held safe after an unclean restart logs ~110 kB/s, 9 GB a
+A node that runs for days (a daemon held safe after an unclean restart logs ~62 kB/s, 5.4 GB a
 day) can cut its log into parts (`max_file_bytes`: each part a whole MCAP file with every channel,
 the run's metadata and a `log_part` record naming the first and previous part) and keep the
 directory's run logs under a total (`keep_total_bytes`: the oldest go first, never the part

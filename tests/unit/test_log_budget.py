@@ -1,7 +1,7 @@
 """A long run's log cut into parts, and the log directory kept under a total (drivers/mcap_log.py).
 
-A daemon held safe after an unclean restart stays up until an operator comes and logs ~110 kB/s
-the whole time (9 GB a day into /var/log).  Every part must be a whole MCAP file that the mcap
+A daemon held safe after an unclean restart stays up until an operator comes and logs ~62 kB/s
+the whole time (5.4 GB a day into /var/log; measured 2026-12-16).  Every part must be a whole MCAP file that the mcap
 library reads on its own, with every channel and the run's metadata; together the parts hold
 every record once, in order.  The budget deletes the oldest run logs first, never the part being
 written and never a file that is not a run log."""
