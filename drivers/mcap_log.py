@@ -27,6 +27,7 @@ import multiprocessing as mp
 import os
 import queue
 import re
+import sys
 import time
 from pathlib import Path
 
@@ -89,6 +90,14 @@ def enforce_budget(directory: str, keep_total_bytes: int, writing: str) -> list:
     return deleted
 
 
+def _say(priority: int, text: str) -> None:
+    try:
+        sys.stderr.write(f"<{priority}>mcap-writer: {text}\n")
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass            # no stderr to tell: the summary still lists parts and deletions
+
+
 def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_period_s: float,
                  parent_pid: int = 0, degraded=None, error_text=None, max_file_bytes: int = 0,
                  keep_total_bytes: int = 0) -> None:
@@ -142,7 +151,14 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
                                              "previous": os.path.basename(parts[-2]) if n > 1 else ""})
         add = fast_adder(writer) or (
             lambda cid, t, data, sq: writer.add_message(cid, log_time=t, publish_time=t, sequence=sq, data=data))
-        deleted.extend(enforce_budget(directory, keep_total_bytes, name))
+        gone = enforce_budget(directory, keep_total_bytes, name)
+        deleted.extend(gone)
+        # journal lines (the node's stderr is the writer's): where the log goes on, what went
+        if n > 1:
+            _say(6, f"log continues in {name}")
+        if gone:
+            _say(5, f"logging.keep_total_mb {keep_total_bytes / 1e6:g}: deleted the oldest run logs "
+                    f"{', '.join(os.path.basename(g) for g in gone)}")
 
     def close_part(extra: dict) -> None:
         nonlocal f, writer, spill

@@ -87,10 +87,13 @@ def test_the_budget_deletes_the_oldest_run_logs_first_and_nothing_else(tmp_path)
     assert enforce_budget(str(tmp_path), 0, str(mine)) == [] and new.exists()          # 0: keep all
 
 
-def test_a_run_that_outgrows_the_budget_deletes_its_own_oldest_parts_not_the_current_one(tmp_path):
+def test_a_run_that_outgrows_the_budget_deletes_its_own_oldest_parts_not_the_current_one(tmp_path, capfd):
     stale = _file(tmp_path, "20261201T000000Z_sim_5.mcap", 50_000, 1000)
     path, res = _log_in_parts(tmp_path, records=6000, max_file_bytes=60_000, keep_total_bytes=150_000)
     assert str(stale) in res["deleted"] and not stale.exists()
+    err = capfd.readouterr().err                 # the writer's journal lines
+    assert f"<5>mcap-writer: logging.keep_total_mb 0.15: deleted the oldest run logs {stale.name}" in err, err
+    assert f"<6>mcap-writer: log continues in {res['parts'][1]}" in err
     left = [p for p in res["parts"] if os.path.exists(p)]
     assert res["parts"][-1] in left and len(left) < len(res["parts"]), res
     assert sum(os.path.getsize(p) for p in left[:-1]) <= 150_000
