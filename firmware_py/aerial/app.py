@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from drivers.mavlink_signing import signing_key
+from drivers.mavlink_signing import is_signature_reject, signing_key
 from firmware_py.aerial.laws import NtsmDcc, NtsmGains, PidGains, TdePid, force_to_attitude
 from firmware_py.aerial.offboard import FLYING, OffboardClient
 
@@ -41,6 +41,20 @@ def make_law(ctl: dict, name: str, masses: list, dcc: bool):
     raise ValueError(f"law {name!r}: expected ntsm or pid")
 
 
+RX_DROP_KINDS = ("bad_data", "signature_refused", "unknown_id", "other_system")
+
+
+def _drop_kind(msg, target_sysid: int) -> str:
+    typ = msg.get_type()
+    if typ == "BAD_DATA":
+        return "signature_refused" if is_signature_reject(msg) else "bad_data"
+    if typ.startswith("UNKNOWN_"):
+        return "unknown_id"
+    if msg.get_srcSystem() != target_sysid:
+        return "other_system"
+    return ""
+
+
 class AerialApp:
     def __init__(self, cfg: dict, law_name: str = "ntsm", dcc: bool = True, takeoff_s: float = 8.0,
                  signing_timestamp: int = 0):
@@ -61,6 +75,8 @@ class AerialApp:
         self.extrapolate = ctl["extrapolate_telemetry"]
         self.t_exp0 = None
         self.rows: list = []
+        # what each vehicle's link delivered that was no message for us: counted, never passed on
+        self.rx_dropped = [dict.fromkeys(RX_DROP_KINDS, 0) for _ in range(self.n)]
 
     def lead_s(self, i: int) -> tuple:
         """Vehicle i's attitude lead (roll, pitch), s: the configured one, or 1/MC_ROLL_P and
@@ -79,8 +95,17 @@ class AerialApp:
         """Vehicle i's datagram parsed by the same MAVLink link that signs what goes to it: an
         authentic frame carrying a later signing timestamp than ours moves ours up to it (the
         MAVLink signing rules), so a controller whose wall clock restarted behind the vehicle's
-        record of its stream is back in step after the first frame it hears."""
-        return self.clients[i].mav.parse_buffer(data) or []
+        record of its stream is back in step after the first frame it hears.  Garbage and CRC
+        errors, frames refused by signing, ids our dialect does not know and messages from
+        another system id are counted per kind (`rx_dropped`) and not returned."""
+        out, dropped, target = [], self.rx_dropped[i], self.clients[i].target
+        for m in self.clients[i].mav.parse_buffer(data) or []:
+            kind = _drop_kind(m, target)
+            if kind:
+                dropped[kind] += 1
+            else:
+                out.append(m)
+        return out
 
     def receive(self, i: int, msg, t: float) -> None:
         self.clients[i].receive(msg, t)

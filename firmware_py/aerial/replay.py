@@ -43,13 +43,21 @@ def is_aerial_log(log) -> bool:
     return any(t in log.topics for t in ("/aerial/cycle", "/aerial/tracking"))
 
 
+def upgrade_recorded(cfg: dict) -> dict:
+    """A configuration recorded before keys were added since, with those keys at the values that
+    change nothing the recording did (the log in one file, signing from the hex key)."""
+    cfg["link"].setdefault("signing_key_file", "")
+    cfg["link"].setdefault("allow_unsigned_beyond_loopback", False)
+    for key in ("max_file_mb", "keep_total_mb"):            # 2026-12-16
+        cfg["logging"].setdefault(key, 0.0)
+    return cfg
+
+
 def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
     meta = log.metadata.get("config", {})
     if "resolved" not in meta:
         raise ValueError(f"{path}: no recorded configuration (metadata 'config')")
-    cfg = json.loads(meta["resolved"]) if isinstance(meta["resolved"], str) else meta["resolved"]
-    cfg["link"].setdefault("signing_key_file", "")          # recorded before these keys existed
-    cfg["link"].setdefault("allow_unsigned_beyond_loopback", False)
+    cfg = upgrade_recorded(json.loads(meta["resolved"]) if isinstance(meta["resolved"], str) else meta["resolved"])
     overrides = dict(overrides or {})
     hex_key, file_key = "link.signing_key_hex", "link.signing_key_file"
     for given, other in ((hex_key, file_key), (file_key, hex_key)):

@@ -68,8 +68,29 @@ def hold_vehicles(app, socks, peers, drain, wait, t0: float, logger, rx_batch, l
                                                     "data": ""}) for i, c in enumerate(app.clients)]
     logger.log_batch(ends)
     for i, c in enumerate(app.clients):
-        log_event("info" if c.state in ("HOLD", "FAULT", "WAIT", "STREAM") else "warning",
-                  f"vehicle {i + 1}: {c.state} at stop {c.reason}".rstrip())
+        hold = ""
+        if c.state == "FAULT" and (c.fault_hold is not None or c.fault_hold_answer is not None):
+            # whether the vehicle said it holds: an operator must know which one may still be flying
+            hold = (f" (its Hold request unanswered after {c.fault_hold[1]} tries)" if c.fault_hold is not None
+                    else f" (Hold request answered: {c.fault_hold_answer})")
+        log_event("info" if c.state in ("HOLD", "WAIT", "STREAM") or (c.state == "FAULT" and not c.fault_hold)
+                  else "warning", f"vehicle {i + 1}: {c.state} at stop {c.reason}".rstrip() + hold)
+
+
+def _why_not_up(app) -> str:
+    """What the links dropped, when that explains silence: frames refused by signing are the
+    usual one (a wrong key, or this controller's clock more than a minute ahead of the vehicles':
+    MAVLink refuses a new stream that far behind its own timestamp)."""
+    said = []
+    for i, d in enumerate(app.rx_dropped):
+        parts = [f"{n} {kind.replace('_', ' ')}" for kind, n in d.items() if n]
+        if parts:
+            said.append(f"vehicle {i + 1}: " + ", ".join(parts))
+    if not said:
+        return ": nothing was heard from them" if all(c.hb is None for c in app.clients) else ""
+    hint = (" (frames refused by signing: a key other than the vehicles', or a wall clock more than a "
+            "minute ahead of theirs)") if any(d["signature_refused"] for d in app.rx_dropped) else ""
+    return "; dropped from the links: " + "; ".join(said) + hint
 
 
 def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool = True, duration_s: float = 40.0) -> int:
@@ -166,7 +187,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
             if app.t_exp0 is not None and t - app.t_exp0 >= duration_s:
                 break
             if app.t_exp0 is None and t > 60.0:
-                log_event("error", "the vehicles did not come up within 60 s")
+                log_event("error", "the vehicles did not come up within 60 s" + _why_not_up(app))
                 exit_code = 3
                 break
         at_stop = [(c.state, c.reason) for c in app.clients]
@@ -177,6 +198,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
         summary = {"law": law, "dcc": dcc, "experiment_s": (app.rows[-1]["t_s"] if app.rows else 0.0),
                    "at_stop": at_stop,
                    "clients": [(c.state, c.reason) for c in app.clients], "attitude_lead_s": app.leads(),
+                   "rx_dropped": app.rx_dropped,
                    "timing": stats.summary(),
                    "metrics": metrics(app.rows, app.n, period), "log": str(logger.path),
                    "stopped_by": stop.signal_name or ("fault" if exit_code else "duration")}

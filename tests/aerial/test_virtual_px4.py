@@ -446,7 +446,9 @@ def test_however_the_flight_ends_every_vehicle_is_asked_to_hold_before_the_fails
         if stopped_by.startswith("SIG"):
             time.sleep(1.0)
             fw.send_signal(getattr(signal, stopped_by))
-        out, _ = fw.communicate(timeout=60)
+        out, err_rest = fw.communicate(timeout=60)
+        reader.join(timeout=5)
+        stderr_text = "".join(lines) + (err_rest or "")      # the reader and communicate share the pipe
         time.sleep(1.5)                      # past COM_OF_LOSS_T: a failsafe would have shown by now
         sim_p.send_signal(getattr(signal, stopped_by) if stopped_by.startswith("SIG") else signal.SIGTERM)
         sim_out, _ = sim_p.communicate(timeout=20)
@@ -468,6 +470,8 @@ def test_however_the_flight_ends_every_vehicle_is_asked_to_hold_before_the_fails
         # the first in the faulting cycle, four more after the loop
         again = [r for r in stops if r["vehicle"] == 1 and r["data"]]
         assert len(again) == 4 and all(r["state"] == "FAULT" for r in again), again
+        assert ("<4>firmware-py: vehicle 2: FAULT at stop vehicle telemetry stale (its Hold request "
+                "unanswered after 5 tries)") in stderr_text, stderr_text[-1500:]
     sim_log = read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0])
     events = [(r["sysid"], r["text"]) for _, r in sim_log.topic("/sim/events")]
     for sysid in (1, 2):

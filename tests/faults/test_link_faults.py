@@ -156,6 +156,12 @@ def test_link_fault_rows_16_18_19_20_over_real_processes_read_back_from_the_mcap
     rows = [r for _, r in fw_log.topic("/aerial/tracking")]
     assert rows and all(_math.isfinite(v) for r in rows for p in r["p_ned_m"] for v in p)
     assert vehicles[0]["counters"]["nan"] == 0
+    # the controller counted the garbage on vehicle 1's link (as bad data, and as unknown ids where
+    # random bytes after a start byte name an id the dialect lacks: its CRC cannot be checked),
+    # and nothing on vehicle 2's
+    d0, d1 = hil["rx_dropped"]
+    assert d0["bad_data"] > 0 and d0["signature_refused"] == 0 and d0["other_system"] == 0, d0
+    assert sum(d1.values()) == 0, d1
     # row 20: refused and alarmed on (the vehicle's events are in its MCAP)
     assert vehicles[1]["counters"]["bad_signature"] >= 40
     assert any(r["sysid"] == 2 and "ALARM" in r["text"] for _, r in sim_log.topic("/sim/events"))

@@ -124,3 +124,19 @@ def test_the_reader_reads_a_run_in_parts_whole_and_says_when_a_part_is_gone(tmp_
     cut = read_mcap(path)
     assert not cut.complete and "the next part of the run is missing" in cut.warning and res["parts"][2] in cut.warning
     assert cut.parts == res["parts"][:2] and [t for t, _ in cut.topic("/x")] == list(range(len(cut.topic("/x"))))
+
+
+def test_an_aerial_recording_from_before_the_budget_keys_still_replays():
+    """Its recorded configuration lacks logging.max_file_mb and keep_total_mb; replay refused it
+    ('a value is required') until upgrade_recorded filled them in."""
+    from drivers import aerial_config
+    from firmware_py.aerial.replay import upgrade_recorded
+    from tests.conftest import ROOT
+    old = aerial_config.load(ROOT / "config" / "aerial.yaml")
+    for key in ("max_file_mb", "keep_total_mb"):
+        del old["logging"][key]
+    with pytest.raises(Exception, match="max_file_mb"):
+        aerial_config.load_dict(json.loads(json.dumps(old)))
+    del old["link"]["signing_key_file"]                      # older still
+    cfg = aerial_config.load_dict(upgrade_recorded(old))
+    assert cfg["logging"]["max_file_mb"] == 0.0 and cfg["link"]["signing_key_file"] == ""
