@@ -4,7 +4,7 @@ from __future__ import annotations
 import ipaddress
 from pathlib import Path
 
-from drivers.config import LOG_BUDGET_SCHEMA, Bool, Choice, Num, Text, Vec, load_yaml, validate
+from drivers.config import LOG_BUDGET_SCHEMA, Bool, Choice, Num, Text, Vec, check_log_budget, load_yaml, validate
 from drivers.errors import ConfigError
 
 
@@ -183,6 +183,7 @@ def load(path: str | Path) -> dict:
 
 def load_dict(cfg: dict) -> dict:
     cfg = validate(cfg, SCHEMA)
+    check_log_budget(cfg["logging"])
     s = cfg["simulation"]
     n = len(cfg["vehicles"])
     for k in ("nominal_mass_kg", "ntsm", "pid"):

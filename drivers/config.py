@@ -152,6 +152,16 @@ class Overrides:
 LOG_BUDGET_SCHEMA = {"max_file_mb": Num(0.0, 1e6), "keep_total_mb": Num(0.0, 1e9)}
 
 
+def check_log_budget(logging_cfg: dict) -> None:
+    """A budget must hold what it never deletes: a live run's first part and the part it writes."""
+    from drivers.errors import ConfigError
+    part, total = logging_cfg["max_file_mb"], logging_cfg["keep_total_mb"]
+    if total and part and total < 2 * part:
+        raise ConfigError("logging.keep_total_mb", total,
+                          f"0 (keep all) or at least 2 x logging.max_file_mb ({2 * part:g}): a live run's first "
+                          "and current parts are never deleted")
+
+
 def validate(data: Any, schema: Any, path: str = "") -> Any:
     """Return a validated deep copy of `data`; raise ConfigError on the first problem."""
     if isinstance(schema, dict):

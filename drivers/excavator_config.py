@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from drivers.config import LOG_BUDGET_SCHEMA, Bool, Choice, Num, Overrides, Text, Vec, load_yaml, set_path, validate
+from drivers.config import LOG_BUDGET_SCHEMA, Bool, Choice, Num, Overrides, Text, Vec, check_log_budget, load_yaml, set_path, validate
 
 POS = Num(0.0)
 
@@ -232,6 +232,7 @@ def check(cfg: dict) -> dict:
     """Schema plus the cross-field rules a single key cannot express."""
     from drivers.errors import ConfigError
     cfg = validate(cfg, SCHEMA)
+    check_log_budget(cfg["logging"])
     c = cfg["controller"]
     if c["spool_map"]["full_stroke_current_ma"] <= c["spool_map"]["crack_current_ma"]:
         raise ConfigError("controller.spool_map.full_stroke_current_ma", c["spool_map"]["full_stroke_current_ma"],

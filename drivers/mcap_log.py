@@ -17,11 +17,13 @@ goes on, and the owner never waits at exit on a queue nobody reads.
 A node that runs for days (a daemon held safe after an unclean restart logs ~62 kB/s, 5.4 GB a
 day) can cut its log into parts (`max_file_bytes`: each part a whole MCAP file with every channel,
 the run's metadata and a `log_part` record naming the first and previous part) and keep the
-directory's run logs under a total (`keep_total_bytes`: the oldest go first, never the part
-being written), as journald's SystemMaxUse does.
+directory's run logs under a total (`keep_total_bytes`: the oldest go first, never what a live
+writer holds, in this process or another: its current part and its run's first part), as
+journald's SystemMaxUse does.
 """
 from __future__ import annotations
 
+import fcntl
 import json
 import multiprocessing as mp
 import os
@@ -59,12 +61,37 @@ def part_path(path: str, part: int) -> str:
     return f"{stem}.part{part}{ext}"
 
 
-def enforce_budget(directory: str, keep_total_bytes: int, writing: str) -> list:
+def _unlink_unless_live(full: str) -> bool | None:
+    """Delete a run log unless a live writer holds it (True: deleted; False: live; None: gone).
+    A writer holds a shared flock on the part it writes and on its run's first part; the
+    exclusive try here fails on either, whichever process (or this one) holds it, and the lock is
+    gone the moment that writer dies, so a crashed run's files are deletable as any old run's."""
+    try:
+        fd = os.open(full, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return False
+        os.unlink(full)
+        return True
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+
+
+def enforce_budget(directory: str, keep_total_bytes: int, writing: str) -> tuple[list, int]:
     """Delete the oldest run logs in directory (by modification time) until the run logs there
-    take at most keep_total_bytes, never the file being written; returns what was deleted.  Only
-    names run_log_path makes are touched, and nothing else in the directory."""
+    take at most keep_total_bytes; returns (what was deleted, the run logs' total after).  Never
+    deleted: the file being written, and what any live writer holds (its current part and its
+    run's first part, where the run's start and configuration are), in this process or another
+    one sharing the directory (the simulator beside the controller).  Only names run_log_path
+    makes are touched, and nothing else in the directory."""
     if keep_total_bytes <= 0:
-        return []
+        return [], 0
     files = []
     for name in os.listdir(directory):
         full = os.path.join(directory, name)
@@ -81,13 +108,13 @@ def enforce_budget(directory: str, keep_total_bytes: int, writing: str) -> list:
             break
         if os.path.abspath(full) == os.path.abspath(writing):
             continue
-        try:
-            os.unlink(full)
-        except OSError:
+        gone = _unlink_unless_live(full)
+        if gone is False:
             continue
         total -= size
-        deleted.append(full)
-    return deleted
+        if gone:
+            deleted.append(full)
+    return deleted, total
 
 
 def _say(priority: int, text: str) -> None:
@@ -116,6 +143,7 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
     ids = {}
     parts: list = []
     deleted: list = []
+    first_hold: list = []          # an fd holding the first part's lock once it is closed for writing
     directory = os.path.dirname(os.path.abspath(path))
 
     def fail(exc) -> str:
@@ -134,6 +162,7 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
         n = len(parts) + 1
         name = part_path(path, n)
         f = open(name, "wb")
+        fcntl.flock(f.fileno(), fcntl.LOCK_SH)       # live: no budget deletes it (enforce_budget)
         parts.append(name)
         writer = Writer(f, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
         writer.start(profile="", library="hil-excavator mcap_log")
@@ -151,7 +180,11 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
                                              "previous": os.path.basename(parts[-2]) if n > 1 else ""})
         add = fast_adder(writer) or (
             lambda cid, t, data, sq: writer.add_message(cid, log_time=t, publish_time=t, sequence=sq, data=data))
-        gone = enforce_budget(directory, keep_total_bytes, name)
+        if n == 1 and max_file_bytes:
+            # the run's first part, with its start, stays while the run lives: held by its own fd
+            first_hold.append(os.open(name, os.O_RDONLY))
+            fcntl.flock(first_hold[0], fcntl.LOCK_SH)
+        gone, left = enforce_budget(directory, keep_total_bytes, name)
         deleted.extend(gone)
         # journal lines (the node's stderr is the writer's): where the log goes on, what went
         if n > 1:
@@ -159,6 +192,9 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
         if gone:
             _say(5, f"logging.keep_total_mb {keep_total_bytes / 1e6:g}: deleted the oldest run logs "
                     f"{', '.join(os.path.basename(g) for g in gone)}")
+        if left > keep_total_bytes:
+            _say(4, f"logging.keep_total_mb {keep_total_bytes / 1e6:g}: the run logs take {left / 1e6:.3g} MB: "
+                    "what is left is held by live runs (their first and current parts), never deleted")
 
     def close_part(extra: dict) -> None:
         nonlocal f, writer, spill
@@ -240,6 +276,8 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
         close_part({"run_summary": summary})
     except OSError as exc:
         error = error or str(exc)
+    for fd in first_hold:
+        os.close(fd)
     result_q.put({"records_written": written, "writer_error": error, "parts": parts, "deleted": deleted})
 
 

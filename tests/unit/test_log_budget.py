@@ -3,8 +3,10 @@
 A daemon held safe after an unclean restart stays up until an operator comes and logs ~62 kB/s
 the whole time (5.4 GB a day into /var/log; measured 2026-12-16).  Every part must be a whole MCAP file that the mcap
 library reads on its own, with every channel and the run's metadata; together the parts hold
-every record once, in order.  The budget deletes the oldest run logs first, never the part being
-written and never a file that is not a run log."""
+every record once, in order.  The budget deletes the oldest run logs first, never a file that is
+not a run log, and never what a live writer holds, its own or another process's in the same
+directory: the part being written and the run's first part (the simulator and the controller
+share logs/; the controller's budget deleted the live simulator's first part until 2026-12-16)."""
 import json
 import os
 import time
@@ -80,11 +82,11 @@ def test_the_budget_deletes_the_oldest_run_logs_first_and_nothing_else(tmp_path)
     new = _file(tmp_path, "20261215T000000Z_firmware_8.mcap", 40_000, 100)
     mine = _file(tmp_path, "20261216T000000Z_firmware_9.mcap", 40_000, 500)      # oldest, but being written
     keep = [_file(tmp_path, "notes.mcap", 90_000, 1000), _file(tmp_path, "gravity_identified.yaml", 90_000, 1000)]
-    deleted = enforce_budget(str(tmp_path), 100_000, str(mine))
+    deleted, left = enforce_budget(str(tmp_path), 100_000, str(mine))
     # 200 kB of run logs, 100 kB allowed: the three oldest but the one being written go
-    assert sorted(deleted) == sorted(str(p) for p in (older_part, old, mid))
+    assert sorted(deleted) == sorted(str(p) for p in (older_part, old, mid)) and left == 80_000
     assert mine.exists() and new.exists() and all(p.exists() for p in keep)
-    assert enforce_budget(str(tmp_path), 0, str(mine)) == [] and new.exists()          # 0: keep all
+    assert enforce_budget(str(tmp_path), 0, str(mine)) == ([], 0) and new.exists()          # 0: keep all
 
 
 def test_a_run_that_outgrows_the_budget_deletes_its_own_oldest_parts_not_the_current_one(tmp_path, capfd):
@@ -95,21 +97,102 @@ def test_a_run_that_outgrows_the_budget_deletes_its_own_oldest_parts_not_the_cur
     assert f"<5>mcap-writer: logging.keep_total_mb 0.15: deleted the oldest run logs {stale.name}" in err, err
     assert f"<6>mcap-writer: log continues in {res['parts'][1]}" in err
     left = [p for p in res["parts"] if os.path.exists(p)]
-    assert res["parts"][-1] in left and len(left) < len(res["parts"]), res
+    # the current part and the first (the run's start) stay; the middle parts went, oldest first
+    assert res["parts"][-1] in left and res["parts"][0] in left and len(left) < len(res["parts"]), res
+    assert left == res["parts"][:1] + res["parts"][len(res["parts"]) - len(left) + 1:]
     assert sum(os.path.getsize(p) for p in left[:-1]) <= 150_000
     # what is left is still whole and in order
     times = [t for p in left for _, t, _ in _read(p)[1]]
-    assert times == sorted(times) and times[-1] == 5999
+    assert times == sorted(times) and times[0] == 0 and times[-1] == 5999
 
 
-@pytest.mark.parametrize("key, bad", [("logging.max_file_mb", -1), ("logging.keep_total_mb", "lots")])
+def _fill(log, first, n):
+    rnd = os.urandom(n * 16).hex()
+    for k in range(n):
+        log.log_batch([("/x", first + k, {"k": first + k, "pad": rnd[32 * k:32 * k + 32]})])
+        if k % 200 == 0:
+            time.sleep(0.015)
+
+
+def test_a_budget_never_deletes_what_another_live_run_in_the_directory_holds(tmp_path, capfd):
+    """The simulator's log beside the controller's: the controller's budget, at its start and
+    at each of its parts, must leave the live simulator's first and current parts alone, and may
+    take them once the simulator has finished."""
+    from drivers.mcap_read import read_mcap
+    sim = McapLogger(str(tmp_path / "20261216T120000Z_sim_1.mcap"), CHANNELS, META, flush_period_s=0.01,
+                     max_file_bytes=60_000)
+    _fill(sim, 0, 3000)                    # ~140 kB in three parts, nothing deletes them yet
+    time.sleep(0.2)
+    ctrl = McapLogger(str(tmp_path / "20261216T120001Z_firmware_2.mcap"), CHANNELS, META, flush_period_s=0.01,
+                      max_file_bytes=60_000, keep_total_bytes=130_000)
+    try:
+        _fill(ctrl, 0, 2000)               # the controller's own parts, each a budget pass
+        _fill(sim, 3000, 2000)
+    finally:                               # a live writer outlives a failed test (pytest's exit waits on it)
+        res_sim = sim.finish({"note": "sim"})
+        mid = ctrl.finish()
+    sim_parts = res_sim["parts"]
+    assert len(sim_parts) >= 4 and not res_sim["writer_error"], res_sim
+    gone = set(mid["deleted"])
+    assert sim_parts[0] not in gone and sim_parts[0] in res_sim["parts"] and os.path.exists(sim_parts[0])
+    # what went of the simulator's while it lived were its closed middle parts
+    assert gone <= set(sim_parts[1:-1]) | set(mid["parts"][1:-1]), (gone, sim_parts)
+    err = capfd.readouterr().err
+    assert "held by live runs (their first and current parts), never deleted" in err, err
+    # the simulator's run still has its start and its end; the reader names the gap between
+    assert gone & set(sim_parts), (gone, sim_parts)
+    log = read_mcap(sim_parts[0])
+    assert [t for t, _ in log.topic("/x")][0] == 0 and not log.complete and "missing" in log.warning
+    summary, msgs, meta = _read(sim_parts[-1])
+    assert json.loads(meta["run_summary"]["note"]) == "sim" and msgs[-1][1] == 4999
+    # once the simulator is done, the next run's budget may take its files, oldest first
+    nxt = McapLogger(str(tmp_path / "20261216T120002Z_firmware_3.mcap"), CHANNELS, META, flush_period_s=0.01,
+                     max_file_bytes=60_000, keep_total_bytes=130_000)
+    res = nxt.finish()
+    assert sim_parts[0] in res["deleted"], res
+
+
+def test_a_writer_killed_with_its_run_leaves_files_a_budget_can_delete(tmp_path):
+    """The locks die with the writer: a crashed run's files are old files like any other."""
+    log = McapLogger(str(tmp_path / "20261216T120000Z_firmware_1.mcap"), CHANNELS, META, flush_period_s=0.01,
+                     max_file_bytes=60_000)
+    try:
+        _fill(log, 0, 3500)                # three parts or more
+        time.sleep(0.2)
+        held = sorted(os.listdir(tmp_path))
+        assert enforce_budget(str(tmp_path), 1, "")[0] != [], held     # the middle parts are free...
+        held = sorted(p for p in os.listdir(tmp_path) if p.endswith(".mcap"))
+        assert len(held) == 2, held                                    # ...the first and current are not
+    finally:
+        log._proc.kill()
+        log._proc.join(5)
+    deleted, left = enforce_budget(str(tmp_path), 1, "")
+    assert sorted(os.path.basename(d) for d in deleted) == held and left == 0
+    log.finish(timeout_s=1)
+
+
+@pytest.mark.parametrize("key, bad", [("logging.max_file_mb", -1), ("logging.keep_total_mb", "lots"),
+                                      ("logging.keep_total_mb", 300)])
 def test_a_bad_budget_is_refused_by_name(base_cfg, key, bad):
+    """300 MB with the default 256 MB parts: the budget could never hold a live run's first and
+    current part."""
     from drivers import excavator_config
     from drivers.config import set_path
     from drivers.errors import ConfigError
     with pytest.raises(ConfigError) as err:
         excavator_config.check(set_path(base_cfg, key, bad))
     assert err.value.key == key
+    assert excavator_config.check(set_path(base_cfg, "logging.keep_total_mb", 512))["logging"]["keep_total_mb"] == 512
+
+
+def test_the_aerial_side_refuses_a_budget_too_small_for_its_parts():
+    from drivers import aerial_config
+    from drivers.errors import ConfigError
+    from tests.conftest import ROOT
+    with pytest.raises(ConfigError, match=r"at least 2 x logging.max_file_mb \(20\)") as err:
+        aerial_config.load_with(ROOT / "config" / "aerial.yaml",
+                                {"logging.max_file_mb": 10, "logging.keep_total_mb": 15})
+    assert err.value.key == "logging.keep_total_mb"
 
 
 def test_the_reader_reads_a_run_in_parts_whole_and_says_when_a_part_is_gone(tmp_path):
