@@ -21,8 +21,10 @@ _PRIO = {"error": 3, "warning": 4, "info": 6}
 CAN_CHANNELS = {
     "/can/rx": json_schema({"id": "integer", "data": "string", "rx_ns": "integer", "result": "string"}, "CanRxFrame"),
     "/can/tx": json_schema({"id": "integer", "data": "string", "ok": "boolean", "tx_ns": "integer"}, "CanTxFrame"),
-    # datagrams from another machine on a udp_multicast bus, dropped (drivers.can.bus.ForeignAlarm)
-    "/bus/alarm": json_schema({"rx_foreign_dropped": "integer", "last_source": "string", "text": "string"},
+    # datagrams from another machine on a udp_multicast bus, dropped (drivers.can.bus.ForeignAlarm);
+    # frames the kernel dropped from this node's full receive queue (QueueDropAlarm)
+    "/bus/alarm": json_schema({"rx_foreign_dropped": "integer", "last_source": "string",
+                               "rx_queue_dropped": "integer", "receive_buffer_bytes": "integer", "text": "string"},
                               "BusAlarm"),
 }
 

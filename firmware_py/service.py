@@ -16,7 +16,7 @@ import time
 
 from drivers.errors import ConfigError
 from drivers.can import fast_encoder, fast_receiver
-from drivers.can.bus import ForeignAlarm
+from drivers.can.bus import ForeignAlarm, QueueDropAlarm
 from drivers.mcap_log import json_schema
 from drivers.run_marker import RunMarker
 from drivers.process import CAN_CHANNELS, DegradedLogNotice, EventLog, StopFlag, load_config, start_node
@@ -192,6 +192,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     # the queue empties in microseconds here, in about 1.3 s in the emulated guest (~300 frames at
     # python-can's 4 ms a frame under TCG); the budget only bounds a flooded bus
     foreign = ForeignAlarm()
+    queue_drops = QueueDropAlarm(bus)
     stale = core.hw.discard_backlog(50 * period_ns)
     if stale:
         log_event("info", f"{stale} frames queued before the first cycle discarded (logged as stale_at_start)")
@@ -234,6 +235,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
         if core.payload_record is not None:
             batch.append(("/ctrl/payload", wake, core.payload_record))
         foreign.poll(bus.stats, wake, batch, log_event)
+        queue_drops.poll(bus.stats, wake, batch, log_event)
         while seen_transitions < len(app.transitions):
             kk, st, reason = app.transitions[seen_transitions]
             seen_transitions += 1
@@ -256,6 +258,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
             sd.status(f"{STATE_NAMES[app.state]} cycle {k}, overruns {stats.overruns}, rx rejected {core.hw.rx.rejected}"
                       + (f", log drops {logger.dropped}" if logger.dropped else "")
                       + (f", FOREIGN DATAGRAMS {bus.stats.rx_foreign_dropped}" if bus.stats.rx_foreign_dropped else "")
+                      + (f", RX QUEUE DROPS {bus.stats.rx_queue_dropped}" if bus.stats.rx_queue_dropped > 0 else "")
                       + (f", LOG DEGRADED: {logger.error}" if log_degraded else ""))
         if app.state == STOPPING or stop.signal_name or (exit_on_done and app.state in (DONE, FAULT)
                                                          and not app.fault_bits & F_RESTART):
@@ -269,6 +272,7 @@ def run(config_path: str, dbc_path: str | None, overrides: dict) -> int:
     waiter.close()
     timing = stats.summary()
     timing["prewarms"] = waiter.prewarms
+    bus.update_queue_drops()
     rx = core.hw.rx
     summary = {"final_state": STATE_NAMES[app.state], "reason": app.reason, "fault_bits": app.fault_bits,
                "transitions": [(k, STATE_NAMES[s], r) for k, s, r in app.transitions],

@@ -10,7 +10,7 @@ import json
 import math
 import time
 
-from drivers.can.bus import ForeignAlarm
+from drivers.can.bus import ForeignAlarm, QueueDropAlarm
 from drivers.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms, scene_update
 from drivers.mcap_log import json_schema
 from drivers.process import CAN_CHANNELS, DegradedLogNotice, EventLog, StopFlag, start_node
@@ -101,6 +101,7 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
     print("READY", flush=True)
     exit_code = 0
     foreign = ForeignAlarm()
+    queue_drops = QueueDropAlarm(bus)
     log_notice = DegradedLogNotice(logger, log_event, int(round(1.0 / tick_s)))
     while not stop.signal_name and (duration <= 0 or sim.t_ns < duration * 1e9):
         n, wake, release = waiter.wait()
@@ -135,6 +136,7 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
         end = time.monotonic_ns()
         stats.record(n, wake, release, end)
         foreign.poll(bus.stats, wake, batch, log_event)
+        queue_drops.poll(bus.stats, wake, batch, log_event)
         batch.append(("/sim/timing", wake, {"tick": sim.k, "expirations": n, "wake_latency_us": (wake - release) / 1e3,
                                             "compute_us": (end - wake) / 1e3}))
         logger.log_batch(batch)
@@ -147,6 +149,7 @@ def run_excavator(config_path: str, dbc_path: str | None, duration_s: float | No
     if control is not None:
         control.close()
     rx = sim.ecu.rx
+    bus.update_queue_drops()
     summary = {"sim_time_s": sim.t_ns * 1e-9, "timing": stats.summary(),
                "frames": {"rx_accepted": rx.accepted, "rx_rejected": rx.rejected, "rejects": rx.rejects,
                           "bus": bus.stats.as_dict()},

@@ -50,13 +50,16 @@ class BusStats:
     # rx_own_dropped counts own datagrams dropped after recvfrom; own_filter says the kernel
     # drops them first (then they are not counted: they never reach the socket)
     # rx_foreign_dropped: udp_multicast datagrams from another machine (never a frame of this rig)
+    # rx_queue_dropped: frames the kernel dropped because this node's receive queue was full (it
+    # did not read in time); -1 where the bus cannot tell (python-can's virtual bus, MemoryBus)
     __slots__ = ("tx", "tx_errors", "rx", "rx_own_dropped", "rx_foreign_dropped", "last_foreign_source",
-                 "rx_undecodable", "own_filter")
+                 "rx_undecodable", "own_filter", "rx_queue_dropped")
 
     def __init__(self):
         self.tx = self.tx_errors = self.rx = self.rx_own_dropped = self.rx_foreign_dropped = self.rx_undecodable = 0
         self.last_foreign_source = ""          # "address:port" of the latest one
         self.own_filter = False
+        self.rx_queue_dropped = -1
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__slots__}
@@ -69,25 +72,70 @@ class ForeignAlarm:
     colleague's replay, a second rig on the same group, or an attack.  Cheap enough to ask
     every cycle (one comparison until the next decade)."""
 
+    counter = "rx_foreign_dropped"
+
     def __init__(self):
         self.next = 1
 
     def check(self, stats: BusStats) -> dict | None:
-        n = stats.rx_foreign_dropped
+        n = getattr(stats, self.counter)
         if n < self.next:
             return None
         while self.next <= n:
             self.next *= 10
+        return self.alarm(stats, n)
+
+    def alarm(self, stats: BusStats, n: int) -> dict:
         return {"rx_foreign_dropped": n, "last_source": stats.last_foreign_source,
                 "text": f"ALARM: {n} datagram(s) from another machine on the CAN group dropped "
                         f"(latest from {stats.last_foreign_source}); something on the network sends to this bus"}
 
     def poll(self, stats: BusStats, stamp_ns: int, batch: list, log_event) -> None:
         """Each cycle: when an alarm is due, add it to the cycle's log batch and the journal."""
-        if stats.rx_foreign_dropped >= self.next:
+        if getattr(stats, self.counter) >= self.next:
             alarm = self.check(stats)
             batch.append(("/bus/alarm", stamp_ns, alarm))
             log_event("warning", alarm["text"])
+
+
+class QueueDropAlarm(ForeignAlarm):
+    """Says so when the kernel dropped frames because this node's receive queue was full: the
+    node did not read its socket in time (a stall, or a flood beyond its buffer), so lost
+    sensor frames are its own doing, not the sender's.  At the 1st, 10th, 100th, ... one."""
+
+    counter = "rx_queue_dropped"
+
+    def __init__(self, bus):
+        super().__init__()
+        self.bus = bus
+
+    def alarm(self, stats: BusStats, n: int) -> dict:
+        size = getattr(self.bus, "receive_buffer_bytes", 0)
+        return {"rx_queue_dropped": n, "receive_buffer_bytes": size,
+                "text": f"ALARM: the kernel dropped {n} received frame(s) from this node's full receive queue "
+                        f"(SO_RCVBUF {size} bytes): it did not read the bus in time"}
+
+    def poll(self, stats: BusStats, stamp_ns: int, batch: list, log_event) -> None:
+        """Reads the socket's drop count once a second (one getsockopt), then as ForeignAlarm."""
+        if stamp_ns >= getattr(self, "_due_ns", 0):
+            self._due_ns = stamp_ns + 1_000_000_000
+            self.bus.update_queue_drops()
+            super().poll(stats, stamp_ns, batch, log_event)
+
+
+SO_MEMINFO, SK_MEMINFO_DROPS = 55, 8     # <asm-generic/socket.h>, <linux/sock_diag.h>
+
+
+def socket_drops(sock) -> int | None:
+    """The kernel's count of packets dropped on arrival at this socket (sk_drops: a full receive
+    queue; on UDP also what a socket filter dropped), as `ss -m` shows it; None if unknown."""
+    try:
+        raw = sock.getsockopt(socket.SOL_SOCKET, SO_MEMINFO, 4 * (SK_MEMINFO_DROPS + 1))
+    except (OSError, AttributeError):
+        return None
+    if len(raw) < 4 * (SK_MEMINFO_DROPS + 1):
+        return None
+    return struct.unpack_from("I", raw, 4 * SK_MEMINFO_DROPS)[0]
 
 
 def pack_frame(frame_id: int, data: bytes, timestamp: float) -> bytes:
@@ -164,6 +212,15 @@ class UdpMulticastBus:
 
     def fileno(self) -> int:
         return self._rx.fileno()
+
+    def update_queue_drops(self) -> None:
+        """stats.rx_queue_dropped from the socket's sk_drops.  The kernel counts what the own-port
+        filter drops there too: each datagram this bus sent to the group loops back and is one of
+        them, so those are taken off (one still on its way back makes the figure low for a moment,
+        never high)."""
+        n = socket_drops(self._rx)
+        if n is not None:
+            self.stats.rx_queue_dropped = max(0, n - (self.stats.tx if self.stats.own_filter else 0))
 
     def send(self, frame_id: int, data: bytes) -> bool:
         try:
@@ -285,6 +342,14 @@ class PythonCanBus:
         except (NotImplementedError, AttributeError):
             return -1
 
+    def update_queue_drops(self) -> None:
+        """stats.rx_queue_dropped from the CAN_RAW socket's sk_drops: on a raw CAN socket only a
+        full receive queue adds to it (the kernel's id filters run before; candump -d reads the
+        same count through SO_RXQ_OVFL).  python-can's virtual bus has no socket: stays -1."""
+        n = socket_drops(getattr(self._bus, "socket", None))
+        if n is not None:
+            self.stats.rx_queue_dropped = n
+
     def send(self, frame_id: int, data: bytes) -> bool:
         fd = len(data) > 8      # a CAN FD frame (with bit-rate switch); 8-byte frames stay classic
         return self.send_raw(self._Message(arbitration_id=frame_id, data=data, is_extended_id=True, is_fd=fd,
@@ -349,6 +414,9 @@ class MemoryBus:
 
     def fileno(self) -> int:
         return -1
+
+    def update_queue_drops(self) -> None:
+        """Lossless: nothing to read (rx_queue_dropped stays -1, unknown, like any bus without one)."""
 
     def send(self, frame_id: int, data: bytes) -> bool:
         self.peer.inbox.append(RawFrame(frame_id, bytes(data), self._clock_ns()))

@@ -44,6 +44,9 @@ def test_demo_runs_to_done_and_leaves_two_readable_mcap_files(demo):
     rc, r, logs = demo
     assert rc == 0, r
     assert r["firmware"]["final_state"] == "DONE"
+    # nothing lost in either node's receive queue (and the sender's own filtered frames not counted)
+    assert r["firmware"]["frames"]["bus"]["rx_queue_dropped"] == 0, r["firmware"]["frames"]
+    assert r["sim"]["frames"]["bus"]["rx_queue_dropped"] == 0, r["sim"]["frames"]
     files = sorted(p.name for p in logs.glob("*.mcap"))
     assert len(files) == 2 and any("_firmware_" in f for f in files) and any("_sim_" in f for f in files)
     for path, topics in ((r["firmware"]["log"], {"/can/rx", "/can/tx", "/ctrl/inputs", "/ctrl/command",
@@ -201,6 +204,31 @@ def test_simulator_frozen_mid_run_faults_the_controller_within_four_periods(tmp_
     cmds = read_mcap(fw_sum["log"]).topic("/ctrl/command")
     fault_at = next(i for i, (_, c) in enumerate(cmds) if c["state"] == 15)
     assert all(c["currents_ma"] == [0.0] * 6 and not c["energise"] for _, c in cmds[fault_at:])
+
+
+def test_a_stalled_controller_is_told_the_kernel_dropped_its_frames(tmp_path):
+    """A controller that stops reading (SIGSTOP, 0.6 s) with a receive buffer of ~160 frames:
+    the simulator's frames overflow its queue and the kernel drops them.  The controller says
+    so (journal, /bus/alarm, summary) once it runs again, so lost sensor frames read as its own
+    doing; the simulator, which read all along and sent over a thousand frames its own socket
+    filter dropped (and the kernel counted), reports none."""
+    from drivers.mcap_read import read_mcap
+    sim, fw = _start(tmp_path, ["bus.receive_buffer_bytes=65536"])
+    try:
+        _wait_for(fw, "state RUN")
+        fw.send_signal(signal.SIGSTOP)
+        time.sleep(0.6)
+        fw.send_signal(signal.SIGCONT)
+        seen = _wait_for(fw, "ALARM: the kernel dropped", timeout_s=10.0)
+    finally:
+        fw_sum, sim_sum, rc = _finish(sim, fw)
+    n = fw_sum["frames"]["bus"]["rx_queue_dropped"]
+    print("rx_queue_dropped", n, "sim tx", sim_sum["frames"]["bus"]["tx"])
+    assert n > 0, fw_sum["frames"]
+    assert "from this node's full receive queue (SO_RCVBUF" in seen[-1], seen[-1]
+    alarms = [a for _, a in read_mcap(fw_sum["log"]).topic("/bus/alarm")]
+    assert alarms and 0 < alarms[0]["rx_queue_dropped"] <= n, alarms
+    assert sim_sum["frames"]["bus"]["rx_queue_dropped"] == 0 and sim_sum["frames"]["bus"]["tx"] > 1000, sim_sum["frames"]
 
 
 def test_python_can_and_cantools_read_the_simulator_frames(tmp_path, base_cfg):

@@ -190,3 +190,62 @@ def test_foreign_datagrams_alarm_once_per_decade():
             assert batch[0][2]["rx_foreign_dropped"] == n
     assert [int(t.split()[1]) for _, t in raised] == [1, 10, 150, 1000]
     assert all(level == "warning" for level, _ in raised)
+
+
+@pytest.mark.parametrize("in_kernel", [True, False], ids=["socket-filter", "after-recvfrom"])
+def test_frames_the_kernel_dropped_from_a_full_receive_queue_are_counted_exactly(in_kernel):
+    """A receiver that does not read (a stalled node) while a peer sends more than its queue
+    holds: the kernel drops the rest and rx_queue_dropped is exactly what never arrived.  The
+    sender's own looped-back datagrams, which its socket filter drops and the kernel counts in
+    the same sk_drops, are not drops of its own: its figure stays 0 however much it sends."""
+    port = PORT + 9
+    sender = UdpMulticastBus(GROUP, port, 1 << 21, own_filter=in_kernel)
+    stalled = UdpMulticastBus(GROUP, port, 65536)          # holds ~80 datagrams (truesize ~830 bytes)
+    try:
+        assert sender.stats.rx_queue_dropped == stalled.stats.rx_queue_dropped == -1     # not read yet
+        sent = 2000
+        for i in range(sent):
+            assert sender.send(0x0CFF1090, i.to_bytes(2, "little") * 4)
+            if i % 100 == 99:
+                time.sleep(0.002)        # the loopback backlog (netdev_max_backlog) is not what is tested
+        time.sleep(0.2)
+        got = 0
+        while stalled.recv() is not None:
+            got += 1
+        stalled.update_queue_drops()
+        sender.update_queue_drops()
+        assert 0 < got < sent and stalled.stats.rx_queue_dropped == sent - got, (got, stalled.stats.as_dict())
+        assert sender.recv() is None and sender.stats.rx_queue_dropped == 0, sender.stats.as_dict()
+        assert sender.stats.rx_own_dropped == (0 if in_kernel else sent)
+    finally:
+        sender.close()
+        stalled.close()
+
+
+def test_queue_drops_alarm_per_decade_and_reads_the_socket_once_a_second():
+    from drivers.can.bus import QueueDropAlarm
+
+    class Bus:
+        receive_buffer_bytes = 65536
+
+        def __init__(self):
+            from drivers.can.bus import BusStats
+            self.stats, self.reads, self.kernel = BusStats(), 0, 0
+
+        def update_queue_drops(self):
+            self.reads += 1
+            self.stats.rx_queue_dropped = self.kernel
+
+    bus, raised = Bus(), []
+    alarm = QueueDropAlarm(bus)
+    log = lambda level, text: raised.append((level, text))       # noqa: E731
+    for t_ms, kernel in ((0, 0), (10, 5), (1000, 5), (1500, 40), (2000, 40), (3000, 40), (4000, 3000)):
+        bus.kernel = kernel
+        batch = []
+        alarm.poll(bus.stats, t_ms * 1_000_000, batch, log)
+        if batch:
+            assert batch[0][0] == "/bus/alarm" and batch[0][2]["rx_queue_dropped"] == kernel
+            assert batch[0][2]["receive_buffer_bytes"] == 65536
+    assert bus.reads == 5                      # at 0, 1000, 2000, 3000, 4000 ms
+    assert [int(t.split()[4]) for _, t in raised] == [5, 40, 3000], raised
+    assert all(level == "warning" and "did not read the bus in time" in t for level, t in raised)

@@ -103,6 +103,8 @@ def test_controller_reaches_run_and_closes_the_loop_on_vcan0(clean_run):
     names = [t[1] for t in fw["transitions"]]
     assert names[-2:] == ["RUN", "DONE"], names
     assert fw["frames"]["rx_rejected"] == 0 and sim["frames"]["rx_rejected"] == 0
+    # the CAN_RAW sockets' kernel drop counts were read (-1: unknown) and nothing was lost
+    assert fw["frames"]["bus"]["rx_queue_dropped"] == 0 and sim["frames"]["bus"]["rx_queue_dropped"] == 0
     # closing the loop means the tip followed the 4 m line, measured on the simulator's ground
     # truth: an open loop or a dead link leaves it metres off, a working one within centimetres
     m = hil_summary(fw["log"], sim["log"])
@@ -266,3 +268,30 @@ def test_kernel_filters_keep_foreign_ids_out_of_user_space_but_not_error_frames(
     finally:
         filtered.close()
         unfiltered.close()
+
+
+def test_frames_the_kernel_dropped_from_a_full_can_raw_queue_are_counted_exactly(base_cfg):
+    """A CAN_RAW socket nobody reads (a stalled node) while a peer sends more than its queue
+    holds: rx_queue_dropped, from the socket's sk_drops, is exactly what never arrived."""
+    codec = cc.Codec(DBC)
+    press1 = codec.frame_id("PRESS_1")
+    cfg = dict(base_cfg["bus"], interface="socketcan", channel=IFACE, kernel_filters=False)
+    stalled, sender = open_bus(cfg), open_bus(cfg)
+    try:
+        sent = 0
+        for i in range(3000):
+            sent += sender.send(press1, bytes([i & 0xFF] * 8))
+            if i % 50 == 49:
+                time.sleep(0.005)          # vcan's tx queue, not the receiver's, would drop otherwise
+        time.sleep(1.0)
+        got = 0
+        while stalled.recv() is not None:
+            got += 1
+        stalled.update_queue_drops()
+        sender.update_queue_drops()
+        assert sent > 2000 and 0 < got < sent, (sent, got)
+        assert stalled.stats.rx_queue_dropped == sent - got, (sent, got, stalled.stats.as_dict())
+        assert sender.stats.rx_queue_dropped == 0            # its own frames never reach it
+    finally:
+        stalled.close()
+        sender.close()
