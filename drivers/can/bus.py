@@ -28,6 +28,7 @@ import time
 from dataclasses import dataclass
 
 from drivers.errors import BusInitError
+from drivers.socket_drops import socket_drops
 
 try:  # python-can's own wire format for udp_multicast
     import msgpack
@@ -121,21 +122,6 @@ class QueueDropAlarm(ForeignAlarm):
             self._due_ns = stamp_ns + 1_000_000_000
             self.bus.update_queue_drops()
             super().poll(stats, stamp_ns, batch, log_event)
-
-
-SO_MEMINFO, SK_MEMINFO_DROPS = 55, 8     # <asm-generic/socket.h>, <linux/sock_diag.h>
-
-
-def socket_drops(sock) -> int | None:
-    """The kernel's count of packets dropped on arrival at this socket (sk_drops: a full receive
-    queue; on UDP also what a socket filter dropped), as `ss -m` shows it; None if unknown."""
-    try:
-        raw = sock.getsockopt(socket.SOL_SOCKET, SO_MEMINFO, 4 * (SK_MEMINFO_DROPS + 1))
-    except (OSError, AttributeError):
-        return None
-    if len(raw) < 4 * (SK_MEMINFO_DROPS + 1):
-        return None
-    return struct.unpack_from("I", raw, 4 * SK_MEMINFO_DROPS)[0]
 
 
 def pack_frame(frame_id: int, data: bytes, timestamp: float) -> bytes:

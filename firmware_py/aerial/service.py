@@ -19,6 +19,7 @@ from drivers.mavlink_signing import now_timestamp
 from drivers.mcap_log import json_schema
 from drivers.process import DegradedLogNotice, EventLog, StopFlag
 from drivers.run_marker import RunMarker
+from drivers.socket_drops import drops_or_unknown
 from drivers.timing import CycleWaiter, TimingStats
 from firmware_py.aerial.app import AerialApp
 from firmware_py.aerial.metrics import metrics
@@ -195,10 +196,15 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
         hold_vehicles(app, socks, peers, drain, waiter.wait, t0, logger, rx_batch)
     finally:
         waiter.close()
+        queue_dropped = [drops_or_unknown(s) for s in socks]      # datagrams lost in our full queues
+        for i, n in enumerate(queue_dropped):
+            if n > 0:
+                log_event("warning", f"vehicle {i + 1}: the kernel dropped {n} datagram(s) from this node's full "
+                                     "receive queue: it did not read the link in time")
         summary = {"law": law, "dcc": dcc, "experiment_s": (app.rows[-1]["t_s"] if app.rows else 0.0),
                    "at_stop": at_stop,
                    "clients": [(c.state, c.reason) for c in app.clients], "attitude_lead_s": app.leads(),
-                   "rx_dropped": app.rx_dropped,
+                   "rx_dropped": app.rx_dropped, "rx_queue_dropped": queue_dropped,
                    "timing": stats.summary(),
                    "metrics": metrics(app.rows, app.n, period), "log": str(logger.path),
                    "stopped_by": stop.signal_name or ("fault" if exit_code else "duration")}

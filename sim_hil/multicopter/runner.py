@@ -14,6 +14,7 @@ import time
 from drivers import aerial_config
 from drivers.mcap_log import json_schema
 from drivers.process import DegradedLogNotice, EventLog, StopFlag
+from drivers.socket_drops import drops_or_unknown
 from drivers.timing import CycleWaiter, TimingStats
 from sim_hil.multicopter.sim import MulticopterSim
 
@@ -106,7 +107,8 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
     summary = {"sim_time_s": sim.t, "timing": stats.summary(), "log": str(logger.path),
                "vehicles": [{"sysid": v.sysid, "counters": v.link.counters, "mode": v.link.mode_name,
                              "failsafes": v.link.failsafe_log,
-                             "armed": v.link.armed, "datagrams_in": received[i]} for i, v in enumerate(sim.vehicles)],
+                             "armed": v.link.armed, "datagrams_in": received[i],
+                             "datagrams_queue_dropped": drops_or_unknown(socks[i])} for i, v in enumerate(sim.vehicles)],
                "stopped_by": stop.signal_name or "duration"}
     summary["log_records"] = logger.finish(summary)
     for s in socks:

@@ -116,6 +116,7 @@ def test_offboard_rules_flight_and_loss_failsafe(sim):
     # engaged within COM_OF_LOSS_T (1.0 s) + 0.1 s of the last setpoint
     assert 1.0 < fs["t_s"] - fs["last_setpoint_t_s"] <= 1.1, fs
     counters = summary["vehicles"][0]["counters"]
+    assert summary["vehicles"][0]["datagrams_queue_dropped"] == 0, summary["vehicles"][0]
     assert counters["setpoints"] > 100
     # the last setpoint arrived at least ~6 s after OFFBOARD; the failsafe within COM_OF_LOSS_T + 0.1 s of it
     truth = [r for _, r in log.topic("/sim/vehicle_truth") if r["sysid"] == 1]
@@ -192,6 +193,7 @@ def test_hil_and_lockstep_are_comparable(aerial_hil):
     from rig.aerial import metrics, run
     hil, cfg, ctl = aerial_hil["hil"], aerial_hil["cfg"], aerial_hil["ctl"]
     assert hil["rc"] == 0 and hil["at_stop"] == [["FLYING", ""], ["FLYING", ""]], hil
+    assert hil["rx_queue_dropped"] == [0, 0], hil["rx_queue_dropped"]     # read (-1: unknown), none lost
     locks = [metrics(run(cfg, ctl, "ntsm", True, duration_s=16.0, phase_ticks=ph)["rows"], 2, ctl["period_s"])
              for ph in range(5)]
     for k in ("Xe1", "Ye1", "Xe2", "Ye2"):

@@ -249,3 +249,30 @@ def test_queue_drops_alarm_per_decade_and_reads_the_socket_once_a_second():
     assert bus.reads == 5                      # at 0, 1000, 2000, 3000, 4000 ms
     assert [int(t.split()[4]) for _, t in raised] == [5, 40, 3000], raised
     assert all(level == "warning" and "did not read the bus in time" in t for level, t in raised)
+
+
+def test_socket_drops_of_a_plain_udp_socket_nobody_reads():
+    """The MAVLink links' sockets (no filter): what did not fit is exactly what never arrived."""
+    import socket as so
+    from drivers.socket_drops import drops_or_unknown, socket_drops
+    rx = so.socket(so.AF_INET, so.SOCK_DGRAM)
+    tx = so.socket(so.AF_INET, so.SOCK_DGRAM)
+    try:
+        rx.setsockopt(so.SOL_SOCKET, so.SO_RCVBUF, 32768)
+        rx.bind(("127.0.0.1", 0))
+        rx.setblocking(False)
+        assert socket_drops(rx) == 0
+        for i in range(1000):
+            tx.sendto(bytes(40), rx.getsockname())
+        got = 0
+        while True:
+            try:
+                rx.recv(100)
+            except BlockingIOError:
+                break
+            got += 1
+        assert 0 < got < 1000 and socket_drops(rx) == 1000 - got, (got, socket_drops(rx))
+    finally:
+        rx.close()
+        tx.close()
+    assert drops_or_unknown(None) == -1 and socket_drops(rx) is None        # closed: unknown
