@@ -79,10 +79,12 @@ def format_summary(r: dict) -> str:
               f"p99 {t['wake_latency_us']['p99']:.0f} us, max {t['wake_latency_us']['max']:.0f} us; "
               f"compute p50 {t['compute_us']['p50']:.0f} us; overruns {t['overruns']}",
               f"frames, controller    : sent {fw['frames']['bus']['tx']}, received {fw['frames']['rx_accepted']}, "
-              f"rejected {fw['frames']['rx_rejected']}, queued before its first cycle and not used "
+              f"rejected {fw['frames']['rx_rejected']}, lost in its full receive queue "
+              f"{fw['frames']['bus'].get('rx_queue_dropped', -1)}, queued before its first cycle and not used "
               f"{fw['frames'].get('rx_stale_at_start', 0)}",
               f"frames, simulator     : sent {sim['frames']['bus']['tx']}, received {sim['frames']['rx_accepted']}, "
-              f"rejected {sim['frames']['rx_rejected']}, valve-driver timeouts while the controller ran "
+              f"rejected {sim['frames']['rx_rejected']}, lost in its full receive queue "
+              f"{sim['frames']['bus'].get('rx_queue_dropped', -1)}, valve-driver timeouts while the controller ran "
               f"{m.get('driver_timeouts_while_controller_up', '?')} (after a stall of the controller's commands: "
               f"{m.get('controller_command_gaps_near_timeout', '?')} stalls, "
               f"{m.get('driver_timeouts_unexplained', '?')} unexplained)",
