@@ -3,12 +3,15 @@
 A file left by kill -9 has no summary section; reading it in stream order yields every
 complete record up to the cut, and the caller is told how it ended.  A run logged in parts
 (logging.max_file_mb) is read whole from its first file: each part names the next
-(`log_part_end`); a part that is gone (deleted by logging.keep_total_mb) is said, not skipped.
+(`log_part_end`).  Parts that are gone (the budget, logging.keep_total_mb, deletes a long run's
+middle parts and keeps its first) are said, and the reading goes on with the next part that is
+still there, so the run's end and its summary are read too.
 """
 from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import dataclass, field
 
 from mcap.exceptions import McapError
@@ -22,6 +25,7 @@ class McapContents:
     complete: bool = True
     warning: str = ""
     parts: list = field(default_factory=list)      # the files read, in order
+    missing_parts: list = field(default_factory=list)   # the run's parts named but gone, in order
 
     def topic(self, name: str) -> list:
         return self.messages.get(name, [])
@@ -48,8 +52,15 @@ def read_mcap(path: str, follow_parts: bool = True) -> McapContents:
         nxt = os.path.join(os.path.dirname(path), str(out.metadata.pop("log_part_end").get("next", "")))
         if not os.path.isfile(nxt):
             out.complete = False
-            out.warning = (out.warning + "; " if out.warning else "") + f"{nxt}: the next part of the run is missing"
-            break
+            later, gone = _next_surviving_part(nxt)
+            out.missing_parts += gone
+            what = (f"{gone[0]} to {os.path.basename(gone[-1])}: {len(gone)} parts of the run are missing"
+                    if len(gone) > 1 else f"{gone[0]}: the next part of the run is missing")
+            out.warning = (out.warning + "; " if out.warning else "") + what + \
+                (f" (deleted by the log budget?); read on from {later}" if later else "")
+            if later is None:
+                break
+            nxt = later
         part = _read_one(nxt)
         for topic, records in part.messages.items():
             out.messages.setdefault(topic, []).extend(records)
@@ -58,6 +69,24 @@ def read_mcap(path: str, follow_parts: bool = True) -> McapContents:
         out.warning = "; ".join(w for w in (out.warning, part.warning) if w)
         out.parts.append(nxt)
     return out
+
+
+_PART = re.compile(r"^(?P<stem>.+)\.part(?P<n>\d+)\.mcap$")
+
+
+def _next_surviving_part(missing: str) -> tuple[str | None, list]:
+    """The first part after `missing` (<stem>.partN.mcap) still on disk, and the parts gone
+    before it (paths, from `missing` on)."""
+    m = _PART.match(os.path.basename(missing))
+    if m is None:
+        return None, [missing]
+    d, stem, n = os.path.dirname(missing), m["stem"], int(m["n"])
+    later = sorted(int(x["n"]) for x in map(_PART.match, os.listdir(d or "."))
+                   if x and x["stem"] == stem and int(x["n"]) > n)
+    if not later:
+        return None, [missing]
+    return os.path.join(d, f"{stem}.part{later[0]}.mcap"), \
+        [os.path.join(d, f"{stem}.part{k}.mcap") for k in range(n, later[0])]
 
 
 def _read_one(path: str) -> McapContents:

@@ -69,10 +69,13 @@ def format_summary(r: dict) -> str:
              f"controller final state : {fw['final_state']} ({fw['reason']})"]
     if "tip_error_truth" in m:
         e, em = m["tip_error_truth"], m["tip_error_measured"]
-        lines += [f"bucket-tip error (truth): max {e['max_abs_m'] * 100:.2f} cm, mean {e['mean_abs_m'] * 100:.2f} cm "
-                  f"(vertical, {e['samples']} samples)",
-                  f"bucket-tip error (as the controller measured): max {em['max_abs_m'] * 100:.2f} cm, "
-                  f"mean {em['mean_abs_m'] * 100:.2f} cm"]
+
+        def tip(name: str, st: dict, extra: str = "") -> str:
+            if not st["samples"]:           # the log parts that held the RUN window are gone (budget)
+                return f"{name}: no samples in the RUN window (see the log warnings below)"
+            return f"{name}: max {st['max_abs_m'] * 100:.2f} cm, mean {st['mean_abs_m'] * 100:.2f} cm{extra}"
+        lines += [tip("bucket-tip error (truth)", e, f" (vertical, {e['samples']} samples)"),
+                  tip("bucket-tip error (as the controller measured)", em)]
     else:
         lines.append(f"bucket-tip error: {m.get('error')}")
     lines += [f"loop timing            : {t['cycles']} cycles, wake latency p50 {t['wake_latency_us']['p50']:.0f} us, "

@@ -203,10 +203,30 @@ def test_the_reader_reads_a_run_in_parts_whole_and_says_when_a_part_is_gone(tmp_
     assert [t for t, _ in whole.topic("/x")] == list(range(4000))
     assert whole.metadata["run_summary"]["note"] == "end" and whole.metadata["config"]["path"] == "cfg.yaml"
     assert len(read_mcap(path, follow_parts=False).topic("/x")) < 4000
-    os.unlink(res["parts"][2])
+    (tmp_path / "small").mkdir()
+    path, res = _log_in_parts(tmp_path / "small", max_file_bytes=25_000)
+    parts = res["parts"]
+    assert len(parts) >= 5, parts
+    gone_times = {t for t, _ in read_mcap(parts[2], follow_parts=False).topic("/x")}
+    os.unlink(parts[2])
     cut = read_mcap(path)
-    assert not cut.complete and "the next part of the run is missing" in cut.warning and res["parts"][2] in cut.warning
-    assert cut.parts == res["parts"][:2] and [t for t, _ in cut.topic("/x")] == list(range(len(cut.topic("/x"))))
+    # the gap is named, and the reading goes on with the part after it, to the run's end
+    assert not cut.complete and cut.missing_parts == [parts[2]], cut.warning
+    assert f"{parts[2]}: the next part of the run is missing" in cut.warning and f"read on from {parts[3]}" in cut.warning
+    assert cut.parts == parts[:2] + parts[3:] and cut.metadata["run_summary"]["note"] == "end"
+    times = [t for t, _ in cut.topic("/x")]
+    assert times == sorted(set(range(4000)) - gone_times) and gone_times and times[-1] == 3999
+    # two in a row
+    os.unlink(parts[3])
+    cut = read_mcap(path)
+    assert cut.missing_parts == [parts[2], parts[3]] and cut.parts == parts[:2] + parts[4:]
+    assert "2 parts of the run are missing" in cut.warning and cut.metadata["run_summary"]["note"] == "end"
+    # nothing after the gap: said, and what is there still read
+    for q in parts[4:]:
+        os.unlink(q)
+    cut = read_mcap(path)
+    assert cut.parts == parts[:2] and cut.missing_parts == [parts[2]] and "read on" not in cut.warning
+    assert "run_summary" not in cut.metadata and cut.topic("/x")[0][0] == 0
 
 
 def test_an_aerial_recording_from_before_the_budget_keys_still_replays():
