@@ -60,6 +60,12 @@ def replay(path: str, overrides: dict | None = None) -> dict:
                if r["name"] == "FAULT" and r["fault_bits"] & F_RESTART}
     if not inputs:
         raise ValueError(f"{path}: no /ctrl/inputs records to replay")
+    # a gap (log parts deleted by the budget, records the writer dropped): the controller's state
+    # after it is unknown, so the replay ends at the last cycle before it
+    gap = next((i for i in range(1, len(inputs)) if inputs[i]["cycle"] != inputs[i - 1]["cycle"] + 1), None)
+    not_replayed = 0
+    if gap is not None:
+        not_replayed, inputs = len(inputs) - gap, inputs[:gap]
     mismatched, max_diff, first = 0, 0.0, None
     for rec in inputs:
         if app.k in reloads and not overrides:
@@ -90,7 +96,8 @@ def replay(path: str, overrides: dict | None = None) -> dict:
         mismatched += bad
     return {"log": path, "cycles": len(inputs), "mismatched_cycles": mismatched, "max_abs_output_diff": max_diff,
             "first_mismatch": first, "overrides": overrides or {}, "recording_complete": log.complete,
-            "keys_from_current_config": filled}
+            "keys_from_current_config": filled, "cycles_after_a_gap_not_replayed": not_replayed,
+            "missing_parts": log.missing_parts}
 
 
 def main(path: str, overrides: dict, as_json: bool) -> int:
@@ -105,6 +112,9 @@ def main(path: str, overrides: dict, as_json: bool) -> int:
         unit = "(setpoint field units)" if r.get("kind") == "aerial" else "mA"
         print(f"{r['cycles']} cycles replayed from {path}: {r['mismatched_cycles']} differ, "
               f"max |output difference| {r['max_abs_output_diff']:.6g} {unit}")
+        if r.get("cycles_after_a_gap_not_replayed"):
+            print(f"{r['cycles_after_a_gap_not_replayed']} recorded cycles after a gap in the recording not replayed"
+                  + (f" (log parts missing: {', '.join(r['missing_parts'])})" if r.get("missing_parts") else ""))
         if r["first_mismatch"]:
             m = r["first_mismatch"]
             print(f"first difference at cycle {m['cycle']}: {m['signal']} recorded {m['recorded']} replayed {m['replayed']}")

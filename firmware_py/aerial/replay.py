@@ -79,6 +79,13 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
                       + [("tx", r) for _, r in log.topic("/mavlink/tx")], key=lambda e: e[1]["seq"])
     seqs = [e[1]["seq"] for e in timeline]
     gaps = (seqs[-1] + 1 - seqs[0]) - len(set(seqs))       # records the writer dropped
+    not_replayed = 0
+    if log.missing_parts:
+        # log parts deleted by the budget: what the controller heard then is gone, so the replay
+        # ends where the first of them began (the first jump in the sequence)
+        cut = next((i for i in range(1, len(seqs)) if seqs[i] > seqs[i - 1] + 1), len(seqs))
+        not_replayed = sum(1 for kind, _ in timeline[cut:] if kind == "cycle")
+        timeline = timeline[:cut]
     sent_after = {}                                       # a cycle's datagrams follow its seq
     cur = None
     for kind, r in timeline:
@@ -129,4 +136,5 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
             "mismatched_cycles": mismatched, "max_abs_output_diff": max_diff, "first_mismatch": first,
             "overrides": {k: ("<redacted>" if k == "link.signing_key_hex" else v) for k, v in (overrides or {}).items()},
             "recording_complete": log.complete and gaps == 0,
-            "records": len(timeline), "missing_records": gaps}
+            "records": len(timeline), "missing_records": gaps,
+            "cycles_after_a_gap_not_replayed": not_replayed, "missing_parts": log.missing_parts}

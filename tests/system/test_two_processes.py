@@ -231,6 +231,31 @@ def test_a_stalled_controller_is_told_the_kernel_dropped_its_frames(tmp_path):
     assert sim_sum["frames"]["bus"]["rx_queue_dropped"] == 0 and sim_sum["frames"]["bus"]["tx"] > 1000, sim_sum["frames"]
 
 
+def test_a_run_logged_in_parts_replays_whole_and_up_to_a_missing_part(tmp_path):
+    """A HIL run whose logs are cut into parts of 0.3 MB: replay reads the controller's parts
+    as one recording and matches every cycle; with a middle part gone (as the budget deletes
+    them) it matches every cycle before the gap and says how many after it were not replayed,
+    instead of reporting the controller changed."""
+    rc, r = run_demo(str(CONFIG), [f"logging.directory={tmp_path}", f"bus.port={PORT}", "logging.max_file_mb=0.3"],
+                     quiet=True)
+    assert rc == 0, r
+    parts = r["firmware"]["log_records"]["parts"]
+    assert len(parts) >= 3, parts
+    exe = os.path.join(BIN, "firmware-py")
+
+    def replay():
+        out = subprocess.run([exe, "replay", parts[0], "--json"], capture_output=True, text=True, timeout=120)
+        return out.returncode, json.loads(out.stdout)
+    code, whole = replay()
+    assert code == 0 and whole["mismatched_cycles"] == 0 and whole["cycles"] == r["firmware"]["timing"]["cycles"], whole
+    assert whole["cycles_after_a_gap_not_replayed"] == 0 and whole["missing_parts"] == []
+    os.unlink(parts[1])
+    code, cut = replay()
+    assert code == 0 and cut["mismatched_cycles"] == 0 and cut["missing_parts"] == [parts[1]], cut
+    assert 0 < cut["cycles"] < whole["cycles"] and cut["cycles_after_a_gap_not_replayed"] > 0, cut
+    assert cut["cycles"] + cut["cycles_after_a_gap_not_replayed"] < whole["cycles"]     # part 2's are gone
+
+
 def test_python_can_and_cantools_read_the_simulator_frames(tmp_path, base_cfg):
     """An independent client — python-can's own udp_multicast bus and cantools' decoder, as a
     user's `cantools monitor -i udp_multicast` would — reads and decodes our traffic."""
