@@ -245,6 +245,27 @@ def test_replay_of_the_aerial_recording_is_bit_exact_and_a_gain_change_shows(aer
     assert "SET_ATTITUDE_TARGET" in changed["first_mismatch"]["signal"]
 
 
+def test_an_aerial_recording_with_a_part_gone_replays_up_to_the_gap(aerial_hil):
+    """The budget deletes a long run's middle parts: replay ends where the first gone part began
+    (what the controller heard then is lost) and counts the cycles after it, instead of reporting
+    mismatches from there on.  The recording is the HIL flight's, its records from seq 4000 to
+    6000 taken out as a deleted part would take them."""
+    import glob
+    from firmware_py.aerial.replay import replay_aerial
+    path = glob.glob(os.path.join(str(aerial_hil["dir"]), "*_aerial_*.mcap"))[0]
+    whole = replay_aerial(read_mcap(path), path, None)
+    log = read_mcap(path)
+    for topic in ("/mavlink/rx", "/mavlink/tx", "/aerial/cycle"):
+        log.messages[topic] = [(t, r) for t, r in log.messages[topic] if not 4000 <= r["seq"] < 6000]
+    log.missing_parts, log.complete = [path[:-5] + ".part2.mcap"], False
+    cut = replay_aerial(log, path, None)
+    before = sum(1 for _, r in log.topic("/aerial/cycle") if r["seq"] < 4000)
+    after = sum(1 for _, r in log.topic("/aerial/cycle") if r["seq"] >= 6000)
+    assert whole["mismatched_cycles"] == 0 and whole["cycles_after_a_gap_not_replayed"] == 0
+    assert cut["mismatched_cycles"] == 0 and cut["cycles"] == before and cut["cycles_after_a_gap_not_replayed"] == after
+    assert 0 < before < whole["cycles"] and after > 0 and cut["missing_parts"] == log.missing_parts
+
+
 def _trajectory_cycles(path):
     """Cycle numbers whose datagrams include an attitude setpoint: the law's output, after take-off."""
     import bisect
