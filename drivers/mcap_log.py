@@ -17,9 +17,9 @@ goes on, and the owner never waits at exit on a queue nobody reads.
 A node that runs for days (a daemon held safe after an unclean restart logs ~62 kB/s, 5.4 GB a
 day) can cut its log into parts (`max_file_bytes`: each part a whole MCAP file with every channel,
 the run's metadata and a `log_part` record naming the first and previous part) and keep the
-directory's run logs under a total (`keep_total_bytes`: the oldest go first, never what a live
-writer holds, in this process or another: its current part and its run's first part), as
-journald's SystemMaxUse does.
+directory's run logs under a total (`keep_total_bytes`: runs' middle parts first, then the
+oldest files; never what a live writer holds, in this process or another: its current part and
+its run's first part), as journald's SystemMaxUse does.
 """
 from __future__ import annotations
 
@@ -51,6 +51,7 @@ def json_schema(properties: dict, title: str) -> dict:
 
 
 RUN_LOG = re.compile(r"^\d{8}T\d{6}Z_.+\.mcap$")     # run_log_path's names and their parts
+_PART_OF = re.compile(r"^(?P<stem>.+?)(?:\.part(?P<n>\d+))?\.mcap$")
 
 
 def part_path(path: str, part: int) -> str:
@@ -84,15 +85,18 @@ def _unlink_unless_live(full: str) -> bool | None:
 
 
 def enforce_budget(directory: str, keep_total_bytes: int, writing: str) -> tuple[list, int]:
-    """Delete the oldest run logs in directory (by modification time) until the run logs there
-    take at most keep_total_bytes; returns (what was deleted, the run logs' total after).  Never
-    deleted: the file being written, and what any live writer holds (its current part and its
-    run's first part, where the run's start and configuration are), in this process or another
-    one sharing the directory (the simulator beside the controller).  Only names run_log_path
-    makes are touched, and nothing else in the directory."""
+    """Delete run logs in directory until the run logs there take at most keep_total_bytes;
+    returns (what was deleted, the run logs' total after).  First the middle parts of runs
+    (neither a run's first part, with its start and configuration, nor its last, with its end
+    and summary), oldest first by modification time, then whole files oldest first.  So a
+    controller held safe for days after a crash eats its own middle parts before the start and
+    the end of the run that crashed.  Never deleted: the file being written, and what any live
+    writer holds (its current part and its run's first part), in this process or another one
+    sharing the directory (the simulator beside the controller).  Only names run_log_path makes
+    are touched, and nothing else in the directory."""
     if keep_total_bytes <= 0:
         return [], 0
-    files = []
+    files, last_part = [], {}
     for name in os.listdir(directory):
         full = os.path.join(directory, name)
         if RUN_LOG.match(name) and os.path.isfile(full):
@@ -100,10 +104,15 @@ def enforce_budget(directory: str, keep_total_bytes: int, writing: str) -> tuple
                 st = os.stat(full)
             except OSError:
                 continue
-            files.append((st.st_mtime_ns, name, full, st.st_size))
+            m = _PART_OF.match(name)
+            stem, n = m["stem"], int(m["n"] or 1)
+            last_part[stem] = max(last_part.get(stem, 0), n)
+            files.append((st.st_mtime_ns, name, full, st.st_size, stem, n))
     total = sum(f[3] for f in files)
     deleted = []
-    for _, _, full, size in sorted(files):
+    # (an edge, oldest): the middle parts of every run go before any run's first or last part
+    order = sorted(files, key=lambda f: (f[5] == 1 or f[5] == last_part[f[4]], f[0], f[1]))
+    for _, _, full, size, _, _ in order:
         if total <= keep_total_bytes:
             break
         if os.path.abspath(full) == os.path.abspath(writing):
@@ -190,7 +199,7 @@ def _writer_main(path: str, channels: dict, metadata: dict, q, result_q, flush_p
         if n > 1:
             _say(6, f"log continues in {name}")
         if gone:
-            _say(5, f"logging.keep_total_mb {keep_total_bytes / 1e6:g}: deleted the oldest run logs "
+            _say(5, f"logging.keep_total_mb {keep_total_bytes / 1e6:g}: deleted run logs (middle parts first, then the oldest) "
                     f"{', '.join(os.path.basename(g) for g in gone)}")
         if left > keep_total_bytes:
             _say(4, f"logging.keep_total_mb {keep_total_bytes / 1e6:g}: the run logs take {left / 1e6:.3g} MB: "

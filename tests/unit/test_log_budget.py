@@ -89,21 +89,42 @@ def test_the_budget_deletes_the_oldest_run_logs_first_and_nothing_else(tmp_path)
     assert enforce_budget(str(tmp_path), 0, str(mine)) == ([], 0) and new.exists()          # 0: keep all
 
 
-def test_a_run_that_outgrows_the_budget_deletes_its_own_oldest_parts_not_the_current_one(tmp_path, capfd):
-    stale = _file(tmp_path, "20261201T000000Z_sim_5.mcap", 50_000, 1000)
+def test_a_run_that_outgrows_the_budget_deletes_middle_parts_and_keeps_every_runs_start_and_end(tmp_path, capfd):
+    """An older run in three parts beside a live run that outgrows the budget: what goes is the
+    middle parts, the older run's and then the live run's own, oldest first; the older run's first
+    and last part (its start and configuration, its end and summary: a crashed run's last moments)
+    and the live run's first and current part stay."""
+    old = [_file(tmp_path, f"20261201T000000Z_firmware_5{sfx}.mcap", 30_000, age)
+           for sfx, age in (("", 1200), (".part2", 1100), (".part3", 1000))]
     path, res = _log_in_parts(tmp_path, records=6000, max_file_bytes=60_000, keep_total_bytes=150_000)
-    assert str(stale) in res["deleted"] and not stale.exists()
+    assert str(old[1]) in res["deleted"] and not old[1].exists()
+    assert old[0].exists() and old[2].exists(), res["deleted"]
     err = capfd.readouterr().err                 # the writer's journal lines
-    assert f"<5>mcap-writer: logging.keep_total_mb 0.15: deleted the oldest run logs {stale.name}" in err, err
+    assert f"<5>mcap-writer: logging.keep_total_mb 0.15: deleted run logs (middle parts first, then the oldest) {old[1].name}" in err, err
     assert f"<6>mcap-writer: log continues in {res['parts'][1]}" in err
     left = [p for p in res["parts"] if os.path.exists(p)]
     # the current part and the first (the run's start) stay; the middle parts went, oldest first
     assert res["parts"][-1] in left and res["parts"][0] in left and len(left) < len(res["parts"]), res
     assert left == res["parts"][:1] + res["parts"][len(res["parts"]) - len(left) + 1:]
-    assert sum(os.path.getsize(p) for p in left[:-1]) <= 150_000
+    assert set(res["deleted"]) == {str(old[1])} | (set(res["parts"]) - set(left))
+    assert sum(os.path.getsize(p) for p in left[:-1]) + 60_000 <= 150_000
     # what is left is still whole and in order
     times = [t for p in left for _, t, _ in _read(p)[1]]
     assert times == sorted(times) and times[0] == 0 and times[-1] == 5999
+
+
+def test_middle_parts_go_before_any_runs_first_or_last_part(tmp_path):
+    """Run A (older, four parts) and run B (newer, three parts), nothing live: the budget takes
+    A's and B's middle parts, oldest first, before the oldest first or last part of either."""
+    a = [_file(tmp_path, f"20261201T000000Z_firmware_1{sfx}.mcap", 10_000, age)
+         for sfx, age in (("", 900), (".part2", 800), (".part3", 700), (".part4", 600))]
+    b = [_file(tmp_path, f"20261202T000000Z_sim_2{sfx}.mcap", 10_000, age)
+         for sfx, age in (("", 500), (".part2", 400), (".part3", 300))]
+    deleted, left = enforce_budget(str(tmp_path), 45_000, "")
+    assert deleted == [str(a[1]), str(a[2]), str(b[1])] and left == 40_000, (deleted, left)
+    deleted, left = enforce_budget(str(tmp_path), 25_000, "")
+    assert deleted == [str(a[0]), str(a[3])] and left == 20_000      # then whole files, oldest first
+    assert b[0].exists() and b[2].exists()
 
 
 def _fill(log, first, n):
