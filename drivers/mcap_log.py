@@ -54,6 +54,12 @@ RUN_LOG = re.compile(r"^\d{8}T\d{6}Z_.+\.mcap$")     # run_log_path's names and 
 _PART_OF = re.compile(r"^(?P<stem>.+?)(?:\.part(?P<n>\d+))?\.mcap$")
 
 
+def split_part(name: str) -> tuple[str, int]:
+    """(stem, part number) of a run log's file name: 'X.mcap' is part 1 of X, 'X.part7.mcap' part 7."""
+    m = _PART_OF.match(name)
+    return (m["stem"], int(m["n"] or 1)) if m else (name, 1)
+
+
 def part_path(path: str, part: int) -> str:
     """The file of a run's part (1: the run's own path; then <stem>.part<n>.mcap)."""
     if part == 1:
@@ -104,8 +110,7 @@ def enforce_budget(directory: str, keep_total_bytes: int, writing: str) -> tuple
                 st = os.stat(full)
             except OSError:
                 continue
-            m = _PART_OF.match(name)
-            stem, n = m["stem"], int(m["n"] or 1)
+            stem, n = split_part(name)
             last_part[stem] = max(last_part.get(stem, 0), n)
             files.append((st.st_mtime_ns, name, full, st.st_size, stem, n))
     total = sum(f[3] for f in files)

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import json
 import os
-import re
 from dataclasses import dataclass, field
 
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
+
+from drivers.mcap_log import split_part
 
 
 @dataclass
@@ -71,19 +72,14 @@ def read_mcap(path: str, follow_parts: bool = True) -> McapContents:
     return out
 
 
-_PART = re.compile(r"^(?P<stem>.+)\.part(?P<n>\d+)\.mcap$")
-
-
 def _next_surviving_part(missing: str) -> tuple[str | None, list]:
     """The first part after `missing` (<stem>.partN.mcap) still on disk, and the parts gone
     before it (paths, from `missing` on)."""
-    m = _PART.match(os.path.basename(missing))
-    if m is None:
-        return None, [missing]
-    d, stem, n = os.path.dirname(missing), m["stem"], int(m["n"])
-    later = sorted(int(x["n"]) for x in map(_PART.match, os.listdir(d or "."))
-                   if x and x["stem"] == stem and int(x["n"]) > n)
-    if not later:
+    d = os.path.dirname(missing)
+    stem, n = split_part(os.path.basename(missing))
+    later = sorted(k for s, k in (split_part(x) for x in os.listdir(d or ".") if x.endswith(".mcap"))
+                   if s == stem and k > n)
+    if n == 1 or not later:
         return None, [missing]
     return os.path.join(d, f"{stem}.part{later[0]}.mcap"), \
         [os.path.join(d, f"{stem}.part{k}.mcap") for k in range(n, later[0])]

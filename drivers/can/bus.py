@@ -109,6 +109,7 @@ class QueueDropAlarm(ForeignAlarm):
     def __init__(self, bus):
         super().__init__()
         self.bus = bus
+        self._due_ns = 0
 
     def alarm(self, stats: BusStats, n: int) -> dict:
         size = getattr(self.bus, "receive_buffer_bytes", 0)
@@ -118,7 +119,7 @@ class QueueDropAlarm(ForeignAlarm):
 
     def poll(self, stats: BusStats, stamp_ns: int, batch: list, log_event) -> None:
         """Reads the socket's drop count once a second (one getsockopt), then as ForeignAlarm."""
-        if stamp_ns >= getattr(self, "_due_ns", 0):
+        if stamp_ns >= self._due_ns:
             self._due_ns = stamp_ns + 1_000_000_000
             self.bus.update_queue_drops()
             super().poll(stats, stamp_ns, batch, log_event)
