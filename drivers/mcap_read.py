@@ -27,6 +27,9 @@ class McapContents:
     warning: str = ""
     parts: list = field(default_factory=list)      # the files read, in order
     missing_parts: list = field(default_factory=list)   # the run's parts named but gone, in order
+    # (last log time before, first log time after) each run of missing parts: nothing is known
+    # of what happened in between, so no analysis may read the silence there as a stall
+    unlogged_ns: list = field(default_factory=list)
 
     def topic(self, name: str) -> list:
         return self.messages.get(name, [])
@@ -51,6 +54,7 @@ def read_mcap(path: str, follow_parts: bool = True) -> McapContents:
     out.parts = [path]
     while follow_parts and isinstance(out.metadata.get("log_part_end"), dict):
         nxt = os.path.join(os.path.dirname(path), str(out.metadata.pop("log_part_end").get("next", "")))
+        gone = []
         if not os.path.isfile(nxt):
             out.complete = False
             later, gone = _next_surviving_part(nxt)
@@ -63,6 +67,8 @@ def read_mcap(path: str, follow_parts: bool = True) -> McapContents:
                 break
             nxt = later
         part = _read_one(nxt)
+        if gone and later is not None:
+            out.unlogged_ns.append((_last_ns(out.messages), _first_ns(part.messages)))
         for topic, records in part.messages.items():
             out.messages.setdefault(topic, []).extend(records)
         out.metadata.update(part.metadata)          # the run's own metadata is the same in each part
@@ -70,6 +76,14 @@ def read_mcap(path: str, follow_parts: bool = True) -> McapContents:
         out.warning = "; ".join(w for w in (out.warning, part.warning) if w)
         out.parts.append(nxt)
     return out
+
+
+def _last_ns(messages: dict) -> int | None:
+    return max((recs[-1][0] for recs in messages.values() if recs), default=None)
+
+
+def _first_ns(messages: dict) -> int | None:
+    return min((recs[0][0] for recs in messages.values() if recs), default=None)
 
 
 def _next_surviving_part(missing: str) -> tuple[str | None, list]:

@@ -55,24 +55,36 @@ def hil_summary(fw_path: str, sim_path: str) -> dict:
     cmd_t = [t for t, _ in fw.topic("/ctrl/command")]
     fw_end = max(cmd_t, default=t1)
     records = [(t, v["timed_out"]) for t, v in sim.topic("/sim/valve_driver") if t <= fw_end]
-    gaps, per_driver, unexplained = attribute_timeouts(cmd_t, records, cfg["simulation"]["valve_driver_timeout_s"],
-                                                       cfg["controller"]["period_s"])
+    gaps, per_driver, unexplained, unknown = attribute_timeouts(
+        cmd_t, records, cfg["simulation"]["valve_driver_timeout_s"], cfg["controller"]["period_s"],
+        unlogged_ns=fw.unlogged_ns + sim.unlogged_ns)
     out["driver_timeouts_while_controller_up"] = per_driver
     out["controller_command_gaps_near_timeout"] = gaps
     out["driver_timeouts_unexplained"] = unexplained
+    out["driver_timeouts_in_unlogged_spans"] = unknown
     return out
 
 
 def attribute_timeouts(cmd_ns: list, driver_records: list, timeout_s: float, period_s: float,
-                       notice_s: float = 0.2) -> tuple[int, int]:
+                       notice_s: float = 0.2, unlogged_ns: list = ()) -> tuple[int, int, int, int]:
     """A valve-driver timeout is the driver doing its job when the controller's commands really
     stopped for about that long (this VM stalls whole processes for tens of ms now and then); one
     without such a gap in the controller's own command log shortly before it is a fault of ours.
     cmd_ns: log times of the controller's commands; driver_records: (log time, timed_out per
     driver).  A gap counts when it is longer than the timeout less one period; a timeout's onset
-    is explained by a gap that began before it and ended at most notice_s earlier.  Returns
-    (gaps, timeouts counted per driver, unexplained onsets)."""
-    gaps = [(a, b) for a, b in zip(cmd_ns, cmd_ns[1:]) if b - a > (timeout_s - period_s) * 1e9]
+    is explained by a gap that began before it and ended at most notice_s earlier.
+    unlogged_ns: (before, after) spans where either log lost parts (McapContents.unlogged_ns).
+    Silence there is the log's, not the controller's, so a command gap over one is no stall, and
+    a timeout first seen in or just after one can be neither explained nor blamed.  Returns
+    (gaps, timeouts counted per driver, unexplained onsets, onsets in unlogged spans)."""
+    late = notice_s * 1e9
+    spans = [(a, b) for a, b in unlogged_ns if a is not None and b is not None]
+
+    def unlogged(a: int, b: int) -> bool:
+        return any(a <= sb and sa <= b for sa, sb in spans)
+
+    gaps = [(a, b) for a, b in zip(cmd_ns, cmd_ns[1:])
+            if b - a > (timeout_s - period_s) * 1e9 and not unlogged(a, b)]
     was = [False] * (len(driver_records[0][1]) if driver_records else 0)
     onsets, per_driver = [], 0
     for t, now in driver_records:
@@ -81,8 +93,9 @@ def attribute_timeouts(cmd_ns: list, driver_records: list, timeout_s: float, per
             onsets.append(t)
             per_driver += new
         was = now
-    late = notice_s * 1e9
-    return len(gaps), per_driver, sum(1 for t in onsets if not any(a <= t <= b + late for a, b in gaps))
+    unknown = [t for t in onsets if any(a <= t <= b + late for a, b in spans)]
+    blamed = sum(1 for t in onsets if t not in unknown and not any(a <= t <= b + late for a, b in gaps))
+    return len(gaps), per_driver, blamed, len(unknown)
 
 
 def sample_delivery(inputs: list, message: str = "ANG_BOOM") -> dict | None:

@@ -90,7 +90,9 @@ def format_summary(r: dict) -> str:
               f"{sim['frames']['bus'].get('rx_queue_dropped', -1)}, valve-driver timeouts while the controller ran "
               f"{m.get('driver_timeouts_while_controller_up', '?')} (after a stall of the controller's commands: "
               f"{m.get('controller_command_gaps_near_timeout', '?')} stalls, "
-              f"{m.get('driver_timeouts_unexplained', '?')} unexplained)",
+              f"{m.get('driver_timeouts_unexplained', '?')} unexplained"
+              + (f", {m['driver_timeouts_in_unlogged_spans']} where a log lost parts"
+                 if m.get("driver_timeouts_in_unlogged_spans") else "") + ")",
               f"MCAP logs             : {fw['log']}", f"                        {sim['log']}"]
     for w in m.get("warnings", []):
         lines.append(f"warning: {w}")

@@ -254,6 +254,11 @@ def test_a_run_logged_in_parts_replays_whole_and_up_to_a_missing_part(tmp_path):
     assert code == 0 and cut["mismatched_cycles"] == 0 and cut["missing_parts"] == [parts[1]], cut
     assert 0 < cut["cycles"] < whole["cycles"] and cut["cycles_after_a_gap_not_replayed"] > 0, cut
     assert cut["cycles"] + cut["cycles_after_a_gap_not_replayed"] < whole["cycles"]     # part 2's are gone
+    # the seconds of the lost part are the log's silence, not a stall of the controller's commands
+    from firmware_py.analysis import hil_summary
+    m = hil_summary(parts[0], r["sim"]["log"])
+    assert m["controller_command_gaps_near_timeout"] == 0 and m["driver_timeouts_unexplained"] == 0, m
+    assert m["driver_timeouts_while_controller_up"] == m["driver_timeouts_in_unlogged_spans"] == 0, m
 
 
 def test_python_can_and_cantools_read_the_simulator_frames(tmp_path, base_cfg):

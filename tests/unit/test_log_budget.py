@@ -237,11 +237,15 @@ def test_the_reader_reads_a_run_in_parts_whole_and_says_when_a_part_is_gone(tmp_
     assert cut.parts == parts[:2] + parts[3:] and cut.metadata["run_summary"]["note"] == "end"
     times = [t for t, _ in cut.topic("/x")]
     assert times == sorted(set(range(4000)) - gone_times) and gone_times and times[-1] == 3999
+    # the span nothing is known of: from the last record before the gap to the first after it
+    assert cut.unlogged_ns == [(min(gone_times) - 1, max(gone_times) + 1)] and whole.unlogged_ns == []
     # two in a row
+    gone_times |= {t for t, _ in read_mcap(parts[3], follow_parts=False).topic("/x")}
     os.unlink(parts[3])
     cut = read_mcap(path)
     assert cut.missing_parts == [parts[2], parts[3]] and cut.parts == parts[:2] + parts[4:]
     assert "2 parts of the run are missing" in cut.warning and cut.metadata["run_summary"]["note"] == "end"
+    assert cut.unlogged_ns == [(min(gone_times) - 1, max(gone_times) + 1)]
     # nothing after the gap: said, and what is there still read
     for q in parts[4:]:
         os.unlink(q)

@@ -44,8 +44,26 @@ def test_a_driver_timeout_is_explained_only_by_a_gap_in_the_controllers_commands
         return [(t * ms, [t in timed_out_at] * 2) for t in range(0, 1000, 20)]
 
     stall = commands(range(400, 460, 10))        # 390 -> 460 ms: a 70 ms gap
-    assert attribute_timeouts(stall, driver({440, 460}), 0.050, 0.010) == (1, 2, 0)     # explained
-    assert attribute_timeouts(commands(()), driver({440, 460}), 0.050, 0.010) == (0, 2, 1)   # no stall
-    assert attribute_timeouts(stall, driver({800}), 0.050, 0.010) == (1, 2, 1)          # long after it
+    assert attribute_timeouts(stall, driver({440, 460}), 0.050, 0.010) == (1, 2, 0, 0)  # explained
+    assert attribute_timeouts(commands(()), driver({440, 460}), 0.050, 0.010) == (0, 2, 1, 0)  # no stall
+    assert attribute_timeouts(stall, driver({800}), 0.050, 0.010) == (1, 2, 1, 0)  # long after it
     short = commands((400, 410))                 # 390 -> 420 ms: 30 ms, under timeout - period
-    assert attribute_timeouts(short, driver({440}), 0.050, 0.010) == (0, 2, 1)
+    assert attribute_timeouts(short, driver({440}), 0.050, 0.010) == (0, 2, 1, 0)
+
+
+def test_silence_where_a_log_lost_parts_is_neither_a_stall_nor_a_fault():
+    """The log budget deleted a middle part: the command log's gap there is the log's, so it
+    explains nothing, and a timeout first seen in or just after the lost span is counted apart."""
+    from firmware_py.analysis import attribute_timeouts
+    ms = 1_000_000
+    cmds = [k * 10 * ms for k in range(100) if not 40 <= k < 46]       # 390 -> 460 ms missing
+    drv = [(t * ms, [t in {440, 460}] * 2) for t in range(0, 1000, 20)]
+    lost_fw = [(390 * ms, 460 * ms)]                                   # the controller's log lost it
+    assert attribute_timeouts(cmds, drv, 0.050, 0.010, unlogged_ns=lost_fw) == (0, 2, 0, 1)
+    later = [(t * ms, [t == 800] * 2) for t in range(0, 1000, 20)]
+    lost_sim = [(600 * ms, 800 * ms)]                                  # the simulator's log lost it
+    assert attribute_timeouts(cmds, later, 0.050, 0.010, unlogged_ns=lost_sim) == (1, 2, 0, 1)
+    elsewhere = [(700 * ms, 900 * ms)]                                 # a lost span explains only itself
+    full = [k * 10 * ms for k in range(100)]
+    assert attribute_timeouts(full, drv, 0.050, 0.010, unlogged_ns=elsewhere) == (0, 2, 1, 0)
+    assert attribute_timeouts(full, drv, 0.050, 0.010, unlogged_ns=[(None, 500 * ms)]) == (0, 2, 1, 0)
