@@ -28,3 +28,39 @@ def drops_or_unknown(sock) -> int:
     """socket_drops for a summary: -1 where unknown."""
     n = socket_drops(sock)
     return -1 if n is None else n
+
+
+def next_decade(n: int, due: int) -> int:
+    """The next count to say something at, once `n` has reached `due`: 1, 10, 100, ... so a flood
+    costs a line per decade."""
+    while due <= n:
+        due *= 10
+    return due
+
+
+class QueueDropWatch:
+    """Each socket's drop count, read once a second (one getsockopt each), with an alarm at its
+    1st, 10th, 100th, ... drop: for links whose packets are not CAN frames (MAVLink over UDP),
+    as drivers.can.bus.QueueDropAlarm is for the CAN bus.  counts: the latest reading of each
+    (-1 unknown)."""
+
+    def __init__(self, socks: list, period_ns: int = 1_000_000_000):
+        self.socks = socks
+        self.period_ns = period_ns
+        self.counts = [-1] * len(socks)
+        self._due = [1] * len(socks)
+        self._read_at_ns = 0
+
+    def poll(self, now_ns: int, force: bool = False) -> list:
+        """[(socket index, drops)] whose alarm is due; reads the sockets when a second has passed
+        since the last reading (or when forced)."""
+        if not force and now_ns < self._read_at_ns:
+            return []
+        self._read_at_ns = now_ns + self.period_ns
+        due = []
+        for i, s in enumerate(self.socks):
+            n = self.counts[i] = drops_or_unknown(s)
+            if n >= self._due[i]:
+                self._due[i] = next_decade(n, self._due[i])
+                due.append((i, n))
+        return due

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import time
 
+from drivers.mavlink_link import pack_next
 from firmware_py.aerial.app import AerialApp
 from firmware_py.aerial.metrics import metrics  # noqa: F401 (re-exported for the rig)
 from sim_hil.multicopter.sim import MulticopterSim
@@ -53,13 +54,13 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
         in_flight = [x for x in in_flight if x[0] > sim.k]
         for _, i, data in due:
             for r in sim.receive(i, data):
-                deliver(i, r.pack(sim.vehicles[i].link.mav), sim.t)
+                deliver(i, pack_next(r, sim.vehicles[i].link.mav), sim.t)
         t0 = clock()
         ticked = sim.tick()
         sim_ns += clock() - t0
         for i, msgs in ticked:
             for m in msgs:
-                deliver(i, m.pack(sim.vehicles[i].link.mav), sim.t)
+                deliver(i, pack_next(m, sim.vehicles[i].link.mav), sim.t)
         if (sim.k - phase_ticks) % every:
             continue
         t = sim.t
@@ -70,7 +71,7 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
         for i, out in enumerate(outs):
             # like the UDP path: what the controller sends is used at the vehicle's next tick
             # (latency_ticks = 1: one tick later, as when it arrives just after a tick began)
-            in_flight += [(sim.k + latency_ticks, i, m.pack(app.clients[i].mav)) for m in out]
+            in_flight += [(sim.k + latency_ticks, i, pack_next(m, app.clients[i].mav)) for m in out]
         t2 = clock()
         cycle_ns.append(t2 - t0)        # the cycle itself; telemetry is parsed as it arrives, between cycles
         for k, v in (("decode + receive", pending_decode[0]), ("law", law_ns[0]),

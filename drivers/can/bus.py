@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass
 
 from drivers.errors import BusInitError
-from drivers.socket_drops import socket_drops
+from drivers.socket_drops import next_decade, socket_drops
 
 try:  # python-can's own wire format for udp_multicast
     import msgpack
@@ -82,8 +82,7 @@ class ForeignAlarm:
         n = getattr(stats, self.counter)
         if n < self.next:
             return None
-        while self.next <= n:
-            self.next *= 10
+        self.next = next_decade(n, self.next)
         return self.alarm(stats, n)
 
     def alarm(self, stats: BusStats, n: int) -> dict:

@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from drivers import aerial_config
 from drivers.config import set_path
+from drivers.mavlink_link import pack_next
 from firmware_py.aerial.app import AerialApp
 
 
@@ -95,6 +96,8 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
         elif kind == "tx" and cur is not None:
             sent_after[cur].append((r["vehicle"], bytes.fromhex(r["data"])))
     app = AerialApp(cfg, law, dcc, signing_timestamp=int(sw.get("signing_initial_timestamp", 0)))
+    # recordings made before 2026-12-16 sent every frame as number 0 (drivers/mavlink_link.py)
+    pack = pack_next if sw.get("mavlink_seq") == "counted" else (lambda m, mav: m.pack(mav))
     mismatched, max_diff, first, compared = 0, 0.0, None, 0
     for kind, r in timeline:
         if kind == "rx":
@@ -104,7 +107,7 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
         if kind != "cycle":
             continue
         out = app.cycle(r["t_s"])
-        replayed = [(i, m.pack(app.clients[i].mav)) for i, msgs in enumerate(out) for m in msgs]
+        replayed = [(i, pack(m, app.clients[i].mav)) for i, msgs in enumerate(out) for m in msgs]
         recorded = sent_after[r["seq"]]
         compared += 1
         bad = False

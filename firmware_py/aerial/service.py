@@ -15,11 +15,12 @@ import socket
 import time
 
 from drivers import aerial_config
+from drivers.mavlink_link import pack_next
 from drivers.mavlink_signing import now_timestamp
 from drivers.mcap_log import json_schema
 from drivers.process import DegradedLogNotice, EventLog, StopFlag
 from drivers.run_marker import RunMarker
-from drivers.socket_drops import drops_or_unknown
+from drivers.socket_drops import QueueDropWatch
 from drivers.timing import CycleWaiter, TimingStats
 from firmware_py.aerial.app import AerialApp
 from firmware_py.aerial.metrics import metrics
@@ -38,6 +39,9 @@ CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:
             "/mavlink/tx": json_schema({"seq": "integer", "t_s": "number", "vehicle": "integer", "data": "string"},
                                        "MavlinkDatagram"),
             "/aerial/cycle": json_schema({"seq": "integer", "cycle": "integer", "t_s": "number"}, "AerialCycle"),
+            # datagrams the kernel dropped from a vehicle link's full receive queue (QueueDropWatch)
+            "/aerial/alarm": json_schema({"t_s": "number", "vehicle": "integer", "rx_queue_dropped": "integer",
+                                          "text": "string"}, "AerialAlarm"),
             # after the loop, outside the cycles replay re-runs: the Hold requests and where each vehicle ended
             "/aerial/stop": json_schema({"t_s": "number", "vehicle": "integer", "state": "string", "data": "string"},
                                         "AerialStop")}
@@ -56,7 +60,7 @@ def hold_vehicles(app, socks, peers, drain, wait, t0: float, logger, rx_batch, l
         rx_batch.clear()
         for i, c in enumerate(app.clients):
             for m in c.stop(now):
-                data = m.pack(c.mav)
+                data = pack_next(m, c.mav)
                 socks[i].sendto(data, peers[i])
                 batch.append(("/aerial/stop", time.monotonic_ns(), {"t_s": now, "vehicle": i, "state": c.state,
                                                                     "data": data.hex()}))
@@ -97,7 +101,9 @@ def _why_not_up(app) -> str:
 def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool = True, duration_s: float = 40.0) -> int:
     signing_ts = now_timestamp()     # recorded: replay signs with the same timestamps
     started = aerial_config.start(config_path, overrides, "aerial", {"name": "firmware-py aerial", "law": law, "dcc": dcc,
-                                                                    "signing_initial_timestamp": signing_ts},
+                                                                    "signing_initial_timestamp": signing_ts,
+                                                                    # replay numbers its frames as this run did
+                                                                    "mavlink_seq": "counted"},
                                   CHANNELS, log_event)
     if isinstance(started, int):
         return started
@@ -139,6 +145,14 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     stop = StopFlag()
     log_notice = DegradedLogNotice(logger, log_event, int(round(1.0 / period)))
     seen = [None] * app.n
+    queue_drops = QueueDropWatch(socks)
+
+    def queue_drop_alarms(now_ns: int, t: float, batch: list, force: bool = False) -> None:
+        for i, n in queue_drops.poll(now_ns, force):
+            text = (f"ALARM: vehicle {i + 1}: the kernel dropped {n} datagram(s) from this node's full receive "
+                    f"queue: it did not read the link in time")
+            batch.append(("/aerial/alarm", now_ns, {"t_s": t, "vehicle": i, "rx_queue_dropped": n, "text": text}))
+            log_event("warning", text)
     log_event("info", f"aerial controller: {app.n} vehicles, law {law}{' + DCC' if dcc and law == 'ntsm' else ''}, "
                       f"{period * 1e3:.0f} ms loop, log {logger.path}")
     exit_code = 0
@@ -164,7 +178,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
             seq[0] += 1
             for i, out in enumerate(app.cycle(t)):
                 for m in out:
-                    data = m.pack(app.clients[i].mav)
+                    data = pack_next(m, app.clients[i].mav)
                     socks[i].sendto(data, peers[i])
                     batch.append(("/mavlink/tx", wake, {"seq": seq[0], "t_s": t, "vehicle": i, "data": data.hex()}))
                     seq[0] += 1
@@ -178,6 +192,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                 batch.append(("/aerial/tracking", wake, {"t_s": r["t_s"], "p_ned_m": [list(x) for x in r["p"]],
                                                          "p_ref_ned_m": [list(x) for x in r["p_d"]],
                                                          "sample_age_s": list(r["age_s"])}))
+            queue_drop_alarms(wake, t, batch)
             stats.record(n, wake, release, time.monotonic_ns())
             logger.log_batch(batch)
             log_notice.poll(k)
@@ -196,11 +211,14 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
         hold_vehicles(app, socks, peers, drain, waiter.wait, t0, logger, rx_batch)
     finally:
         waiter.close()
-        queue_dropped = [drops_or_unknown(s) for s in socks]      # datagrams lost in our full queues
+        last: list = []                                 # drops since the last reading
+        queue_drop_alarms(time.monotonic_ns(), time.monotonic() - t0, last, force=True)
+        logger.log_batch(last)
+        queue_dropped = queue_drops.counts              # datagrams lost in our full queues
         for i, n in enumerate(queue_dropped):
             if n > 0:
-                log_event("warning", f"vehicle {i + 1}: the kernel dropped {n} datagram(s) from this node's full "
-                                     "receive queue: it did not read the link in time")
+                log_event("warning", f"vehicle {i + 1}: {n} datagram(s) in all dropped from this node's full "
+                                     "receive queue")
         summary = {"law": law, "dcc": dcc, "experiment_s": (app.rows[-1]["t_s"] if app.rows else 0.0),
                    "at_stop": at_stop,
                    "clients": [(c.state, c.reason) for c in app.clients], "attitude_lead_s": app.leads(),

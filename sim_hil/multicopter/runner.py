@@ -12,9 +12,10 @@ import socket
 import time
 
 from drivers import aerial_config
+from drivers.mavlink_link import pack_next
 from drivers.mcap_log import json_schema
 from drivers.process import DegradedLogNotice, EventLog, StopFlag
-from drivers.socket_drops import drops_or_unknown
+from drivers.socket_drops import QueueDropWatch
 from drivers.timing import CycleWaiter, TimingStats
 from sim_hil.multicopter.sim import MulticopterSim
 
@@ -47,7 +48,7 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
         logger.finish({"exit": "bind failed"})
         return 4
     by_fd = {s.fileno(): i for i, s in enumerate(socks)}
-    received = [0] * len(socks)
+    received, sent = [0] * len(socks), [0] * len(socks)
 
     def drain():
         for s in socks:
@@ -60,13 +61,15 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
                 received[i] += 1
                 remotes[i] = addr           # answer whoever talks to us, as PX4's UDP link does
                 for msg in sim.receive(i, data):
-                    s.sendto(msg.pack(sim.vehicles[i].link.mav), addr)
+                    s.sendto(pack_next(msg, sim.vehicles[i].link.mav), addr)
+                    sent[i] += 1
 
     stop = StopFlag()
     log_notice = DegradedLogNotice(logger, log_event, int(round(1.0 / sim.period_s)))
     waiter = CycleWaiter(sim.period_s, [s.fileno() for s in socks], drain)
     stats = TimingStats(int(round(sim.period_s * 1e9)))
     n_events = [0] * len(socks)
+    queue_drops = QueueDropWatch(socks)
     log_event("info", f"{len(sim.vehicles)} virtual PX4 vehicles on {host}:{cfg['link']['vehicle_base_port']}+i "
                       f"-> {cfg['link']['client_base_port']}+i, control {1 / sim.period_s:.0f} Hz, log {logger.path}")
     print("READY", flush=True)
@@ -83,7 +86,8 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
                 # never before (a vehicle cannot report its future)
                 for i, msgs in held:
                     for m in msgs:
-                        socks[i].sendto(m.pack(sim.vehicles[i].link.mav), remotes[i])
+                        socks[i].sendto(pack_next(m, sim.vehicles[i].link.mav), remotes[i])
+                    sent[i] += len(msgs)
                 held = sim.tick()
                 now = time.monotonic_ns()
                 for i, v in enumerate(sim.vehicles):
@@ -97,6 +101,11 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
                         batch.append(("/sim/vehicle_truth", now, {"t_s": sim.t, "sysid": v.sysid, "p_ned_m": list(st.p),
                                                                   "v_ned_m_s": list(st.v), "q": list(st.q),
                                                                   "armed": v.link.armed, "mode": v.link.mode_name}))
+            for i, dropped in queue_drops.poll(wake):
+                text = (f"ALARM: the kernel dropped {dropped} datagram(s) from this vehicle's full receive queue: "
+                        f"the simulator did not read the link in time")
+                batch.append(("/sim/events", wake, {"t_s": sim.t, "sysid": sim.vehicles[i].sysid, "text": text}))
+                log_event("warning", f"vehicle {sim.vehicles[i].sysid}: {text}")
             stats.record(n, wake, release, time.monotonic_ns())
             logger.log_batch(batch)
             log_notice.poll(sim.k)
@@ -104,11 +113,12 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
         log_event("error", f"simulator stopped by {type(exc).__name__}: {exc}")
         exit_code = 5
     waiter.close()
+    queue_drops.poll(time.monotonic_ns(), force=True)
     summary = {"sim_time_s": sim.t, "timing": stats.summary(), "log": str(logger.path),
                "vehicles": [{"sysid": v.sysid, "counters": v.link.counters, "mode": v.link.mode_name,
                              "failsafes": v.link.failsafe_log,
-                             "armed": v.link.armed, "datagrams_in": received[i],
-                             "datagrams_queue_dropped": drops_or_unknown(socks[i])} for i, v in enumerate(sim.vehicles)],
+                             "armed": v.link.armed, "datagrams_in": received[i], "datagrams_out": sent[i],
+                             "datagrams_queue_dropped": queue_drops.counts[i]} for i, v in enumerate(sim.vehicles)],
                "stopped_by": stop.signal_name or "duration"}
     summary["log_records"] = logger.finish(summary)
     for s in socks:

@@ -249,18 +249,28 @@ def test_an_aerial_recording_with_a_part_gone_replays_up_to_the_gap(aerial_hil):
     """The budget deletes a long run's middle parts: replay ends where the first gone part began
     (what the controller heard then is lost) and counts the cycles after it, instead of reporting
     mismatches from there on.  The recording is the HIL flight's, its records from seq 4000 to
-    6000 taken out as a deleted part would take them."""
+    6000 taken out as a deleted part would take them: whole cycles' batches (the received
+    datagrams drained at a wake, its cycle, what it sent), as the writer cuts parts between
+    batches only."""
     import glob
     from firmware_py.aerial.replay import replay_aerial
     path = glob.glob(os.path.join(str(aerial_hil["dir"]), "*_aerial_*.mcap"))[0]
     whole = replay_aerial(read_mcap(path), path, None)
     log = read_mcap(path)
+    cycle_seqs = [r["seq"] for _, r in log.topic("/aerial/cycle")]
+    opens = sorted(cycle_seqs + [r["seq"] for _, r in log.topic("/mavlink/rx")])
+
+    def batch_start(near: int) -> int:
+        """The first record of the batch after the last cycle before seq `near`."""
+        last_cycle = max(c for c in cycle_seqs if c < near)
+        return min(q for q in opens if q > last_cycle)
+    lo, hi = batch_start(4000), batch_start(6000)
     for topic in ("/mavlink/rx", "/mavlink/tx", "/aerial/cycle"):
-        log.messages[topic] = [(t, r) for t, r in log.messages[topic] if not 4000 <= r["seq"] < 6000]
+        log.messages[topic] = [(t, r) for t, r in log.messages[topic] if not lo <= r["seq"] < hi]
     log.missing_parts, log.complete = [path[:-5] + ".part2.mcap"], False
     cut = replay_aerial(log, path, None)
-    before = sum(1 for _, r in log.topic("/aerial/cycle") if r["seq"] < 4000)
-    after = sum(1 for _, r in log.topic("/aerial/cycle") if r["seq"] >= 6000)
+    before = sum(1 for _, r in log.topic("/aerial/cycle") if r["seq"] < lo)
+    after = sum(1 for _, r in log.topic("/aerial/cycle") if r["seq"] >= hi)
     assert whole["mismatched_cycles"] == 0 and whole["cycles_after_a_gap_not_replayed"] == 0
     assert cut["mismatched_cycles"] == 0 and cut["cycles"] == before and cut["cycles_after_a_gap_not_replayed"] == after
     assert 0 < before < whole["cycles"] and after > 0 and cut["missing_parts"] == log.missing_parts
@@ -504,3 +514,64 @@ def test_however_the_flight_ends_every_vehicle_is_asked_to_hold_before_the_fails
                          text=True, timeout=120)
     r = json.loads(rep.stdout)
     assert r["mismatched_cycles"] == 0 and r["cycles"] > 100, r        # the stop's requests lie outside the cycles
+
+
+def _mavlink_seq(frame: bytes) -> int | None:
+    """The sender's packet sequence byte of one MAVLink frame (v2: byte 4, v1: byte 2)."""
+    if frame[:1] == b"\xfd" and len(frame) > 4:
+        return frame[4]
+    if frame[:1] == b"\xfe" and len(frame) > 2:
+        return frame[2]
+    return None
+
+
+def test_a_stalled_controller_says_how_many_datagrams_its_full_receive_queues_dropped(tmp_path):
+    """The controller is stopped (SIGSTOP) for 1.5 s in flight: each vehicle's ~300 datagrams/s
+    overflow the link's default receive queue (~240 of them) and the kernel drops the rest.  When
+    it runs again the controller says so while it flies, in the journal and on /aerial/alarm, per
+    vehicle; its summary's count agrees with the vehicles' own sequence numbers: the drops are
+    the gaps in the sequence the controller recorded (mod 256, MAVLink's sequence is one byte),
+    and no more than the vehicle sent less what the controller received."""
+    import glob
+    import threading
+    with vehicles(tmp_path, VPORT + 90, CPORT + 90, 60) as sim_p:
+        fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
+                          "--set", f"link.vehicle_base_port={VPORT + 90}", "--set", f"link.client_base_port={CPORT + 90}",
+                          "--set", f"logging.directory={tmp_path}", "--duration", "40"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        lines = []
+        reader = threading.Thread(target=lambda: lines.extend(iter(fw.stderr.readline, "")), daemon=True)
+        reader.start()
+        deadline = time.monotonic() + 45
+        while sum("FLYING" in ln for ln in lines) < 2 and time.monotonic() < deadline and fw.poll() is None:
+            time.sleep(0.1)
+        assert sum("FLYING" in ln for ln in lines) == 2, lines
+        time.sleep(1.0)
+        fw.send_signal(signal.SIGSTOP)
+        time.sleep(1.5)
+        fw.send_signal(signal.SIGCONT)
+        deadline = time.monotonic() + 5
+        while not any("ALARM: vehicle 2" in ln for ln in lines) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        alarmed_live = [ln for ln in lines if "ALARM: vehicle" in ln]
+        if fw.poll() is None:
+            fw.send_signal(signal.SIGTERM)
+        out, _ = fw.communicate(timeout=60)
+        reader.join(timeout=5)
+        sim_summary = _finish(sim_p)
+    assert any("ALARM: vehicle 1: the kernel dropped" in ln for ln in alarmed_live), lines[-10:]
+    assert any("ALARM: vehicle 2: the kernel dropped" in ln for ln in alarmed_live), lines[-10:]
+    s = json.loads(out.strip().splitlines()[-1])
+    log = read_mcap(glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0])
+    alarms = [r for _, r in log.topic("/aerial/alarm")]
+    rx = log.topic("/mavlink/rx")
+    for i in (0, 1):
+        dropped = s["rx_queue_dropped"][i]
+        assert dropped > 100, s["rx_queue_dropped"]          # far more than a scheduling hiccup
+        mine = [r for r in alarms if r["vehicle"] == i]
+        assert mine and 0 < mine[0]["rx_queue_dropped"] <= dropped and "full receive queue" in mine[0]["text"], alarms
+        seqs = [q for q in (_mavlink_seq(bytes.fromhex(r["data"])) for _, r in rx if r["vehicle"] == i) if q is not None]
+        gaps = sum((b - a - 1) % 256 for a, b in zip(seqs, seqs[1:]))
+        assert gaps % 256 == dropped % 256, (gaps, dropped)
+        assert dropped <= sim_summary["vehicles"][i]["datagrams_out"] - len(seqs), (dropped, sim_summary["vehicles"][i])
+    assert sim_summary["vehicles"][0]["datagrams_queue_dropped"] == 0, sim_summary["vehicles"][0]
