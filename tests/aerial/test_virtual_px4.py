@@ -383,14 +383,16 @@ def test_a_signed_hil_flight_keeps_its_key_out_of_the_logs_and_replays_with_it(t
 def test_mavproxy_sees_the_vehicle_and_its_mode_changes(sim, tmp_path):
     """MAVProxy (PyPI) as the ground station in the middle, as on a field: it takes vehicle 1's
     link and forwards it to a pymavlink client, which arms and switches OFFBOARD, then Hold.
-    MAVProxy must recognise a PX4 vehicle, download its parameters and show each mode change."""
+    MAVProxy must recognise a PX4 vehicle, download its parameters and show each mode change, and
+    its `link` command must count (almost) no lost packets from the vehicle's frame numbers: with
+    every frame numbered 0, as until 2026-12-16, it showed 99.6 % loss."""
     exe = os.path.join(BIN, "mavproxy.py")
     if not os.path.exists(exe):
         pytest.skip("MAVProxy is not installed (a test extra: pip install -e '.[test]')")
     out = open(tmp_path / "mavproxy.out", "w")
     gcs = popen_child([sys.executable, exe, f"--master=udpin:127.0.0.1:{CPORT}", f"--out=udpout:127.0.0.1:{CPORT + 60}",
-                            "--source-system=255", "--non-interactive", f"--state-basedir={tmp_path}"],
-                           cwd=tmp_path, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT)
+                            "--source-system=255", f"--state-basedir={tmp_path}"],
+                           cwd=tmp_path, stdin=subprocess.PIPE, stdout=out, stderr=subprocess.STDOUT, text=True)
     try:
         c = Client(60)                                     # behind MAVProxy's --out
         stream = lambda: c.position_sp(0.0, 0.0, -2.0)     # noqa: E731
@@ -406,7 +408,16 @@ def test_mavproxy_sees_the_vehicle_and_its_mode_changes(sim, tmp_path):
         deadline = time.monotonic() + 15.0                  # MAVProxy fetches the parameters on its own
         while time.monotonic() < deadline and "parameters" not in (tmp_path / "mavproxy.out").read_text():
             c.pump(0.5)
+        gcs.stdin.write("link\n")                          # MAVProxy's own link statistics
+        gcs.stdin.flush()
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline and "link 1 OK" not in (tmp_path / "mavproxy.out").read_text():
+            c.pump(0.2)
     finally:
+        try:
+            gcs.stdin.close()
+        except OSError:
+            pass
         gcs.terminate()
         try:
             gcs.wait(timeout=10)
@@ -418,6 +429,8 @@ def test_mavproxy_sees_the_vehicle_and_its_mode_changes(sim, tmp_path):
     assert "ARMED" in text and "Mode OFFBOARD" in text and "Mode LOITER" in text, text[-2000:]
     assert text.index("Mode OFFBOARD") < text.index("Mode LOITER")
     assert re.search(r"Received (\d+) parameters", text), text[-2000:]
+    link = re.search(r"link 1 OK \((\d+) packets, .*?(\d+) lost, ([\d.]+)% loss", text)
+    assert link and int(link.group(1)) > 500 and float(link.group(3)) < 5.0, text[-2000:]
 
 
 def test_after_an_unclean_stop_the_aerial_controller_does_not_arm(tmp_path):
