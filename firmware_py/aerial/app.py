@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+from drivers.mavlink_link import SeqLoss, parse_datagram
 from drivers.mavlink_signing import is_signature_reject, signing_key
 from firmware_py.aerial.laws import NtsmDcc, NtsmGains, PidGains, TdePid, force_to_attitude
 from firmware_py.aerial.offboard import FLYING, OffboardClient
@@ -77,6 +78,8 @@ class AerialApp:
         self.rows: list = []
         # what each vehicle's link delivered that was no message for us: counted, never passed on
         self.rx_dropped = [dict.fromkeys(RX_DROP_KINDS, 0) for _ in range(self.n)]
+        # frames missing from each vehicle's numbering: lost on the link or in our receive queue
+        self.rx_seq = [SeqLoss() for _ in range(self.n)]
 
     def lead_s(self, i: int) -> tuple:
         """Vehicle i's attitude lead (roll, pitch), s: the configured one, or 1/MC_ROLL_P and
@@ -99,13 +102,21 @@ class AerialApp:
         errors, frames refused by signing, ids our dialect does not know and messages from
         another system id are counted per kind (`rx_dropped`) and not returned."""
         out, dropped, target = [], self.rx_dropped[i], self.clients[i].target
-        for m in self.clients[i].mav.parse_buffer(data) or []:
+        msgs, left_over = parse_datagram(self.clients[i].mav, data)
+        if left_over:                 # a partial frame at the datagram's end
+            dropped["bad_data"] += 1
+        for m in msgs:
             kind = _drop_kind(m, target)
             if kind:
                 dropped[kind] += 1
             else:
+                self.rx_seq[i].see(m)
                 out.append(m)
         return out
+
+    @property
+    def rx_seq_lost(self) -> list:
+        return [s.lost for s in self.rx_seq]
 
     def receive(self, i: int, msg, t: float) -> None:
         self.clients[i].receive(msg, t)

@@ -222,7 +222,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
         summary = {"law": law, "dcc": dcc, "experiment_s": (app.rows[-1]["t_s"] if app.rows else 0.0),
                    "at_stop": at_stop,
                    "clients": [(c.state, c.reason) for c in app.clients], "attitude_lead_s": app.leads(),
-                   "rx_dropped": app.rx_dropped, "rx_queue_dropped": queue_dropped,
+                   "rx_dropped": app.rx_dropped, "rx_queue_dropped": queue_dropped, "rx_seq_lost": app.rx_seq_lost,
                    "timing": stats.summary(),
                    "metrics": metrics(app.rows, app.n, period), "log": str(logger.path),
                    "stopped_by": stop.signal_name or ("fault" if exit_code else "duration")}

@@ -18,6 +18,7 @@ import math
 
 from pymavlink.dialects.v20 import common as mav
 
+from drivers.mavlink_link import SeqLoss, parse_datagram
 from drivers.mavlink_signing import is_signature_reject
 from drivers.mavlink_signing import link as signed_link
 
@@ -77,7 +78,10 @@ class Px4Link:
         self.intervals = {k: 1.0 / v for k, v in DEFAULT_STREAMS.items()}
         self.next_due = {k: 0.0 for k in self.intervals}
         self.counters = {"garbage": 0, "bad_signature": 0, "unknown": 0, "nan": 0, "foreign_target": 0, "commands": 0,
-                         "rejected_commands": 0, "setpoints": 0, "handler_errors": 0}
+                         "rejected_commands": 0, "setpoints": 0, "handler_errors": 0,
+                         # frames missing from the senders' numbering, as PX4's receiver counts them
+                         "seq_lost": 0}
+        self.seq_loss = SeqLoss()
         self.events: list = []          # (t, text) mode/arming/failsafe changes, for logs and tests
         self.failsafe_log: list = []    # {t_s, last_setpoint_t_s, action} per offboard-loss failsafe
         self.gains = ctl.Gains(self.params)
@@ -114,18 +118,12 @@ class Px4Link:
     def parse(self, data: bytes, t: float = 0.0) -> list:
         """Bytes from the link -> decoded messages; bad bytes are counted, not raised."""
         try:
-            msgs = self.mav.parse_buffer(data) or []
+            msgs, left_over = parse_datagram(self.mav, data)
         except Exception:       # pymavlink raises on some malformed input even in robust mode
             self.counters["garbage"] += 1
             return []
-        if self.mav.buf_len() > 0:
-            # a UDP datagram is a whole unit: a partial frame left at its end is garbage, and must
-            # not swallow the start of the next datagram
+        if left_over:           # a partial frame at the datagram's end: garbage
             self.counters["garbage"] += 1
-            self.mav.buf = bytearray()
-            self.mav.buf_index = 0
-            self.mav.expected_length = mav.HEADER_LEN_V1 + 2   # what a fresh parser expects
-            self.mav.have_prefix_error = False
         good = []
         for m in msgs:
             if is_signature_reject(m):
@@ -138,6 +136,7 @@ class Px4Link:
             elif m.get_type() == "UNKNOWN" or m.get_msgId() < 0:
                 self.counters["unknown"] += 1
             else:
+                self.counters["seq_lost"] += self.seq_loss.see(m)
                 good.append(m)
         return good
 

@@ -194,6 +194,10 @@ def test_hil_and_lockstep_are_comparable(aerial_hil):
     hil, cfg, ctl = aerial_hil["hil"], aerial_hil["cfg"], aerial_hil["ctl"]
     assert hil["rc"] == 0 and hil["at_stop"] == [["FLYING", ""], ["FLYING", ""]], hil
     assert hil["rx_queue_dropped"] == [0, 0], hil["rx_queue_dropped"]     # read (-1: unknown), none lost
+    # nothing missing from either side's frame numbers (drivers/mavlink_link.py)
+    import glob
+    sim_sum = read_mcap(glob.glob(os.path.join(str(aerial_hil["dir"]), "*_multicopter_*.mcap"))[0]).metadata["run_summary"]
+    assert hil["rx_seq_lost"] == [0, 0] and [v["counters"]["seq_lost"] for v in sim_sum["vehicles"]] == [0, 0], hil
     locks = [metrics(run(cfg, ctl, "ntsm", True, duration_s=16.0, phase_ticks=ph)["rows"], 2, ctl["period_s"])
              for ph in range(5)]
     for k in ("Xe1", "Ye1", "Xe2", "Ye2"):
@@ -585,6 +589,6 @@ def test_a_stalled_controller_says_how_many_datagrams_its_full_receive_queues_dr
         assert mine and 0 < mine[0]["rx_queue_dropped"] <= dropped and "full receive queue" in mine[0]["text"], alarms
         seqs = [q for q in (_mavlink_seq(bytes.fromhex(r["data"])) for _, r in rx if r["vehicle"] == i) if q is not None]
         gaps = sum((b - a - 1) % 256 for a, b in zip(seqs, seqs[1:]))
-        assert gaps % 256 == dropped % 256, (gaps, dropped)
+        assert gaps % 256 == dropped % 256 and s["rx_seq_lost"][i] == gaps, (gaps, dropped, s["rx_seq_lost"])
         assert dropped <= sim_summary["vehicles"][i]["datagrams_out"] - len(seqs), (dropped, sim_summary["vehicles"][i])
     assert sim_summary["vehicles"][0]["datagrams_queue_dropped"] == 0, sim_summary["vehicles"][0]

@@ -59,6 +59,16 @@ def test_a_paused_setpoint_stream_triggers_the_vehicles_failsafe(cfg):
     assert r["clients"][0] == ("FLYING", "")
 
 
+def test_frames_lost_on_the_way_to_a_vehicle_are_counted_from_their_numbers(cfg):
+    """Half a second of vehicle 2's inbound link lost (short of the failsafe): the vehicle counts
+    the missing frames from the controller's numbering, as PX4's receiver does, exactly the
+    datagrams the fault dropped; nothing is missing elsewhere."""
+    r = _fly(cfg, [{"kind": "inbound_drop", "vehicle": 1, "at_s": T_FAULT, "duration_s": 0.5}])
+    lost = [v.link.counters["seq_lost"] for v in r["sim"].vehicles]
+    assert r["sim"].faults.applied["inbound_drop"] >= 20 and lost == [0, r["sim"].faults.applied["inbound_drop"]], lost
+    assert r["app"].rx_seq_lost == [0, 0] and r["clients"] == [("FLYING", ""), ("FLYING", "")]
+
+
 def test_garbage_on_the_link_is_survived(cfg):
     """Row 18: random bursts of up to 280 bytes beside every telemetry datagram for 2 s: both
     clients fly on, the tracking stays what it was."""
@@ -66,6 +76,10 @@ def test_garbage_on_the_link_is_survived(cfg):
     r = _fly(cfg, [{"kind": "garbage", "vehicle": 0, "at_s": T_FAULT, "duration_s": 2.0}])
     assert r["sim"].faults.applied["garbage"] >= 300
     assert r["clients"] == [("FLYING", ""), ("FLYING", "")]
+    # the garbage cost no real frame: none is missing from the vehicle's numbering (until
+    # 2026-12-16 a partial frame at a garbage datagram's end swallowed the next datagram: 279 lost)
+    assert r["app"].rx_seq_lost == [0, 0] and r["app"].rx_seq[0].received > 500, r["app"].rx_seq_lost
+    assert r["app"].rx_dropped[0]["bad_data"] >= r["sim"].faults.applied["garbage"] // 2
     worst = lambda res: max(abs(x["p_d"][0][k] - x["p"][0][k]) for x in res["rows"] for k in range(2))  # noqa: E731
     assert worst(r) <= 1.5 * worst(clean) + 0.02, (worst(r), worst(clean))
 

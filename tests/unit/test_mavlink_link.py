@@ -52,3 +52,35 @@ def test_mavutil_counts_no_link_loss_in_our_numbering_and_would_in_the_old_one()
         return n, loss
     assert received_loss(True) == (600, 0)
     assert received_loss(False) == (600, 599 * 255)
+
+
+def test_seq_loss_counts_what_is_missing_per_sender_across_the_wrap():
+    from drivers.mavlink_link import SeqLoss
+    a, b, rx = _sender(), mavlink2.MAVLink(None, srcSystem=1, srcComponent=2), mavlink2.MAVLink(None)
+    a_lost = {5, 6, 7, 300, 301, 599}                  # frame indices of sender a that never arrive
+    loss, seen = SeqLoss(), 0
+    for k in range(600):
+        fa = pack_next(a.attitude_encode(k, 0, 0, 0, 0, 0, 0), a)
+        fb = pack_next(b.heartbeat_encode(2, 12, 0, 0, 4), b)    # another component, none lost
+        for frame in ([] if k in a_lost else [fa]) + [fb]:
+            for msg in rx.parse_buffer(frame) or []:
+                loss.see(msg)
+                seen += 1
+    # 599 is the last frame: its loss cannot show before a later one arrives
+    assert loss.lost == len(a_lost) - 1 and loss.received == seen == 1200 - len(a_lost)
+    again = SeqLoss()
+    c = _sender()
+    for k in range(1000):
+        frame = pack_next(c.attitude_encode(k, 0, 0, 0, 0, 0, 0), c)
+        if not 100 <= k < 100 + 300:                    # 300 in a row: more than the byte counts
+            for msg in rx.parse_buffer(frame) or []:
+                again.see(msg)
+    assert again.lost == 300 % 256
+
+
+def test_raw_bytes_take_no_frame_number():
+    from sim_hil.multicopter.faults import RawDatagram
+    m = _sender()
+    pack_next(m.heartbeat_encode(2, 12, 0, 0, 4), m)
+    assert pack_next(RawDatagram(b"\x00garbage"), m) == b"\x00garbage" and m.seq == 1
+    assert pack_next(m.heartbeat_encode(2, 12, 0, 0, 4), m)[4] == 1
