@@ -219,6 +219,10 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
             if n > 0:
                 log_event("warning", f"vehicle {i + 1}: {n} datagram(s) in all dropped from this node's full "
                                      "receive queue")
+        for i, n in enumerate(app.rx_seq_lost):
+            if n > 0:
+                log_event("warning", f"vehicle {i + 1}: {n} frame(s) missing from its numbering (lost on the "
+                                     "link or in the receive queue; modulo 256 per run of losses)")
         summary = {"law": law, "dcc": dcc, "experiment_s": (app.rows[-1]["t_s"] if app.rows else 0.0),
                    "at_stop": at_stop,
                    "clients": [(c.state, c.reason) for c in app.clients], "attitude_lead_s": app.leads(),

@@ -578,6 +578,7 @@ def test_a_stalled_controller_says_how_many_datagrams_its_full_receive_queues_dr
         sim_summary = _finish(sim_p)
     assert any("ALARM: vehicle 1: the kernel dropped" in ln for ln in alarmed_live), lines[-10:]
     assert any("ALARM: vehicle 2: the kernel dropped" in ln for ln in alarmed_live), lines[-10:]
+    assert any("vehicle 1: " in ln and "frame(s) missing from its numbering" in ln for ln in lines), lines[-10:]
     s = json.loads(out.strip().splitlines()[-1])
     log = read_mcap(glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0])
     alarms = [r for _, r in log.topic("/aerial/alarm")]
