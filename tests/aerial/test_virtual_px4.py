@@ -5,6 +5,7 @@ import json
 import os
 import re
 import signal
+import socket
 import struct
 import subprocess
 import sys
@@ -593,3 +594,38 @@ def test_a_stalled_controller_says_how_many_datagrams_its_full_receive_queues_dr
         assert gaps % 256 == dropped % 256 and s["rx_seq_lost"][i] == gaps, (gaps, dropped, s["rx_seq_lost"])
         assert dropped <= sim_summary["vehicles"][i]["datagrams_out"] - len(seqs), (dropped, sim_summary["vehicles"][i])
     assert sim_summary["vehicles"][0]["datagrams_queue_dropped"] == 0, sim_summary["vehicles"][0]
+
+
+def test_a_stalled_vehicle_says_how_many_datagrams_its_full_receive_queue_dropped(tmp_path):
+    """The simulator is stopped (SIGSTOP) while a ground station sends vehicle 1 2,000 heartbeats:
+    the kernel keeps what fits in its receive queue and drops the rest.  Running again, the
+    vehicle says so in the journal and its /sim/events; its summary's count is exactly what was
+    sent less what it received, and its frame-number count sees the same loss (mod 256)."""
+    from drivers.mavlink_link import pack_next
+    from pymavlink.dialects.v20 import common as mavlink2
+    sent = 2000
+    with vehicles(tmp_path, VPORT + 100, CPORT + 100, 60, stderr=subprocess.PIPE) as sim_p:
+        gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sim_p.send_signal(signal.SIGSTOP)
+        try:
+            for _ in range(sent):
+                out.sendto(pack_next(gcs.heartbeat_encode(6, 8, 0, 0, 4), gcs), ("127.0.0.1", VPORT + 100))
+        finally:
+            sim_p.send_signal(signal.SIGCONT)
+        time.sleep(1.5)                         # the next once-a-second reading of the drop count
+        out.sendto(pack_next(gcs.heartbeat_encode(6, 8, 0, 0, 4), gcs), ("127.0.0.1", VPORT + 100))
+        sent += 1                               # one after the gap: its number shows the loss
+        time.sleep(0.2)
+        sim_p.send_signal(signal.SIGTERM)
+        so, se = sim_p.communicate(timeout=20)
+        out.close()
+    v = json.loads(so.strip().splitlines()[-1])["vehicles"][0]
+    dropped = v["datagrams_queue_dropped"]
+    assert 0 < dropped == sent - v["datagrams_in"], v
+    assert v["counters"]["seq_lost"] == dropped % 256, v["counters"]
+    assert f"vehicle 1: ALARM: the kernel dropped {dropped} datagram(s)" in se, se[-1500:]
+    import glob
+    events = [r["text"] for _, r in read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0]).topic("/sim/events")
+              if r["sysid"] == 1]
+    assert any(t.startswith(f"ALARM: the kernel dropped {dropped} datagram(s)") for t in events), events
