@@ -42,7 +42,9 @@ def make_law(ctl: dict, name: str, masses: list, dcc: bool):
     raise ValueError(f"law {name!r}: expected ntsm or pid")
 
 
-RX_DROP_KINDS = ("bad_data", "signature_refused", "unknown_id", "other_system")
+# foreign_source: a datagram from an address other than the vehicle's (the service checks it
+# before parsing: anything else on this machine could write to the controller's port)
+RX_DROP_KINDS = ("bad_data", "signature_refused", "unknown_id", "other_system", "foreign_source")
 
 
 def _drop_kind(msg, target_sysid: int) -> str:

@@ -20,7 +20,7 @@ from drivers.mavlink_signing import now_timestamp
 from drivers.mcap_log import json_schema
 from drivers.process import DegradedLogNotice, EventLog, StopFlag
 from drivers.run_marker import RunMarker
-from drivers.socket_drops import QueueDropWatch
+from drivers.socket_drops import QueueDropWatch, next_decade
 from drivers.timing import CycleWaiter, TimingStats
 from firmware_py.aerial.app import AerialApp
 from firmware_py.aerial.metrics import metrics
@@ -39,8 +39,9 @@ CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:
             "/mavlink/tx": json_schema({"seq": "integer", "t_s": "number", "vehicle": "integer", "data": "string"},
                                        "MavlinkDatagram"),
             "/aerial/cycle": json_schema({"seq": "integer", "cycle": "integer", "t_s": "number"}, "AerialCycle"),
-            # datagrams the kernel dropped from a vehicle link's full receive queue (QueueDropWatch)
-            "/aerial/alarm": json_schema({"t_s": "number", "vehicle": "integer", "rx_queue_dropped": "integer",
+            # a vehicle link's alarms: kind "rx_queue_dropped" (datagrams the kernel dropped from its
+            # full receive queue, QueueDropWatch) or "foreign_source" (datagrams not from the vehicle)
+            "/aerial/alarm": json_schema({"t_s": "number", "vehicle": "integer", "kind": "string", "count": "integer",
                                           "text": "string"}, "AerialAlarm"),
             # after the loop, outside the cycles replay re-runs: the Hold requests and where each vehicle ended
             "/aerial/stop": json_schema({"t_s": "number", "vehicle": "integer", "state": "string", "data": "string"},
@@ -126,14 +127,28 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     seq = [0]
     rx_batch = []
 
+    foreign_due = [1] * app.n                      # the next count to alarm at, per vehicle
+
     def drain():
         now = time.monotonic() - t0
         for i, s in enumerate(socks):
             while True:
                 try:
-                    data, _ = s.recvfrom(65536)
+                    data, source = s.recvfrom(65536)
                 except BlockingIOError:
                     break
+                if source != peers[i]:
+                    # not from the vehicle: dropped unread (with signing off it could pose as the
+                    # vehicle's heartbeat or position), counted, said at the 1st, 10th, 100th, ...
+                    n = app.rx_dropped[i]["foreign_source"] = app.rx_dropped[i]["foreign_source"] + 1
+                    if n >= foreign_due[i]:
+                        foreign_due[i] = next_decade(n, foreign_due[i])
+                        text = (f"ALARM: vehicle {i + 1}: {n} datagram(s) dropped from {source[0]}:{source[1]}, not the "
+                                f"vehicle's {peers[i][0]}:{peers[i][1]}: something else sends to this controller's port")
+                        rx_batch.append(("/aerial/alarm", time.monotonic_ns(),
+                                         {"t_s": now, "vehicle": i, "kind": "foreign_source", "count": n, "text": text}))
+                        log_event("warning", text)
+                    continue
                 rx_batch.append(("/mavlink/rx", time.monotonic_ns(), {"seq": seq[0], "t_s": now, "vehicle": i, "data": data.hex()}))
                 seq[0] += 1
                 for m in app.decode(i, data):
@@ -151,7 +166,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
         for i, n in queue_drops.poll(now_ns, force):
             text = (f"ALARM: vehicle {i + 1}: the kernel dropped {n} datagram(s) from this node's full receive "
                     f"queue: it did not read the link in time")
-            batch.append(("/aerial/alarm", now_ns, {"t_s": t, "vehicle": i, "rx_queue_dropped": n, "text": text}))
+            batch.append(("/aerial/alarm", now_ns, {"t_s": t, "vehicle": i, "kind": "rx_queue_dropped", "count": n, "text": text}))
             log_event("warning", text)
     log_event("info", f"aerial controller: {app.n} vehicles, law {law}{' + DCC' if dcc and law == 'ntsm' else ''}, "
                       f"{period * 1e3:.0f} ms loop, log {logger.path}")

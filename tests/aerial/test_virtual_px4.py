@@ -588,7 +588,8 @@ def test_a_stalled_controller_says_how_many_datagrams_its_full_receive_queues_dr
         dropped = s["rx_queue_dropped"][i]
         assert dropped > 100, s["rx_queue_dropped"]          # far more than a scheduling hiccup
         mine = [r for r in alarms if r["vehicle"] == i]
-        assert mine and 0 < mine[0]["rx_queue_dropped"] <= dropped and "full receive queue" in mine[0]["text"], alarms
+        assert mine and mine[0]["kind"] == "rx_queue_dropped" and 0 < mine[0]["count"] <= dropped, alarms
+        assert "full receive queue" in mine[0]["text"], alarms
         seqs = [q for q in (_mavlink_seq(bytes.fromhex(r["data"])) for _, r in rx if r["vehicle"] == i) if q is not None]
         gaps = sum((b - a - 1) % 256 for a, b in zip(seqs, seqs[1:]))
         assert gaps % 256 == dropped % 256 and s["rx_seq_lost"][i] == gaps, (gaps, dropped, s["rx_seq_lost"])
@@ -629,3 +630,50 @@ def test_a_stalled_vehicle_says_how_many_datagrams_its_full_receive_queue_droppe
     events = [r["text"] for _, r in read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0]).topic("/sim/events")
               if r["sysid"] == 1]
     assert any(t.startswith(f"ALARM: the kernel dropped {dropped} datagram(s)") for t in events), events
+
+
+def test_datagrams_to_the_controller_from_anywhere_but_the_vehicle_are_dropped_unread(tmp_path):
+    """Another program on this machine writes to the controller's port for vehicle 1 (signing off,
+    as by default on loopback): heartbeats posing as vehicle 1 in POSCTL, every 20 ms for 3 s.  Read,
+    they would make its client FAULT ("vehicle left OFFBOARD") and land the flight in Hold; the
+    controller drops every one unread because it does not come from the vehicle's address, counts
+    them, alarms at the 1st, 10th and 100th, and both vehicles fly on."""
+    import glob
+    import threading
+    from drivers.mavlink_link import pack_next
+    from pymavlink.dialects.v20 import common as mavlink2
+    with vehicles(tmp_path, VPORT + 110, CPORT + 110, 60):
+        fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
+                          "--set", f"link.vehicle_base_port={VPORT + 110}", "--set", f"link.client_base_port={CPORT + 110}",
+                          "--set", f"logging.directory={tmp_path}", "--duration", "40"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        lines = []
+        reader = threading.Thread(target=lambda: lines.extend(iter(fw.stderr.readline, "")), daemon=True)
+        reader.start()
+        deadline = time.monotonic() + 45
+        while sum("FLYING" in ln for ln in lines) < 2 and time.monotonic() < deadline and fw.poll() is None:
+            time.sleep(0.1)
+        assert sum("FLYING" in ln for ln in lines) == 2, lines
+        time.sleep(2.5)                                      # past the client's 2 s grace after FLYING
+        poser = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+        rogue = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        posctl = 3 << 16                                     # PX4 custom mode POSCTL
+        sent = 0
+        for _ in range(150):
+            hb = poser.heartbeat_encode(2, 12, 1 | 128, posctl, 4)    # MAV_TYPE_QUADROTOR, PX4, armed
+            rogue.sendto(pack_next(hb, poser), ("127.0.0.1", CPORT + 110))
+            sent += 1
+            time.sleep(0.02)
+        time.sleep(1.5)                                      # a real heartbeat or two after the last one
+        rogue.close()
+        fw.send_signal(signal.SIGTERM)
+        out, _ = fw.communicate(timeout=60)
+        reader.join(timeout=5)
+    s = json.loads(out.strip().splitlines()[-1])
+    assert s["at_stop"] == [["FLYING", ""], ["FLYING", ""]], (s["at_stop"], lines[-6:])
+    assert s["rx_dropped"][0]["foreign_source"] == sent and s["rx_dropped"][1]["foreign_source"] == 0, s["rx_dropped"]
+    said = [ln for ln in lines if "ALARM: vehicle 1:" in ln and "not the vehicle's" in ln]
+    assert [int(re.search(r"vehicle 1: (\d+) datagram", ln).group(1)) for ln in said] == [1, 10, 100], said
+    alarms = [r for _, r in read_mcap(glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0]).topic("/aerial/alarm")]
+    assert [(r["kind"], r["count"]) for r in alarms] == [("foreign_source", 1), ("foreign_source", 10),
+                                                          ("foreign_source", 100)], alarms

@@ -46,5 +46,5 @@ def test_an_id_outside_the_dialect_is_counted_as_unknown():
     # the CRC_EXTRA of an unknown id cannot be checked: robust parsing returns it as unknown
     got = app.decode(0, bytes(frame))
     assert got == [] and app.rx_dropped[0] == {"bad_data": 0, "signature_refused": 0, "unknown_id": 1,
-                                               "other_system": 0}, app.rx_dropped[0]
+                                               "other_system": 0, "foreign_source": 0}, app.rx_dropped[0]
     assert _why_not_up(_app(signed=False)) == ": nothing was heard from them"
