@@ -41,9 +41,10 @@ def parse_datagram(mav, data: bytes) -> tuple[list, bool]:
 
 class SeqLoss:
     """Frames missing from each sender's numbering (per system and component id), counted as
-    PX4's MAVLink receiver and pymavlink's mavutil count them: whatever did not arrive intact --
-    lost on the way, dropped from a full receive queue, corrupted.  The number is one byte, so a
-    run of more than 255 lost in a row reads modulo 256."""
+    pymavlink's mavutil counts them (PX4's receiver, update_rx_stats, the same but one fewer when
+    the gap wraps past 255): whatever did not arrive intact -- lost on the way, dropped from a full
+    receive queue, corrupted.  The number is one byte, so a run of more than 255 lost in a row
+    reads modulo 256."""
 
     def __init__(self):
         self._last: dict = {}

@@ -79,7 +79,7 @@ class Px4Link:
         self.next_due = {k: 0.0 for k in self.intervals}
         self.counters = {"garbage": 0, "bad_signature": 0, "unknown": 0, "nan": 0, "foreign_target": 0, "commands": 0,
                          "rejected_commands": 0, "setpoints": 0, "handler_errors": 0,
-                         # frames missing from the senders' numbering, as PX4's receiver counts them
+                         # frames missing from the senders' numbering (PX4: rx_message_lost_count)
                          "seq_lost": 0}
         self.seq_loss = SeqLoss()
         self.events: list = []          # (t, text) mode/arming/failsafe changes, for logs and tests

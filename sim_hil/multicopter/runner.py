@@ -1,7 +1,9 @@
 """`sim-hil multicopter`: N virtual PX4 vehicles in real time on UDP (PX4 SITL's ports).
 
-Vehicle i listens on host:vehicle_base_port+i and talks to host:client_base_port+i (or to
-whoever last wrote to it), loopback by default.  Ticks are paced by a periodic timerfd; the
+Vehicle i listens on host:vehicle_base_port+i and talks to host:client_base_port+i until the
+first datagram arrives; from then on it talks to that datagram's sender, for good, as PX4's UDP
+link does (mavlink_receiver.cpp locks its partner on the first datagram on loopback and never
+re-learns it; it still reads datagrams from anyone).  Loopback by default.  Ticks are paced by a periodic timerfd; the
 sockets are drained as they become readable.  Ground truth and every mode/arming/failsafe
 event go to this process's own MCAP file.
 """
@@ -49,6 +51,7 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
         return 4
     by_fd = {s.fileno(): i for i, s in enumerate(socks)}
     received, sent = [0] * len(socks), [0] * len(socks)
+    partner, partners = [False] * len(socks), []       # partners: (vehicle, address) to announce
 
     def drain():
         for s in socks:
@@ -59,9 +62,14 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
                 except BlockingIOError:
                     break
                 received[i] += 1
-                remotes[i] = addr           # answer whoever talks to us, as PX4's UDP link does
+                if not partner[i]:
+                    # PX4 locks its partner on the first datagram: a client that later writes from
+                    # another address is still obeyed but never answered
+                    partner[i] = True
+                    remotes[i] = addr
+                    partners.append((i, addr))
                 for msg in sim.receive(i, data):
-                    s.sendto(pack_next(msg, sim.vehicles[i].link.mav), addr)
+                    s.sendto(pack_next(msg, sim.vehicles[i].link.mav), remotes[i])
                     sent[i] += 1
 
     stop = StopFlag()
@@ -90,6 +98,11 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
                     sent[i] += len(msgs)
                 held = sim.tick()
                 now = time.monotonic_ns()
+                for i, addr in partners:
+                    text = f"partner {addr[0]}:{addr[1]}"            # PX4: "partner IP: ..."
+                    batch.append(("/sim/events", now, {"t_s": sim.t, "sysid": sim.vehicles[i].sysid, "text": text}))
+                    log_event("info", f"vehicle {sim.vehicles[i].sysid}: {text}")
+                partners.clear()
                 for i, v in enumerate(sim.vehicles):
                     ev = v.link.events
                     for t_ev, text in ev[n_events[i]:]:

@@ -574,8 +574,9 @@ def test_a_stalled_controller_says_how_many_datagrams_its_full_receive_queues_dr
         alarmed_live = [ln for ln in lines if "ALARM: vehicle" in ln]
         if fw.poll() is None:
             fw.send_signal(signal.SIGTERM)
-        out, _ = fw.communicate(timeout=60)
+        out, err_rest = fw.communicate(timeout=60)
         reader.join(timeout=5)
+        lines += (err_rest or "").splitlines()           # the reader and communicate share the pipe
         sim_summary = _finish(sim_p)
     assert any("ALARM: vehicle 1: the kernel dropped" in ln for ln in alarmed_live), lines[-10:]
     assert any("ALARM: vehicle 2: the kernel dropped" in ln for ln in alarmed_live), lines[-10:]
@@ -667,8 +668,9 @@ def test_datagrams_to_the_controller_from_anywhere_but_the_vehicle_are_dropped_u
         time.sleep(1.5)                                      # a real heartbeat or two after the last one
         rogue.close()
         fw.send_signal(signal.SIGTERM)
-        out, _ = fw.communicate(timeout=60)
+        out, err_rest = fw.communicate(timeout=60)
         reader.join(timeout=5)
+        lines += (err_rest or "").splitlines()           # the reader and communicate share the pipe
     s = json.loads(out.strip().splitlines()[-1])
     assert s["at_stop"] == [["FLYING", ""], ["FLYING", ""]], (s["at_stop"], lines[-6:])
     assert s["rx_dropped"][0]["foreign_source"] == sent and s["rx_dropped"][1]["foreign_source"] == 0, s["rx_dropped"]
@@ -677,3 +679,24 @@ def test_datagrams_to_the_controller_from_anywhere_but_the_vehicle_are_dropped_u
     alarms = [r for _, r in read_mcap(glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0]).topic("/aerial/alarm")]
     assert [(r["kind"], r["count"]) for r in alarms] == [("foreign_source", 1), ("foreign_source", 10),
                                                           ("foreign_source", 100)], alarms
+
+
+def test_the_vehicle_answers_only_its_first_partner_as_px4_does(sim, tmp_path):
+    """PX4's UDP link locks its partner on the first datagram (on loopback) and never re-learns
+    it; datagrams from anyone are still read.  A second client writing from another port is
+    obeyed, but the answer goes to the partner, and its telemetry stays there too."""
+    c = Client(0)                                            # bound to the vehicle's remote port
+    assert c.command(512, 148) == mavutil.mavlink.MAV_RESULT_ACCEPTED      # REQUEST_MESSAGE AUTOPILOT_VERSION
+    other = mavutil.mavlink_connection("udpout:127.0.0.1:%d" % VPORT, source_system=246)
+    other.mav.command_long_send(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0)
+    c.acks.clear()
+    c.pump(1.0)
+    assert [a.command for a in c.acks] == [512], c.acks          # the partner hears the answer
+    assert other.recv_match(blocking=True, timeout=1.0) is None  # the other client hears nothing
+    other.close()
+    summary = _finish(sim)
+    assert summary["vehicles"][0]["counters"]["commands"] == 2
+    import glob
+    events = [r["text"] for _, r in read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0]).topic("/sim/events")
+              if r["sysid"] == 1]
+    assert events.count(f"partner 127.0.0.1:{CPORT}") == 1, events
