@@ -3,6 +3,7 @@ real MAVLink bytes in between (encoded by the client, parsed by each vehicle's l
 and the paper's three experiments (Wu, Wang et al. 2026, section 4)."""
 from __future__ import annotations
 
+import math
 import time
 
 from drivers.mavlink_link import pack_next
@@ -12,13 +13,17 @@ from sim_hil.multicopter.sim import MulticopterSim
 
 
 def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, duration_s: float = 40.0,
-        takeoff_s: float = 8.0, phase_ticks: int = 0, latency_ticks: int = 0, compiled_sim: bool = True) -> dict:
+        takeoff_s: float = 8.0, phase_ticks: int = 0, latency_ticks: int = 0, compiled_sim: bool = True,
+        stall: tuple | None = None) -> dict:
     """Simulator and controller in one process; every message is packed to bytes by its sender and
     parsed by its receiver, exactly as over UDP.  The controller's 20 ms cycle runs phase_ticks
     simulator ticks after the telemetry-aligned one (a real controller's timer is not in step
     with the vehicles'), and what it sends reaches the vehicles latency_ticks ticks later (0: in
     time for the very next control step).  compiled_sim: the vehicles' compiled period (False:
-    the plain Python twin)."""
+    the plain Python twin).  stall: (at_s, duration_s) of vehicle 1's time during which the
+    controller runs no cycle and reads nothing, as a process stopped by the kernel; what arrived
+    meanwhile is read when it runs again.  tilt_max_deg: each vehicle's largest tilt after the
+    stall began (all run long without one)."""
     cfg = dict(sim_cfg, controller=ctl)
     sim = MulticopterSim(sim_cfg, signing_timestamp=0, compiled=compiled_sim)   # fixed signing clocks: runs repeat
     app = AerialApp(cfg, law_name, dcc, takeoff_s, signing_timestamp=0)
@@ -41,7 +46,14 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
         return out
     app.law.update = timed_update
 
+    queued: list = []                          # what arrives while the controller is stalled
+    tilt_max = [0.0] * len(sim.vehicles)
+    stall_from, stall_to = (stall[0], stall[0] + stall[1]) if stall else (math.inf, math.inf)
+
     def deliver(i, data, t):
+        if stall_from <= sim.t < stall_to:
+            queued.append((i, data))
+            return
         t_dec = clock()
         for dm in app.decode(i, data):
             app.receive(i, dm, t)
@@ -61,6 +73,14 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
         for i, msgs in ticked:
             for m in msgs:
                 deliver(i, pack_next(m, sim.vehicles[i].link.mav), sim.t)
+        if sim.t >= stall_from:
+            for i, v in enumerate(sim.vehicles):
+                w, x, y, _ = v.state.q
+                tilt_max[i] = max(tilt_max[i], math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))))
+            if sim.t < stall_to:
+                continue
+            while queued:                      # running again: it reads what queued up, in order
+                deliver(*queued.pop(0), sim.t)
         if (sim.k - phase_ticks) % every:
             continue
         t = sim.t
@@ -80,7 +100,7 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
         pending_decode[0] = 0
     return {"rows": app.rows, "clients": [(c.state, c.reason) for c in app.clients], "app": app,
             "wall_s": time.perf_counter() - wall0, "sim": sim, "cycle_ns": cycle_ns, "parts_ns": parts,
-            "sim_wall_s": sim_ns / 1e9}
+            "sim_wall_s": sim_ns / 1e9, "tilt_max_deg": tilt_max}
 
 
 EXPERIMENTS = {

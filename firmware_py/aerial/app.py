@@ -60,7 +60,7 @@ def _drop_kind(msg, target_sysid: int) -> str:
 
 class AerialApp:
     def __init__(self, cfg: dict, law_name: str = "ntsm", dcc: bool = True, takeoff_s: float = 8.0,
-                 signing_timestamp: int = 0):
+                 signing_timestamp: int = 0, restart_after_gap: bool = True):
         ctl = cfg["controller"]
         self.ctl = ctl
         self.n = len(cfg["vehicles"])
@@ -77,6 +77,11 @@ class AerialApp:
         self.takeoff_s = takeoff_s
         self.extrapolate = ctl["extrapolate_telemetry"]
         self.t_exp0 = None
+        # cycles the loop missed (a stall of this process): after one the delayed samples are not
+        # L old, so the estimates restart (laws._Tde.restart) and the lead's derivative with them
+        self.t_cycle = None
+        self.loop_gaps = {"count": 0, "max_s": 0.0}
+        self.restart_after_gap = restart_after_gap      # False: as before 2026-12-16 (old recordings' replay)
         self.rows: list = []
         # what each vehicle's link delivered that was no message for us: counted, never passed on
         self.rx_dropped = [dict.fromkeys(RX_DROP_KINDS, 0) for _ in range(self.n)]
@@ -129,6 +134,17 @@ class AerialApp:
 
     def cycle(self, t: float) -> list:
         clients, n = self.clients, self.n
+        period = self.ctl["period_s"]
+        if self.t_cycle is not None and t - self.t_cycle > 1.5 * period:
+            if self.restart_after_gap:
+                self.law.restart_estimates()
+                self.att_prev = [None] * n
+            self.loop_gaps["count"] += 1
+            self.loop_gaps["max_s"] = max(self.loop_gaps["max_s"], t - self.t_cycle)
+            # the trajectory's clock runs on: the vehicles kept moving through the stall on their
+            # last setpoint, so freezing it (tried) left them further from the reference (0.9 s
+            # stall: 1.44 m against 0.79 m)
+        self.t_cycle = t
         ready = all(c.state == FLYING and c.pos for c in clients)
         if ready and self.t_exp0 is None:
             # the trajectory's clock is vehicle 1's: it starts when that vehicle's own time reads

@@ -77,7 +77,30 @@ class _Tde:
         (t0, a), (t1, b), (t2, c) = self.p_hist
         self.last = tuple(2.0 * ((a[k] - b[k]) / (t0 - t1) - (b[k] - c[k]) / (t1 - t2)) / (t0 - t2) for k in range(3))
         return self.last
-class NtsmDcc:
+
+    def restart(self) -> None:
+        """The loop missed cycles: the samples held are not L apart, and without stamps the second
+        difference would divide a gap's worth of motion by L^2 (a 0.5 s stall: hundreds of m/s^2).
+        The last estimate stands until two new samples are in."""
+        self.p_hist = []
+
+
+class _TdeLaw:
+    """What both laws do with their time-delay estimates."""
+
+    tde: list
+
+    def applied(self, forces: list) -> None:
+        """What was actually sent (after limits): the f(t-L) of the next step."""
+        for i, f in enumerate(forces):
+            self.tde[i].f_prev = tuple(f)
+
+    def restart_estimates(self) -> None:
+        for t in self.tde:
+            t.restart()
+
+
+class NtsmDcc(_TdeLaw):
     """Eq. 14 for n vehicles; phi = 0 switches the deviation coupling off (Experiment 3)."""
 
     def __init__(self, gains: list, L: float, phi: float = 1.0, hover_force: list | None = None):
@@ -125,13 +148,8 @@ class NtsmDcc:
             out.append(f)
         return out
 
-    def applied(self, forces: list) -> None:
-        """What was actually sent (after limits): the f(t-L) of the next step."""
-        for i, f in enumerate(forces):
-            self.tde[i].f_prev = tuple(f)
 
-
-class TdePid:
+class TdePid(_TdeLaw):
     """The paper's baseline, a PID on top of the same time-delay estimate.  The paper gives its
     gains (Table 2) but not its equation; vehicle 2's are exactly PX4's default velocity-loop
     gains (MPC_XY_VEL_P/I/D_ACC = 1.8 / 0.4 / 0.2, MPC_Z_VEL_P/I/D_ACC = 4 / 2 / 0, "correction
@@ -174,10 +192,6 @@ class TdePid:
                 f.append(g.mbar[k] * (a_d[i][k] + pid) + f_prev[k] - g.mbar[k] * acc_prev[k])
             out.append(tuple(f))
         return out
-
-    def applied(self, forces: list) -> None:
-        for i, f in enumerate(forces):
-            self.tde[i].f_prev = tuple(f)
 
 
 def force_to_attitude(f: tuple, yaw: float) -> tuple:

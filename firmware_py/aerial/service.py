@@ -104,7 +104,8 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     started = aerial_config.start(config_path, overrides, "aerial", {"name": "firmware-py aerial", "law": law, "dcc": dcc,
                                                                     "signing_initial_timestamp": signing_ts,
                                                                     # replay numbers its frames as this run did
-                                                                    "mavlink_seq": "counted"},
+                                                                    "mavlink_seq": "counted",
+                                                                    "estimates_after_a_missed_cycle": "restart"},
                                   CHANNELS, log_event)
     if isinstance(started, int):
         return started
@@ -242,6 +243,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                    "at_stop": at_stop,
                    "clients": [(c.state, c.reason) for c in app.clients], "attitude_lead_s": app.leads(),
                    "rx_dropped": app.rx_dropped, "rx_queue_dropped": queue_dropped, "rx_seq_lost": app.rx_seq_lost,
+                   "loop_gaps": app.loop_gaps,
                    "timing": stats.summary(),
                    "metrics": metrics(app.rows, app.n, period), "log": str(logger.path),
                    "stopped_by": stop.signal_name or ("fault" if exit_code else "duration")}

@@ -700,3 +700,50 @@ def test_the_vehicle_answers_only_its_first_partner_as_px4_does(sim, tmp_path):
     events = [r["text"] for _, r in read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0]).topic("/sim/events")
               if r["sysid"] == 1]
     assert events.count(f"partner 127.0.0.1:{CPORT}") == 1, events
+
+
+def test_a_half_second_stall_of_the_controller_does_not_tip_the_vehicles_over(tmp_path):
+    """The controller's process stopped (SIGSTOP) for 0.5 s while both vehicles fly the circle,
+    under their 1 s offboard-loss failsafe: running again it reads the telemetry that queued up
+    and flies on.  Until 2026-12-16 its time-delay estimate then divided 0.5 s of motion by L^2
+    and the vehicles tilted to 77 deg and strayed 2.7 m; the vehicles' own ground truth must now
+    stay under 25 deg of tilt (an undisturbed flight: about 10)."""
+    import glob
+    import math as _m
+    import threading
+    with vehicles(tmp_path, VPORT + 120, CPORT + 120, 60):
+        fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
+                          "--set", f"link.vehicle_base_port={VPORT + 120}", "--set", f"link.client_base_port={CPORT + 120}",
+                          "--set", f"logging.directory={tmp_path}", "--duration", "40"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        lines = []
+        reader = threading.Thread(target=lambda: lines.extend(iter(fw.stderr.readline, "")), daemon=True)
+        reader.start()
+        deadline = time.monotonic() + 45
+        while sum("FLYING" in ln for ln in lines) < 2 and time.monotonic() < deadline and fw.poll() is None:
+            time.sleep(0.1)
+        assert sum("FLYING" in ln for ln in lines) == 2, lines
+        time.sleep(12.0)                                   # take-off, then into the circle
+        fw.send_signal(signal.SIGSTOP)
+        time.sleep(0.5)
+        fw.send_signal(signal.SIGCONT)
+        time.sleep(3.0)
+        fw.send_signal(signal.SIGTERM)
+        out, _ = fw.communicate(timeout=60)
+        reader.join(timeout=5)
+    s = json.loads(out.strip().splitlines()[-1])
+    assert s["at_stop"] == [["FLYING", ""], ["FLYING", ""]], s["at_stop"]
+    assert s["loop_gaps"]["count"] >= 1 and s["loop_gaps"]["max_s"] >= 0.45, s["loop_gaps"]
+
+    def tilt_deg(q):
+        return _m.degrees(_m.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)))))
+    truth = read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0]).topic("/sim/vehicle_truth")
+    cycles = [t for t, _ in read_mcap(s["log"]).topic("/aerial/cycle")]
+    resumed = max(range(1, len(cycles)), key=lambda k: cycles[k] - cycles[k - 1])
+    after = [tilt_deg(r["q"]) for t, r in truth if cycles[resumed - 1] <= t <= cycles[resumed] + 3e9]
+    assert after and max(after) < 25.0, max(after)
+    # replay runs the recording as it ran, the restart after the stall included
+    rep = subprocess.run([os.path.join(BIN, "firmware-py"), "replay", s["log"], "--json"], capture_output=True,
+                         text=True, timeout=120)
+    r = json.loads(rep.stdout)
+    assert r["mismatched_cycles"] == 0 and r["cycles"] > 500, r

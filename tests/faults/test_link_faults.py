@@ -69,6 +69,27 @@ def test_frames_lost_on_the_way_to_a_vehicle_are_counted_from_their_numbers(cfg)
     assert r["app"].rx_seq_lost == [0, 0] and r["clients"] == [("FLYING", ""), ("FLYING", "")]
 
 
+def test_a_stall_of_the_controller_itself_does_not_kick_the_vehicles(cfg):
+    """The controller's process is stopped for 0.5 s in flight (a VM stall, swapping; short of the
+    vehicles' 1 s offboard-loss failsafe) and then reads what queued up.  Its delayed samples are
+    then 0.5 s old, not L: until 2026-12-16 the second difference of Eq. 15 divided 0.5 s of motion
+    by L^2, an estimate of some 300 m/s^2, and the vehicles tilted to 42-48 deg (77 deg over the
+    real processes) and strayed a metre (2.7 m).  Now the estimates restart after a missed cycle:
+    the tilt stays within 5 deg of an undisturbed flight's and the error under half a metre."""
+    import math as _m
+    calm = run(cfg, cfg["controller"], "ntsm", True, duration_s=8.0, stall=(T_FAULT, 0.0))
+    r = run(cfg, cfg["controller"], "ntsm", True, duration_s=8.0, stall=(T_FAULT, 0.5))
+    gaps = r["app"].loop_gaps
+    assert gaps["count"] == 1 and 0.5 <= gaps["max_s"] <= 0.5 + 2 * cfg["controller"]["period_s"], gaps
+    assert calm["app"].loop_gaps["count"] == 0
+    assert r["clients"] == [("FLYING", ""), ("FLYING", "")]
+    assert max(r["tilt_max_deg"]) <= max(calm["tilt_max_deg"]) + 5.0, (r["tilt_max_deg"], calm["tilt_max_deg"])
+    t0 = r["app"].t_exp0
+    err = [max(_m.hypot(x["p"][i][0] - x["p_d"][i][0], x["p"][i][1] - x["p_d"][i][1]) for i in range(2))
+           for x in r["rows"] if T_FAULT - t0 <= x["t_s"] <= T_FAULT - t0 + 3.0]
+    assert err and max(err) < 0.5, max(err)
+
+
 def test_garbage_on_the_link_is_survived(cfg):
     """Row 18: random bursts of up to 280 bytes beside every telemetry datagram for 2 s: both
     clients fly on, the tracking stays what it was."""
