@@ -534,6 +534,39 @@ def test_however_the_flight_ends_every_vehicle_is_asked_to_hold_before_the_fails
     assert r["mismatched_cycles"] == 0 and r["cycles"] > 100, r        # the stop's requests lie outside the cycles
 
 
+class FlyingController:
+    """`firmware-py run` on the aerial config as its own process, its journal read as it comes;
+    returns once both clients say FLYING."""
+
+    def __init__(self, tmp_path, vport: int, cport: int, duration_s: float = 40):
+        import threading
+        self.p = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
+                              "--set", f"link.vehicle_base_port={vport}", "--set", f"link.client_base_port={cport}",
+                              "--set", f"logging.directory={tmp_path}", "--duration", str(duration_s)],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.lines: list = []
+        self.reader = threading.Thread(target=lambda: self.lines.extend(iter(self.p.stderr.readline, "")), daemon=True)
+        self.reader.start()
+        deadline = time.monotonic() + 45
+        while self.flying < 2 and time.monotonic() < deadline and self.p.poll() is None:
+            time.sleep(0.1)
+        assert self.flying == 2, self.lines
+
+    @property
+    def flying(self) -> int:
+        return sum("FLYING" in ln for ln in self.lines)
+
+    def stop(self) -> dict:
+        """SIGTERM if still running; its summary.  self.lines then holds the whole journal (the
+        reader and communicate share the pipe)."""
+        if self.p.poll() is None:
+            self.p.send_signal(signal.SIGTERM)
+        out, err_rest = self.p.communicate(timeout=60)
+        self.reader.join(timeout=5)
+        self.lines += (err_rest or "").splitlines()
+        return json.loads(out.strip().splitlines()[-1])
+
+
 def _mavlink_seq(frame: bytes) -> int | None:
     """The sender's packet sequence byte of one MAVLink frame (v2: byte 4, v1: byte 2)."""
     if frame[:1] == b"\xfd" and len(frame) > 4:
@@ -551,37 +584,22 @@ def test_a_stalled_controller_says_how_many_datagrams_its_full_receive_queues_dr
     the gaps in the sequence the controller recorded (mod 256, MAVLink's sequence is one byte),
     and no more than the vehicle sent less what the controller received."""
     import glob
-    import threading
     with vehicles(tmp_path, VPORT + 90, CPORT + 90, 60) as sim_p:
-        fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
-                          "--set", f"link.vehicle_base_port={VPORT + 90}", "--set", f"link.client_base_port={CPORT + 90}",
-                          "--set", f"logging.directory={tmp_path}", "--duration", "40"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        lines = []
-        reader = threading.Thread(target=lambda: lines.extend(iter(fw.stderr.readline, "")), daemon=True)
-        reader.start()
-        deadline = time.monotonic() + 45
-        while sum("FLYING" in ln for ln in lines) < 2 and time.monotonic() < deadline and fw.poll() is None:
-            time.sleep(0.1)
-        assert sum("FLYING" in ln for ln in lines) == 2, lines
+        fw = FlyingController(tmp_path, VPORT + 90, CPORT + 90)
+        lines = fw.lines
         time.sleep(1.0)
-        fw.send_signal(signal.SIGSTOP)
+        fw.p.send_signal(signal.SIGSTOP)
         time.sleep(1.5)
-        fw.send_signal(signal.SIGCONT)
+        fw.p.send_signal(signal.SIGCONT)
         deadline = time.monotonic() + 5
         while not any("ALARM: vehicle 2" in ln for ln in lines) and time.monotonic() < deadline:
             time.sleep(0.05)
         alarmed_live = [ln for ln in lines if "ALARM: vehicle" in ln]
-        if fw.poll() is None:
-            fw.send_signal(signal.SIGTERM)
-        out, err_rest = fw.communicate(timeout=60)
-        reader.join(timeout=5)
-        lines += (err_rest or "").splitlines()           # the reader and communicate share the pipe
+        s = fw.stop()
         sim_summary = _finish(sim_p)
     assert any("ALARM: vehicle 1: the kernel dropped" in ln for ln in alarmed_live), lines[-10:]
     assert any("ALARM: vehicle 2: the kernel dropped" in ln for ln in alarmed_live), lines[-10:]
     assert any("vehicle 1: " in ln and "frame(s) missing from its numbering" in ln for ln in lines), lines[-10:]
-    s = json.loads(out.strip().splitlines()[-1])
     log = read_mcap(glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0])
     alarms = [r for _, r in log.topic("/aerial/alarm")]
     rx = log.topic("/mavlink/rx")
@@ -640,21 +658,11 @@ def test_datagrams_to_the_controller_from_anywhere_but_the_vehicle_are_dropped_u
     controller drops every one unread because it does not come from the vehicle's address, counts
     them, alarms at the 1st, 10th and 100th, and both vehicles fly on."""
     import glob
-    import threading
     from drivers.mavlink_link import pack_next
     from pymavlink.dialects.v20 import common as mavlink2
     with vehicles(tmp_path, VPORT + 110, CPORT + 110, 60):
-        fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
-                          "--set", f"link.vehicle_base_port={VPORT + 110}", "--set", f"link.client_base_port={CPORT + 110}",
-                          "--set", f"logging.directory={tmp_path}", "--duration", "40"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        lines = []
-        reader = threading.Thread(target=lambda: lines.extend(iter(fw.stderr.readline, "")), daemon=True)
-        reader.start()
-        deadline = time.monotonic() + 45
-        while sum("FLYING" in ln for ln in lines) < 2 and time.monotonic() < deadline and fw.poll() is None:
-            time.sleep(0.1)
-        assert sum("FLYING" in ln for ln in lines) == 2, lines
+        fw = FlyingController(tmp_path, VPORT + 110, CPORT + 110)
+        lines = fw.lines
         time.sleep(2.5)                                      # past the client's 2 s grace after FLYING
         poser = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
         rogue = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -667,11 +675,7 @@ def test_datagrams_to_the_controller_from_anywhere_but_the_vehicle_are_dropped_u
             time.sleep(0.02)
         time.sleep(1.5)                                      # a real heartbeat or two after the last one
         rogue.close()
-        fw.send_signal(signal.SIGTERM)
-        out, err_rest = fw.communicate(timeout=60)
-        reader.join(timeout=5)
-        lines += (err_rest or "").splitlines()           # the reader and communicate share the pipe
-    s = json.loads(out.strip().splitlines()[-1])
+        s = fw.stop()
     assert s["at_stop"] == [["FLYING", ""], ["FLYING", ""]], (s["at_stop"], lines[-6:])
     assert s["rx_dropped"][0]["foreign_source"] == sent and s["rx_dropped"][1]["foreign_source"] == 0, s["rx_dropped"]
     said = [ln for ln in lines if "ALARM: vehicle 1:" in ln and "not the vehicle's" in ln]
@@ -710,28 +714,14 @@ def test_a_half_second_stall_of_the_controller_does_not_tip_the_vehicles_over(tm
     stay under 25 deg of tilt (an undisturbed flight: about 10)."""
     import glob
     import math as _m
-    import threading
     with vehicles(tmp_path, VPORT + 120, CPORT + 120, 60):
-        fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
-                          "--set", f"link.vehicle_base_port={VPORT + 120}", "--set", f"link.client_base_port={CPORT + 120}",
-                          "--set", f"logging.directory={tmp_path}", "--duration", "40"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        lines = []
-        reader = threading.Thread(target=lambda: lines.extend(iter(fw.stderr.readline, "")), daemon=True)
-        reader.start()
-        deadline = time.monotonic() + 45
-        while sum("FLYING" in ln for ln in lines) < 2 and time.monotonic() < deadline and fw.poll() is None:
-            time.sleep(0.1)
-        assert sum("FLYING" in ln for ln in lines) == 2, lines
+        fw = FlyingController(tmp_path, VPORT + 120, CPORT + 120)
         time.sleep(12.0)                                   # take-off, then into the circle
-        fw.send_signal(signal.SIGSTOP)
+        fw.p.send_signal(signal.SIGSTOP)
         time.sleep(0.5)
-        fw.send_signal(signal.SIGCONT)
+        fw.p.send_signal(signal.SIGCONT)
         time.sleep(3.0)
-        fw.send_signal(signal.SIGTERM)
-        out, _ = fw.communicate(timeout=60)
-        reader.join(timeout=5)
-    s = json.loads(out.strip().splitlines()[-1])
+        s = fw.stop()
     assert s["at_stop"] == [["FLYING", ""], ["FLYING", ""]], s["at_stop"]
     assert s["loop_gaps"]["count"] >= 1 and s["loop_gaps"]["max_s"] >= 0.45, s["loop_gaps"]
 
