@@ -142,16 +142,22 @@ def test_a_budget_never_deletes_what_another_live_run_in_the_directory_holds(tmp
     from drivers.mcap_read import read_mcap
     sim = McapLogger(str(tmp_path / "20261216T120000Z_sim_1.mcap"), CHANNELS, META, flush_period_s=0.01,
                      max_file_bytes=60_000)
-    _fill(sim, 0, 3000)                    # ~140 kB in three parts, nothing deletes them yet
-    time.sleep(0.2)
+    _fill(sim, 0, 4000)                    # ~190 kB in three parts or more, nothing deletes them yet
+    # the simulator's writer must have cut its second part before the controller's budget first
+    # looks (under load it lags the records queued): a closed middle part is then there to take
+    deadline = time.monotonic() + 20
+    while not (tmp_path / "20261216T120000Z_sim_1.part3.mcap").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
     ctrl = McapLogger(str(tmp_path / "20261216T120001Z_firmware_2.mcap"), CHANNELS, META, flush_period_s=0.01,
                       max_file_bytes=60_000, keep_total_bytes=130_000)
     try:
         _fill(ctrl, 0, 2000)               # the controller's own parts, each a budget pass
-        _fill(sim, 3000, 2000)
+        _fill(sim, 4000, 2000)
     finally:                               # a live writer outlives a failed test (pytest's exit waits on it)
-        res_sim = sim.finish({"note": "sim"})
+        # the controller first: every one of its budget passes (they lag the records queued, by
+        # seconds under load) then ran while the simulator was live
         mid = ctrl.finish()
+        res_sim = sim.finish({"note": "sim"})
     sim_parts = res_sim["parts"]
     assert len(sim_parts) >= 4 and not res_sim["writer_error"], res_sim
     gone = set(mid["deleted"])
@@ -164,8 +170,8 @@ def test_a_budget_never_deletes_what_another_live_run_in_the_directory_holds(tmp
     assert gone & set(sim_parts), (gone, sim_parts)
     log = read_mcap(sim_parts[0])
     assert [t for t, _ in log.topic("/x")][0] == 0 and not log.complete and "missing" in log.warning
-    summary, msgs, meta = _read(sim_parts[-1])
-    assert json.loads(meta["run_summary"]["note"]) == "sim" and msgs[-1][1] == 4999
+    summary, msgs, meta = _read(sim_parts[-1])     # its last part may hold no record, only the end
+    assert json.loads(meta["run_summary"]["note"]) == "sim" and [t for t, _ in log.topic("/x")][-1] == 5999
     # once the simulator is done, the next run's budget may take its files, oldest first
     nxt = McapLogger(str(tmp_path / "20261216T120002Z_firmware_3.mcap"), CHANNELS, META, flush_period_s=0.01,
                      max_file_bytes=60_000, keep_total_bytes=130_000)
