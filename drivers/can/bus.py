@@ -305,7 +305,8 @@ class PythonCanBus:
     and still arrive.  Without it every frame arrives and the receiver counts what it rejects.
     """
 
-    def __init__(self, interface: str, channel: str, accept_ids=None, fd: bool = False):
+    def __init__(self, interface: str, channel: str, accept_ids=None, fd: bool = False,
+                 receive_buffer_bytes: int = 0):
         import can
         self.stats = BusStats()
         filters = None
@@ -318,6 +319,17 @@ class PythonCanBus:
         except (OSError, can.CanError, ValueError) as exc:
             raise BusInitError(f"{interface} {channel}: {exc}") from exc
         self.kernel_filtered = bool(filters) and bool(getattr(self._bus, "_is_filtered", False))
+        # the CAN_RAW queue raised as the udp_multicast one is (bus.receive_buffer_bytes): the
+        # default holds ~0.3 s of the simulator's frames, less than a stall of the emulated guest
+        sock = getattr(self._bus, "socket", None)
+        self.receive_buffer_bytes = 0
+        if sock is not None:
+            if receive_buffer_bytes:
+                try:
+                    sock.setsockopt(socket.SOL_SOCKET, 33, receive_buffer_bytes)  # SO_RCVBUFFORCE (root)
+                except OSError:
+                    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer_bytes)
+            self.receive_buffer_bytes = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
         self.fd = fd
         self._Message = can.Message
         self._CanError = can.CanError
@@ -376,7 +388,7 @@ def open_bus(bus_cfg: dict, accept_ids=None):
                                bus_cfg.get("own_filter", True))
     if kind in ("socketcan", "virtual"):
         use = accept_ids if (kind == "socketcan" and bus_cfg.get("kernel_filters")) else None
-        return PythonCanBus(kind, bus_cfg["channel"], use, fd)
+        return PythonCanBus(kind, bus_cfg["channel"], use, fd, int(bus_cfg.get("receive_buffer_bytes", 0)))
     raise BusInitError(f"bus.interface {kind!r}: expected socketcan, udp_multicast or virtual")
 
 

@@ -275,7 +275,8 @@ def test_frames_the_kernel_dropped_from_a_full_can_raw_queue_are_counted_exactly
     holds: rx_queue_dropped, from the socket's sk_drops, is exactly what never arrived."""
     codec = cc.Codec(DBC)
     press1 = codec.frame_id("PRESS_1")
-    cfg = dict(base_cfg["bus"], interface="socketcan", channel=IFACE, kernel_filters=False)
+    # a small queue (the kernel doubles it), so 3000 frames overflow it
+    cfg = dict(base_cfg["bus"], interface="socketcan", channel=IFACE, kernel_filters=False, receive_buffer_bytes=65536)
     stalled, sender = open_bus(cfg), open_bus(cfg)
     try:
         sent = 0
