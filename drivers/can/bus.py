@@ -66,6 +66,14 @@ class BusStats:
         return {k: getattr(self, k) for k in self.__slots__}
 
 
+def set_receive_buffer(sock, size_bytes: int) -> None:
+    """SO_RCVBUFFORCE (root: past net.core.rmem_max), else SO_RCVBUF; the kernel doubles it."""
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, 33, size_bytes)          # SO_RCVBUFFORCE
+    except OSError:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size_bytes)
+
+
 class ForeignAlarm:
     """Says so when datagrams from another machine reach the CAN group (they are dropped and
     counted by the bus, never seen as frames): at the 1st, 10th, 100th, ... one, so a flood
@@ -166,10 +174,7 @@ class UdpMulticastBus:
             rx = socket.socket(family, socket.SOCK_DGRAM)
             rx.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             rx.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
-            try:
-                rx.setsockopt(socket.SOL_SOCKET, 33, receive_buffer_bytes)  # SO_RCVBUFFORCE (root)
-            except OSError:
-                rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer_bytes)
+            set_receive_buffer(rx, receive_buffer_bytes)
             rx.bind((group, port))     # the group's datagrams only: unicast to this port is not a frame
             gbin = socket.inet_pton(family, group)
             if family == socket.AF_INET:
@@ -325,10 +330,7 @@ class PythonCanBus:
         self.receive_buffer_bytes = 0
         if sock is not None:
             if receive_buffer_bytes:
-                try:
-                    sock.setsockopt(socket.SOL_SOCKET, 33, receive_buffer_bytes)  # SO_RCVBUFFORCE (root)
-                except OSError:
-                    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, receive_buffer_bytes)
+                set_receive_buffer(sock, receive_buffer_bytes)
             self.receive_buffer_bytes = sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
         self.fd = fd
         self._Message = can.Message
