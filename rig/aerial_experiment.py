@@ -160,9 +160,15 @@ def hil_run(config: str, label: str, law: str, dcc: bool, swing: bool, duration_
         fw = run_child(cmd, capture_output=True, text=True, timeout=duration_s + 90)
     finally:
         sim.send_signal(signal.SIGTERM)
-        sim.communicate(timeout=30)
+        sim_out, _ = sim.communicate(timeout=30)
     summary = json.loads(fw.stdout.strip().splitlines()[-1])
-    return {"label": label, "mode": "hil", "rc": fw.returncode, **summary}
+    # the simulator's own summary (its timing: ticks it ran late or missed; its links' counters)
+    lines = (sim_out or "").strip().splitlines()
+    try:
+        sim_summary = json.loads(lines[-1]) if lines else None
+    except ValueError:
+        sim_summary = None
+    return {"label": label, "mode": "hil", "rc": fw.returncode, **summary, "sim": sim_summary}
 
 
 def _hil(a, cfg, names) -> int:

@@ -58,9 +58,21 @@ def _drop_kind(msg, target_sysid: int) -> str:
     return ""
 
 
+# What the time-delay estimates make of a missed cycle (the loop's process stalled):
+#   none        as before 2026-12-16: Eq. 15's spacing is always L, so a gap's worth of motion is
+#               divided by L^2 (0.5 s stall: ~300 m/s^2, the vehicles tilted 42-77 deg)
+#   restart     2026-12-16: the estimates restart and the last one stands for two cycles; used
+#               once more each, a noisy second difference no longer cancels in the force, and a
+#               single missed cycle cost the TDE-PID 2.4 % of a 40 s flight's IAE (3.7 s pole)
+#   cycle_times the samples' times are the cycles' (the states are extrapolated to them), so the
+#               second difference and the attitude lead use the real spacing: no kick, nothing
+#               held twice (one missed cycle: +0.06 %; 0.5 s stall as restart does)
+AFTER_GAP = ("cycle_times", "restart", "none")
+
+
 class AerialApp:
     def __init__(self, cfg: dict, law_name: str = "ntsm", dcc: bool = True, takeoff_s: float = 8.0,
-                 signing_timestamp: int = 0, restart_after_gap: bool = True):
+                 signing_timestamp: int = 0, after_gap: str = "cycle_times"):
         ctl = cfg["controller"]
         self.ctl = ctl
         self.n = len(cfg["vehicles"])
@@ -77,11 +89,14 @@ class AerialApp:
         self.takeoff_s = takeoff_s
         self.extrapolate = ctl["extrapolate_telemetry"]
         self.t_exp0 = None
-        # cycles the loop missed (a stall of this process): after one the delayed samples are not
-        # L old, so the estimates restart (laws._Tde.restart) and the lead's derivative with them
+        # cycles the loop missed (a stall of this process): the delayed samples are then not L
+        # apart.  after_gap (AFTER_GAP) says what the estimates make of that; the recording names
+        # it, so that replay runs each recording as it ran
+        if after_gap not in AFTER_GAP:
+            raise ValueError(f"after_gap {after_gap!r}: expected one of {', '.join(AFTER_GAP)}")
+        self.after_gap = after_gap
         self.t_cycle = None
         self.loop_gaps = {"count": 0, "max_s": 0.0}
-        self.restart_after_gap = restart_after_gap      # False: as before 2026-12-16 (old recordings' replay)
         self.rows: list = []
         # what each vehicle's link delivered that was no message for us: counted, never passed on
         self.rx_dropped = [dict.fromkeys(RX_DROP_KINDS, 0) for _ in range(self.n)]
@@ -135,8 +150,10 @@ class AerialApp:
     def cycle(self, t: float) -> list:
         clients, n = self.clients, self.n
         period = self.ctl["period_s"]
+        # the time since the last cycle: the spacing of this cycle's samples from the last's
+        dt = period if self.t_cycle is None or self.after_gap != "cycle_times" else t - self.t_cycle
         if self.t_cycle is not None and t - self.t_cycle > 1.5 * period:
-            if self.restart_after_gap:
+            if self.after_gap == "restart":
                 self.law.restart_estimates()
                 self.att_prev = [None] * n
             self.loop_gaps["count"] += 1
@@ -159,10 +176,12 @@ class AerialApp:
             te = t - self.t_exp0
             refs = [reference(te, self.offsets[i]) for i in range(n)]
             if self.extrapolate:
-                # every vehicle's state brought to this cycle's time; the law then sees evenly
-                # spaced samples (stamps None: Eq. 15's spacing is L)
+                # every vehicle's state brought to this cycle's time, so each sample's time is the
+                # cycle's: Eq. 15's second difference is taken over the cycles' real spacing (L,
+                # unless the loop missed cycles; "none" and "restart" assume L throughout)
                 est = [c.state_at(t) for c in clients]
-                p_law, v_law, stamps = [x[0] for x in est], [x[1] for x in est], None
+                p_law, v_law = [x[0] for x in est], [x[1] for x in est]
+                stamps = [t] * n if self.after_gap == "cycle_times" else None
                 ages = [x[2] for x in est]
             else:
                 p_law, v_law = [c.pos[1] for c in clients], [c.pos[2] for c in clients]
@@ -181,14 +200,14 @@ class AerialApp:
                 f_app = thrust * self.masses[i] * G / hover
                 cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
                 applied.append((-f_app * cr * sp, f_app * sr, -f_app * cr * cp))
-                sps.append(clients[i].attitude_setpoint(*self._lead(i, roll, pitch, lim), 0.0, thrust))
+                sps.append(clients[i].attitude_setpoint(*self._lead(i, roll, pitch, lim, dt), 0.0, thrust))
             self.law.applied(applied)       # the force before the lead: what the vehicle will settle to
             # the record is what was measured, against the reference at the time it was measured
             self.rows.append({"t_s": te, "p": [c.pos[1] for c in clients],
                               "p_d": [reference(te - ages[i], self.offsets[i])[0] for i in range(n)], "age_s": ages})
         return [c.step(t, sps[i]) for i, c in enumerate(clients)]
 
-    def _lead(self, i: int, roll: float, pitch: float, lim: float) -> tuple:
+    def _lead(self, i: int, roll: float, pitch: float, lim: float, dt: float) -> tuple:
         """The attitude sent: roll + (lead / T) (roll - roll one period ago), pitch likewise, within
         the tilt limit.  PX4's attitude loop answers a step of its setpoint like a first-order lag of
         time constant 1/MC_ROLL_P; this lead cancels that lag for the slow part of the command, so
@@ -197,7 +216,6 @@ class AerialApp:
         lead = self.lead_s(i)
         if prev is None or (lead[0] == 0.0 and lead[1] == 0.0):
             return roll, pitch
-        T = self.ctl["period_s"]
-        r = roll + lead[0] / T * (roll - prev[0])
-        p = pitch + lead[1] / T * (pitch - prev[1])
+        r = roll + lead[0] / dt * (roll - prev[0])          # dt: the time since prev (the period, or a gap)
+        p = pitch + lead[1] / dt * (pitch - prev[1])
         return max(-lim, min(lim, r)), max(-lim, min(lim, p))

@@ -22,7 +22,7 @@ from drivers.process import DegradedLogNotice, EventLog, StopFlag
 from drivers.run_marker import RunMarker
 from drivers.socket_drops import QueueDropWatch, next_decade
 from drivers.timing import CycleWaiter, TimingStats
-from firmware_py.aerial.app import AerialApp
+from firmware_py.aerial.app import AFTER_GAP, AerialApp
 from firmware_py.aerial.metrics import metrics
 
 log_event = EventLog("firmware-py")
@@ -105,12 +105,12 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                                                                     "signing_initial_timestamp": signing_ts,
                                                                     # replay numbers its frames as this run did
                                                                     "mavlink_seq": "counted",
-                                                                    "estimates_after_a_missed_cycle": "restart"},
+                                                                    "estimates_after_a_missed_cycle": AFTER_GAP[0]},
                                   CHANNELS, log_event)
     if isinstance(started, int):
         return started
     cfg, logger = started
-    app = AerialApp(cfg, law, dcc, signing_timestamp=signing_ts)
+    app = AerialApp(cfg, law, dcc, signing_timestamp=signing_ts, after_gap=AFTER_GAP[0])
     host = cfg["link"]["host"]
     socks, peers = [], []
     try:

@@ -33,17 +33,26 @@ def with_(cfg, lead, px4_params):
 
 def test_the_lead_adds_lead_over_period_times_the_change_within_the_tilt_limit(cfg):
     app = AerialApp(with_(cfg, 0.1, {}))
-    lim = math.radians(35.0)
-    assert app._lead(0, 0.01, -0.02, lim) == (0.01, -0.02)          # no previous command: as is
+    lim, T = math.radians(35.0), 0.02
+    assert app._lead(0, 0.01, -0.02, lim, T) == (0.01, -0.02)       # no previous command: as is
     # 0.1 s / 0.02 s = 5 times the change: roll 0.02 + 5 * 0.01 = 0.07, pitch -0.03 + 5 * -0.01 = -0.08
-    r, p = app._lead(0, 0.02, -0.03, lim)
+    r, p = app._lead(0, 0.02, -0.03, lim, T)
     assert r == pytest.approx(0.07, abs=1e-12) and p == pytest.approx(-0.08, abs=1e-12)
     # a jump of 0.2 rad would lead to 1.2 rad: held at the 35 degree limit
-    assert app._lead(0, 0.22, -0.03, lim) == (pytest.approx(lim), pytest.approx(-0.03))
-    assert app._lead(1, 0.3, 0.3, lim) == (0.3, 0.3)                 # each vehicle has its own history
+    assert app._lead(0, 0.22, -0.03, lim, T) == (pytest.approx(lim), pytest.approx(-0.03))
+    assert app._lead(1, 0.3, 0.3, lim, T) == (0.3, 0.3)              # each vehicle has its own history
+    # after a missed cycle the change took 0.04 s: 0.1 / 0.04 = 2.5 times it, 0.31 + 0.025, 0.29 - 0.025
+    r, p = app._lead(1, 0.31, 0.29, lim, 2 * T)
+    assert r == pytest.approx(0.335, abs=1e-12) and p == pytest.approx(0.265, abs=1e-12)
     off = AerialApp(with_(cfg, 0.0, {}))
-    off._lead(0, 0.01, 0.0, lim)
-    assert off._lead(0, 0.05, 0.0, lim) == (0.05, 0.0)
+    off._lead(0, 0.01, 0.0, lim, T)
+    assert off._lead(0, 0.05, 0.0, lim, T) == (0.05, 0.0)
+
+
+def test_a_bad_gap_mode_is_refused_by_name(cfg):
+    with pytest.raises(ValueError) as exc:
+        AerialApp(cfg, after_gap="skip")
+    assert "'skip'" in str(exc.value) and "cycle_times, restart, none" in str(exc.value)
 
 
 @pytest.mark.parametrize("bad", ["auto", 1.5, -0.1, True])

@@ -732,7 +732,7 @@ def test_a_half_second_stall_of_the_controller_does_not_tip_the_vehicles_over(tm
     resumed = max(range(1, len(cycles)), key=lambda k: cycles[k] - cycles[k - 1])
     after = [tilt_deg(r["q"]) for t, r in truth if cycles[resumed - 1] <= t <= cycles[resumed] + 3e9]
     assert after and max(after) < 25.0, max(after)
-    # replay runs the recording as it ran, the restart after the stall included
+    # replay runs the recording as it ran, the stall included
     rep = subprocess.run([os.path.join(BIN, "firmware-py"), "replay", s["log"], "--json"], capture_output=True,
                          text=True, timeout=120)
     r = json.loads(rep.stdout)

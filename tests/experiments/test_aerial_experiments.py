@@ -78,6 +78,10 @@ def test_hil_exp1_agrees_with_its_lockstep_twin(label, law, dcc, tmp_path):
     assert sorted(p.name.split("_")[1] for p in tmp_path.glob("*.mcap")) == ["aerial", "multicopter"]
     lock = lockstep_twin(aerial_config.load(ROOT / "config" / "aerial.yaml"), law, dcc)["metrics"]
     total_hil, total_lock = (sum(m[k]["IAE"] for k in AXES) for m in (hil["metrics"], lock))
-    assert abs(total_hil / total_lock - 1.0) <= 0.10, (total_hil, total_lock)
+    # what the real run's timing and links did, so that a miss says whether the machine stalled it
+    seen = {k: hil.get(k) for k in ("loop_gaps", "timing", "rx_seq_lost", "rx_queue_dropped", "rx_dropped")}
+    seen["sim_timing"] = (hil["sim"] or {}).get("timing")
+    per_axis = {k: (round(hil["metrics"][k]["IAE"], 1), round(lock[k]["IAE"], 1)) for k in AXES}
+    assert abs(total_hil / total_lock - 1.0) <= 0.10, (total_hil, total_lock, per_axis, seen)
     for k in AXES:
-        assert abs(hil["metrics"][k]["IAE"] / lock[k]["IAE"] - 1.0) <= 0.30, (k, hil["metrics"][k]["IAE"], lock[k]["IAE"])
+        assert abs(hil["metrics"][k]["IAE"] / lock[k]["IAE"] - 1.0) <= 0.30, (k, per_axis, seen)

@@ -74,8 +74,8 @@ def test_a_stall_of_the_controller_itself_does_not_kick_the_vehicles(cfg):
     vehicles' 1 s offboard-loss failsafe) and then reads what queued up.  Its delayed samples are
     then 0.5 s old, not L: until 2026-12-16 the second difference of Eq. 15 divided 0.5 s of motion
     by L^2, an estimate of some 300 m/s^2, and the vehicles tilted to 42-48 deg (77 deg over the
-    real processes) and strayed a metre (2.7 m).  Now the estimates restart after a missed cycle:
-    the tilt stays within 5 deg of an undisturbed flight's and the error under half a metre."""
+    real processes) and strayed a metre (2.7 m).  Now the second difference takes the cycles' real
+    spacing: the tilt stays within 5 deg of an undisturbed flight's and the error under half a metre."""
     import math as _m
     calm = run(cfg, cfg["controller"], "ntsm", True, duration_s=8.0, stall=(T_FAULT, 0.0))
     r = run(cfg, cfg["controller"], "ntsm", True, duration_s=8.0, stall=(T_FAULT, 0.5))
@@ -88,6 +88,27 @@ def test_a_stall_of_the_controller_itself_does_not_kick_the_vehicles(cfg):
     err = [max(_m.hypot(x["p"][i][0] - x["p_d"][i][0], x["p"][i][1] - x["p_d"][i][1]) for i in range(2))
            for x in r["rows"] if T_FAULT - t0 <= x["t_s"] <= T_FAULT - t0 + 3.0]
     assert err and max(err) < 0.5, max(err)
+
+
+def test_one_missed_cycle_leaves_the_flight_where_it_was(cfg):
+    """The controller misses one cycle (a 20 ms stall: a VM hiccup, common on a loaded machine)
+    while the TDE-PID flies the circle.  Its samples are then 40 ms apart, and the estimates take
+    the real spacing (the cycles' times): the vehicles stay within 2 cm of the undisturbed flight
+    over the next 10 s.  From 2026-12-16 to 12-17 the estimates restarted instead, and the last
+    one, held for two more cycles, was added into the force twice more: a noisy second difference
+    of some 2 m/s^2 that no longer cancelled.  The PID's slow pole (3.7 s) then carried the
+    vehicles 5-9 cm off for seconds, 2.4 % of a 40 s flight's IAE per missed cycle, and a HIL
+    run in CI came out 13 % over its lockstep twin."""
+    import math as _m
+    at_s, dur = 14.0, 0.02
+    calm = run(cfg, cfg["controller"], "pid", False, duration_s=17.0)
+    r = run(cfg, cfg["controller"], "pid", False, duration_s=17.0, stall=(at_s, dur))
+    assert r["app"].loop_gaps["count"] == 1 and r["app"].loop_gaps["max_s"] >= 2 * cfg["controller"]["period_s"] - 1e-9
+    t0, ref = r["app"].t_exp0, {round(x["t_s"], 6): x for x in calm["rows"]}
+    dev = [max(_m.hypot(x["p"][i][0] - y["p"][i][0], x["p"][i][1] - y["p"][i][1]) for i in range(2))
+           for x in r["rows"] if at_s - t0 <= x["t_s"] <= at_s - t0 + 10.0
+           for y in [ref.get(round(x["t_s"], 6))] if y is not None]
+    assert len(dev) > 450 and max(dev) < 0.02, (len(dev), max(dev, default=None))
 
 
 def test_garbage_on_the_link_is_survived(cfg):
