@@ -14,7 +14,7 @@ from sim_hil.multicopter.sim import MulticopterSim
 
 def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, duration_s: float = 40.0,
         takeoff_s: float = 8.0, phase_ticks: int = 0, latency_ticks: int = 0, compiled_sim: bool = True,
-        stall: tuple | None = None) -> dict:
+        stall: tuple | None = None, machine_stall: bool = False) -> dict:
     """Simulator and controller in one process; every message is packed to bytes by its sender and
     parsed by its receiver, exactly as over UDP.  The controller's 20 ms cycle runs phase_ticks
     simulator ticks after the telemetry-aligned one (a real controller's timer is not in step
@@ -22,7 +22,10 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
     time for the very next control step).  compiled_sim: the vehicles' compiled period (False:
     the plain Python twin).  stall: (at_s, duration_s) of vehicle 1's time during which the
     controller runs no cycle and reads nothing, as a process stopped by the kernel; what arrived
-    meanwhile is read when it runs again.  tilt_max_deg: each vehicle's largest tilt after the
+    meanwhile is read when it runs again.  machine_stall: the whole machine stalled, not only the
+    controller: it wakes late, runs one cycle on what it had before the vehicles' side caught up
+    and sent what it owes, then reads that and runs on at its next release (a VM stall over the
+    real processes: a cycle on 60 ms old samples, the next 9 ms later).  tilt_max_deg: each vehicle's largest tilt after the
     stall began (all run long without one)."""
     cfg = dict(sim_cfg, controller=ctl)
     sim = MulticopterSim(sim_cfg, signing_timestamp=0, compiled=compiled_sim)   # fixed signing clocks: runs repeat
@@ -59,6 +62,24 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
             app.receive(i, dm, t)
         pending_decode[0] += clock() - t_dec
     in_flight: list = []                       # (due tick, vehicle, bytes) controller -> vehicle
+
+    def controller_cycle(t: float) -> list:
+        """One controller cycle at t; what it sends, as (due tick, vehicle, bytes)."""
+        law_ns[0] = 0
+        t0 = clock()
+        outs = app.cycle(t)
+        t1 = clock()
+        # like the UDP path: what the controller sends is used at the vehicle's next tick
+        # (latency_ticks = 1: one tick later, as when it arrives just after a tick began)
+        sent = [(sim.k + latency_ticks, i, pack_next(m, app.clients[i].mav)) for i, out in enumerate(outs) for m in out]
+        t2 = clock()
+        cycle_ns.append(t2 - t0)        # the cycle itself; telemetry is parsed as it arrives, between cycles
+        for k, v in (("decode + receive", pending_decode[0]), ("law", law_ns[0]),
+                     ("setpoints + client state", t1 - t0 - law_ns[0]), ("encode", t2 - t1)):
+            parts[k].append(v)
+        pending_decode[0] = 0
+        return sent
+
     while app.t_exp0 is None or sim.t < app.t_exp0 + duration_s:
         if sim.t > takeoff_s + duration_s + 30.0:
             break                              # never came up: the result says so
@@ -79,25 +100,17 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
                 tilt_max[i] = max(tilt_max[i], math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))))
             if sim.t < stall_to:
                 continue
+            if queued and machine_stall:
+                # the whole machine stalled: the controller wakes late, before the vehicles' side
+                # has caught up and sent what it owes, and runs a cycle on what it had
+                held_back, queued[:] = list(queued), []
+                in_flight += controller_cycle(sim.t)
+                queued.extend(held_back)
             while queued:                      # running again: it reads what queued up, in order
                 deliver(*queued.pop(0), sim.t)
         if (sim.k - phase_ticks) % every:
             continue
-        t = sim.t
-        law_ns[0] = 0
-        t0 = clock()
-        outs = app.cycle(t)
-        t1 = clock()
-        for i, out in enumerate(outs):
-            # like the UDP path: what the controller sends is used at the vehicle's next tick
-            # (latency_ticks = 1: one tick later, as when it arrives just after a tick began)
-            in_flight += [(sim.k + latency_ticks, i, pack_next(m, app.clients[i].mav)) for m in out]
-        t2 = clock()
-        cycle_ns.append(t2 - t0)        # the cycle itself; telemetry is parsed as it arrives, between cycles
-        for k, v in (("decode + receive", pending_decode[0]), ("law", law_ns[0]),
-                     ("setpoints + client state", t1 - t0 - law_ns[0]), ("encode", t2 - t1)):
-            parts[k].append(v)
-        pending_decode[0] = 0
+        in_flight += controller_cycle(sim.t)
     return {"rows": app.rows, "clients": [(c.state, c.reason) for c in app.clients], "app": app,
             "wall_s": time.perf_counter() - wall0, "sim": sim, "cycle_ns": cycle_ns, "parts_ns": parts,
             "sim_wall_s": sim_ns / 1e9, "tilt_max_deg": tilt_max}

@@ -58,15 +58,18 @@ def _drop_kind(msg, target_sysid: int) -> str:
     return ""
 
 
-# What the time-delay estimates make of a missed cycle (the loop's process stalled):
+# What the time-delay estimates make of a missed cycle (the loop's process, or the whole machine,
+# stalled).  The force sums the estimates (f(t) = ... + f(t-L) - mbar p''(t-L)), so each noisy
+# second difference must be used exactly once, or its noise stays in the force:
 #   none        as before 2026-12-16: Eq. 15's spacing is always L, so a gap's worth of motion is
 #               divided by L^2 (0.5 s stall: ~300 m/s^2, the vehicles tilted 42-77 deg)
-#   restart     2026-12-16: the estimates restart and the last one stands for two cycles; used
-#               once more each, a noisy second difference no longer cancels in the force, and a
-#               single missed cycle cost the TDE-PID 2.4 % of a 40 s flight's IAE (3.7 s pole)
-#   cycle_times the samples' times are the cycles' (the states are extrapolated to them), so the
-#               second difference and the attitude lead use the real spacing: no kick, nothing
-#               held twice (one missed cycle: +0.06 %; 0.5 s stall as restart does)
+#   restart     2026-12-16: the estimates restart and the last one is used twice more: one missed
+#               cycle moved the TDE-PID 5-9 cm off for seconds, a 71 ms machine stall 36-62 cm
+#   cycle_times 2026-12-17: the samples' times are the cycles' (the states are extrapolated to
+#               them), so the second difference and the attitude lead take the real spacing; a
+#               cycle with no usable sample (under half a period after the last, or samples over
+#               a period old: the vehicles' side stalled too) holds the disturbance estimate
+#               (laws._Tde): 0.9 cm after one missed cycle, 1.5 cm after a 71 ms machine stall
 AFTER_GAP = ("cycle_times", "restart", "none")
 
 
@@ -95,6 +98,11 @@ class AerialApp:
         if after_gap not in AFTER_GAP:
             raise ValueError(f"after_gap {after_gap!r}: expected one of {', '.join(AFTER_GAP)}")
         self.after_gap = after_gap
+        if after_gap == "cycle_times":
+            # a cycle that comes less than half a period after the last (the next release after a
+            # late wake) or whose samples are over a period old (the vehicles' side stalled too)
+            # holds the disturbance estimate (laws._Tde)
+            self.law.hold_disturbance_when_no_sample(0.5 * ctl["period_s"])
         self.t_cycle = None
         self.loop_gaps = {"count": 0, "max_s": 0.0}
         self.rows: list = []
@@ -181,7 +189,8 @@ class AerialApp:
                 # unless the loop missed cycles; "none" and "restart" assume L throughout)
                 est = [c.state_at(t) for c in clients]
                 p_law, v_law = [x[0] for x in est], [x[1] for x in est]
-                stamps = [t] * n if self.after_gap == "cycle_times" else None
+                stamps = ([t if x[2] <= period else math.nan for x in est] if self.after_gap == "cycle_times"
+                          else None)
                 ages = [x[2] for x in est]
             else:
                 p_law, v_law = [c.pos[1] for c in clients], [c.pos[2] for c in clients]

@@ -58,25 +58,53 @@ class _Tde:
     With sample times (the vehicle's own time stamps) the second difference is taken over the
     times the positions were really measured: over a network the newest sample is up to one
     telemetry period old and the spacing jitters, and 1/L^2 = 2500 s^-2 turns a millimetre of
-    timing-induced position error into 2.5 m/s^2 of acceleration noise."""
+    timing-induced position error into 2.5 m/s^2 of acceleration noise.
+
+    The force sums these estimates: f(t) = ... + f(t-L) - mbar p''(t-L), so each second
+    difference's noise cancels in the next only if every one is used once.  A cycle without a
+    usable new sample (none came, it is closer than min_spacing_s to the last, or its stamp is
+    NaN: the caller judged it unusable) therefore holds the disturbance estimate
+    f(t-L) - mbar p''(t-L) as it was (hold_disturbance), not the acceleration, which would be
+    counted again against a new f(t-L).  hold_disturbance False is the behaviour before
+    2026-12-17 (old recordings' replay)."""
 
     def __init__(self, L: float):
         self.L = L
         self.p_hist: list = []        # (stamp, p) newest first
         self.f_prev = None
         self.last = (0.0, 0.0, 0.0)
+        self.fresh = False            # the last accel_prev gave a new estimate
+        self.h = None                 # the last disturbance estimate f(t-L) - mbar p''(t-L)
+        self.started = False          # a first estimate was made
+        self.hold_disturbance = False
+        self.min_spacing_s = 0.0
 
     def accel_prev(self, p, stamp: float | None = None) -> tuple:
+        self.fresh = False
         if stamp is None:
             stamp = (self.p_hist[0][0] + self.L) if self.p_hist else 0.0
-        if self.p_hist and stamp <= self.p_hist[0][0]:
-            return self.last            # no new sample since the last cycle
+        elif stamp != stamp:          # NaN: no usable sample this cycle
+            return self.last
+        if self.p_hist and (stamp <= self.p_hist[0][0] or stamp - self.p_hist[0][0] < self.min_spacing_s):
+            return self.last            # no new sample since the last cycle, or too close to it
         self.p_hist = [(stamp, tuple(p))] + self.p_hist[:2]
         if len(self.p_hist) < 3:
             return self.last
         (t0, a), (t1, b), (t2, c) = self.p_hist
         self.last = tuple(2.0 * ((a[k] - b[k]) / (t0 - t1) - (b[k] - c[k]) / (t1 - t2)) / (t0 - t2) for k in range(3))
+        self.fresh = True
         return self.last
+
+    def disturbance(self, f_prev: tuple) -> tuple:
+        """The (f(t-L), p''(t-L)) pair the disturbance estimate f(t-L) - mbar p''(t-L) is made of:
+        this cycle's, or the last one held (see above).  A pair, not the difference, so that the
+        law's arithmetic is the same as before to the last bit (replay compares frames exactly)."""
+        if self.fresh or self.h is None or not self.hold_disturbance:
+            self.h = (f_prev, self.last)
+            self.started |= self.fresh
+        elif not self.started:          # before the first estimate: as before (p'' taken as 0)
+            self.h = (f_prev, self.last)
+        return self.h
 
     def restart(self) -> None:
         """The loop missed cycles: the samples held are not L apart, and without stamps the second
@@ -98,6 +126,11 @@ class _TdeLaw:
     def restart_estimates(self) -> None:
         for t in self.tde:
             t.restart()
+
+    def hold_disturbance_when_no_sample(self, min_spacing_s: float) -> None:
+        """Hold the disturbance estimate through a cycle without a usable sample (_Tde)."""
+        for t in self.tde:
+            t.hold_disturbance, t.min_spacing_s = True, min_spacing_s
 
 
 class NtsmDcc(_TdeLaw):
@@ -141,8 +174,8 @@ class NtsmDcc(_TdeLaw):
         mixed = self.inverse_coupling(inner)
         out = []
         for i, g in enumerate(self.gains):
-            acc_prev = self.tde[i].accel_prev(p[i], stamps[i] if stamps else None)
-            f_prev = self.tde[i].f_prev or self.hover_force[i]
+            self.tde[i].accel_prev(p[i], stamps[i] if stamps else None)
+            f_prev, acc_prev = self.tde[i].disturbance(self.tde[i].f_prev or self.hover_force[i])
             f = tuple(g.mbar[k] * (a_d[i][k] + mixed[i][k] / (g.alpha[k] * g.beta[k])) + f_prev[k] - g.mbar[k] * acc_prev[k]
                       for k in range(3))
             out.append(f)
@@ -179,13 +212,14 @@ class TdePid(_TdeLaw):
         out = []
         velocity = self.form == "velocity"
         for i, g in enumerate(self.gains):
-            acc_prev = self.tde[i].accel_prev(p[i], stamps[i] if stamps else None)
-            f_prev = self.tde[i].f_prev or self.hover_force[i]
+            acc_new = self.tde[i].accel_prev(p[i], stamps[i] if stamps else None)
+            # the D term takes the newest estimate; the disturbance pair may be the held one
+            f_prev, acc_prev = self.tde[i].disturbance(self.tde[i].f_prev or self.hover_force[i])
             f = []
             for k in range(3):
                 e, de = p_d[i][k] - p[i][k], v_d[i][k] - v[i][k]
                 if velocity:
-                    pid = g.kp[k] * de + g.ki[k] * e + g.kd[k] * (a_d[i][k] - acc_prev[k])
+                    pid = g.kp[k] * de + g.ki[k] * e + g.kd[k] * (a_d[i][k] - acc_new[k])
                 else:
                     self.integral[i][k] += e * self.L
                     pid = g.kp[k] * e + g.ki[k] * self.integral[i][k] + g.kd[k] * de

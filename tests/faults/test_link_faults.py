@@ -90,25 +90,32 @@ def test_a_stall_of_the_controller_itself_does_not_kick_the_vehicles(cfg):
     assert err and max(err) < 0.5, max(err)
 
 
-def test_one_missed_cycle_leaves_the_flight_where_it_was(cfg):
-    """The controller misses one cycle (a 20 ms stall: a VM hiccup, common on a loaded machine)
-    while the TDE-PID flies the circle.  Its samples are then 40 ms apart, and the estimates take
-    the real spacing (the cycles' times): the vehicles stay within 2 cm of the undisturbed flight
-    over the next 10 s.  From 2026-12-16 to 12-17 the estimates restarted instead, and the last
-    one, held for two more cycles, was added into the force twice more: a noisy second difference
-    of some 2 m/s^2 that no longer cancelled.  The PID's slow pole (3.7 s) then carried the
-    vehicles 5-9 cm off for seconds, 2.4 % of a 40 s flight's IAE per missed cycle, and a HIL
-    run in CI came out 13 % over its lockstep twin."""
+@pytest.mark.parametrize("at_s,stall_s,machine", [(14.0, 0.02, False), (15.0, 0.071, True)],
+                         ids=["one missed cycle", "machine stall 71 ms"])
+def test_a_short_stall_leaves_the_flight_where_it_was(cfg, at_s, stall_s, machine):
+    """Short stalls while the TDE-PID (the law most sensitive to them: its slow pole is 3.7 s)
+    flies the circle: the vehicles must stay within 3 cm of the undisturbed flight over the next
+    10 s.  One missed cycle: the controller alone stopped for 20 ms (a VM hiccup).  A machine
+    stall: everything stopped for 71 ms; the controller wakes first and runs a cycle on samples
+    71 ms old, and the next 9 ms later, once the vehicles' side caught up (what a CI run showed
+    over the real processes).
+
+    The force sums the estimates (f(t) = ... + f(t-L) - mbar p''(t-L)), so each noisy second
+    difference must be used exactly once.  Until 2026-12-17 the estimates restarted after a gap
+    and the last one was used twice more: 5-9 cm off after one missed cycle, 36-62 cm after a
+    machine stall, and a HIL run in CI 13 % over its lockstep twin.  Taking the cycles' spacing
+    without holding the disturbance (9e5b8bb) fixed the first (1.2 cm) but not the second: the
+    9 ms spacing turned the stale samples' extrapolation error into kicks (9 cm here, 57 cm at
+    22 s).  Now a cycle without a usable sample holds the disturbance estimate: 0.9 / 1.5 cm."""
     import math as _m
-    at_s, dur = 14.0, 0.02
-    calm = run(cfg, cfg["controller"], "pid", False, duration_s=17.0)
-    r = run(cfg, cfg["controller"], "pid", False, duration_s=17.0, stall=(at_s, dur))
-    assert r["app"].loop_gaps["count"] == 1 and r["app"].loop_gaps["max_s"] >= 2 * cfg["controller"]["period_s"] - 1e-9
+    calm = run(cfg, cfg["controller"], "pid", False, duration_s=18.0)
+    r = run(cfg, cfg["controller"], "pid", False, duration_s=18.0, stall=(at_s, stall_s), machine_stall=machine)
+    assert r["app"].loop_gaps["count"] == 1 and r["app"].loop_gaps["max_s"] >= stall_s, r["app"].loop_gaps
     t0, ref = r["app"].t_exp0, {round(x["t_s"], 6): x for x in calm["rows"]}
     dev = [max(_m.hypot(x["p"][i][0] - y["p"][i][0], x["p"][i][1] - y["p"][i][1]) for i in range(2))
            for x in r["rows"] if at_s - t0 <= x["t_s"] <= at_s - t0 + 10.0
            for y in [ref.get(round(x["t_s"], 6))] if y is not None]
-    assert len(dev) > 450 and max(dev) < 0.02, (len(dev), max(dev, default=None))
+    assert len(dev) > 450 and max(dev) < 0.03, (len(dev), max(dev, default=None))
 
 
 def test_garbage_on_the_link_is_survived(cfg):

@@ -101,3 +101,34 @@ def test_table_2_z_gains_need_the_velocity_form():
     """kd = 0 on z: the position form diverges, PX4's velocity form settles on the reference."""
     assert _hold_altitude("position") > 10.0
     assert _hold_altitude("velocity") < 0.01
+
+
+def test_a_cycle_without_a_usable_sample_holds_the_disturbance_not_the_acceleration():
+    """The force sums the estimates, f = mbar (...) + f(t-L) - mbar p''(t-L), so a cycle without a
+    new, usable sample must keep the disturbance f(t-L) - mbar p''(t-L) as it was: holding only
+    p''(t-L) against a new f(t-L) would count the last estimate again.  x only, mbar 0.16, by hand."""
+    g = NtsmGains(mbar=(0.16, 0.16, 0.36), alpha=(2.0,) * 3, beta=(1.2,) * 3, gamma=(0.6,) * 3,
+                  sigma1=(0.0,) * 3, sigma2=(0.0,) * 3)           # no reaching law: f = mbar p_d'' + h
+
+    def step(law, x_m, stamp, f_applied):
+        zero = [(0.0, 0.0, 0.0)]
+        f = law.update([(x_m, 0.0, 0.0)], [(0.0, 0.0, 0.0)], [(x_m, 0.0, 0.0)], zero, [(1.0, 0.0, 0.0)], [stamp])
+        law.applied([(f_applied, 0.0, 0.0)])
+        return f[0][0]
+
+    held, plain = NtsmDcc([g], 0.02, phi=0.0), NtsmDcc([g], 0.02, phi=0.0)
+    held.hold_disturbance_when_no_sample(0.01)
+    for law in (held, plain):
+        step(law, 0.0, 0.00, 1.0)
+        step(law, 0.001, 0.02, 1.0)
+        # p'' = 2 ((0.004 - 0.001) / 0.02 - (0.001 - 0) / 0.02) / 0.04 = 5 m/s^2, f(t-L) = 1 N:
+        # f = 0.16 * 1 + 1 - 0.16 * 5 = 0.36 N
+        assert step(law, 0.004, 0.04, 2.0) == pytest.approx(0.36)
+    # no usable sample (NaN stamp), then one 5 ms after the last (under 0.01 s): the disturbance
+    # 1 - 0.8 = 0.2 N stays, f = 0.16 + 0.2; without holding it, 2 - 0.8 + 0.16 = 1.36 N
+    assert step(held, 0.005, math.nan, 3.0) == pytest.approx(0.36)
+    assert step(held, 0.005, 0.045, 3.0) == pytest.approx(0.36)
+    assert step(plain, 0.005, math.nan, 3.0) == pytest.approx(1.36)
+    # the next usable sample, 20 ms on: p'' over 0.06 / 0.04 / 0.02 = 2 ((0.009 - 0.004) / 0.02
+    # - 0.003 / 0.02) / 0.04 = 5 m/s^2 again, against f(t-L) = 3 N: f = 0.16 + 3 - 0.8 = 2.36 N
+    assert step(held, 0.009, 0.06, 3.0) == pytest.approx(2.36)
