@@ -69,7 +69,7 @@ def _drop_kind(msg, target_sysid: int) -> str:
 #               them), so the second difference and the attitude lead take the real spacing; a
 #               cycle with no usable sample (under half a period after the last, or samples over
 #               a period old: the vehicles' side stalled too) holds the disturbance estimate
-#               (laws._Tde): 0.9 cm after one missed cycle, 1.5 cm after a 71 ms machine stall
+#               (laws._Tde): 0.7 cm after one missed cycle, 1.5 cm after a 71 ms machine stall
 AFTER_GAP = ("cycle_times", "restart", "none")
 
 

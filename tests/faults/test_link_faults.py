@@ -106,7 +106,7 @@ def test_a_short_stall_leaves_the_flight_where_it_was(cfg, at_s, stall_s, machin
     machine stall, and a HIL run in CI 13 % over its lockstep twin.  Taking the cycles' spacing
     without holding the disturbance (9e5b8bb) fixed the first (1.2 cm) but not the second: the
     9 ms spacing turned the stale samples' extrapolation error into kicks (9 cm here, 57 cm at
-    22 s).  Now a cycle without a usable sample holds the disturbance estimate: 0.9 / 1.5 cm."""
+    22 s).  Now a cycle without a usable sample holds the disturbance estimate: 0.7 / 1.5 cm."""
     import math as _m
     calm = run(cfg, cfg["controller"], "pid", False, duration_s=18.0)
     r = run(cfg, cfg["controller"], "pid", False, duration_s=18.0, stall=(at_s, stall_s), machine_stall=machine)
