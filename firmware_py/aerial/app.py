@@ -217,7 +217,7 @@ class AerialApp:
         return [c.step(t, sps[i]) for i, c in enumerate(clients)]
 
     def _lead(self, i: int, roll: float, pitch: float, lim: float, dt: float) -> tuple:
-        """The attitude sent: roll + (lead / T) (roll - roll one period ago), pitch likewise, within
+        """The attitude sent: roll + (lead / dt) (roll - roll a cycle ago), pitch likewise, within
         the tilt limit.  PX4's attitude loop answers a step of its setpoint like a first-order lag of
         time constant 1/MC_ROLL_P; this lead cancels that lag for the slow part of the command, so
         the tilt (and with it the horizontal force) arrives when the law asked for it."""
@@ -225,6 +225,9 @@ class AerialApp:
         lead = self.lead_s(i)
         if prev is None or (lead[0] == 0.0 and lead[1] == 0.0):
             return roll, pitch
-        r = roll + lead[0] / dt * (roll - prev[0])          # dt: the time since prev (the period, or a gap)
+        # dt: the time since prev (the period, or a gap); a cycle right after a late one (the next
+        # release) differentiates over half a period at least, so noise is not blown up
+        dt = max(dt, 0.5 * self.ctl["period_s"])
+        r = roll + lead[0] / dt * (roll - prev[0])
         p = pitch + lead[1] / dt * (pitch - prev[1])
         return max(-lim, min(lim, r)), max(-lim, min(lim, p))

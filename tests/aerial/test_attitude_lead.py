@@ -44,6 +44,10 @@ def test_the_lead_adds_lead_over_period_times_the_change_within_the_tilt_limit(c
     # after a missed cycle the change took 0.04 s: 0.1 / 0.04 = 2.5 times it, 0.31 + 0.025, 0.29 - 0.025
     r, p = app._lead(1, 0.31, 0.29, lim, 2 * T)
     assert r == pytest.approx(0.335, abs=1e-12) and p == pytest.approx(0.265, abs=1e-12)
+    # a cycle 5 ms after that one (the release after a late wake) differentiates over 10 ms at
+    # least: 0.311 + 0.1 / 0.01 * 0.001 = 0.321, not 0.311 + 0.1 / 0.005 * 0.001 = 0.331
+    r, p = app._lead(1, 0.311, 0.29, lim, 0.005)
+    assert r == pytest.approx(0.321, abs=1e-12) and p == pytest.approx(0.29, abs=1e-12)
     off = AerialApp(with_(cfg, 0.0, {}))
     off._lead(0, 0.01, 0.0, lim, T)
     assert off._lead(0, 0.05, 0.0, lim, T) == (0.05, 0.0)
