@@ -25,8 +25,8 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
     meanwhile is read when it runs again.  machine_stall: the whole machine stalled, not only the
     controller: it wakes late, runs one cycle on what it had before the vehicles' side caught up
     and sent what it owes, then reads that and runs on at its next release (a VM stall over the
-    real processes: a cycle on 60 ms old samples, the next 9 ms later).  tilt_max_deg: each vehicle's largest tilt after the
-    stall began (all run long without one)."""
+    real processes: a cycle on 60 ms old samples, the next 9 ms later).  tilt_max_deg: each
+    vehicle's largest tilt after the stall began (all run long without one)."""
     cfg = dict(sim_cfg, controller=ctl)
     sim = MulticopterSim(sim_cfg, signing_timestamp=0, compiled=compiled_sim)   # fixed signing clocks: runs repeat
     app = AerialApp(cfg, law_name, dcc, takeoff_s, signing_timestamp=0)
@@ -103,9 +103,7 @@ def run(sim_cfg: dict, ctl: dict, law_name: str = "ntsm", dcc: bool = True, dura
             if queued and machine_stall:
                 # the whole machine stalled: the controller wakes late, before the vehicles' side
                 # has caught up and sent what it owes, and runs a cycle on what it had
-                held_back, queued[:] = list(queued), []
                 in_flight += controller_cycle(sim.t)
-                queued.extend(held_back)
             while queued:                      # running again: it reads what queued up, in order
                 deliver(*queued.pop(0), sim.t)
         if (sim.k - phase_ticks) % every:

@@ -74,7 +74,7 @@ class _Tde:
         self.f_prev = None
         self.last = (0.0, 0.0, 0.0)
         self.fresh = False            # the last accel_prev gave a new estimate
-        self.h = None                 # the last disturbance estimate f(t-L) - mbar p''(t-L)
+        self.h = None                 # the last (f(t-L), p''(t-L)) pair of the disturbance estimate
         self.started = False          # a first estimate was made
         self.hold_disturbance = False
         self.min_spacing_s = 0.0
@@ -99,11 +99,10 @@ class _Tde:
         """The (f(t-L), p''(t-L)) pair the disturbance estimate f(t-L) - mbar p''(t-L) is made of:
         this cycle's, or the last one held (see above).  A pair, not the difference, so that the
         law's arithmetic is the same as before to the last bit (replay compares frames exactly)."""
-        if self.fresh or self.h is None or not self.hold_disturbance:
+        # held only once a first estimate was made (before it, as before: p'' taken as 0)
+        if self.fresh or not (self.hold_disturbance and self.started):
             self.h = (f_prev, self.last)
             self.started |= self.fresh
-        elif not self.started:          # before the first estimate: as before (p'' taken as 0)
-            self.h = (f_prev, self.last)
         return self.h
 
     def restart(self) -> None:
