@@ -7,6 +7,12 @@ link:
   allow_unsigned_beyond_loopback: false
   vehicle_base_port: 14580        # PX4 SITL: vehicle i listens on 14580+i ...
   client_base_port: 14540         # ... and talks to its offboard client on 14540+i
+  # SO_RCVBUF of every link socket, both sides (the kernel doubles it; a small datagram on loopback
+  # takes ~830 bytes of that).  A vehicle sends its client ~300 datagrams/s: the kernel's default
+  # (212992 bytes, ~256 datagrams) is full after a 0.85 s stall of the controller, and what comes
+  # next -- the newest telemetry -- is dropped, so the controller wakes to samples judged stale.
+  # 524288 holds ~1260 (4 s, past the vehicles' 1 s COM_OF_LOSS_T).
+  receive_buffer_bytes: 524288
   # MAVLink 2 signing (both sides), the key from one of two places, '' in both: off.
   # signing_key_file: a file readable by its owner only, 64 hex digits or 32 raw bytes; a relative
   # name is a systemd credential (LoadCredential=NAME:/etc/...) when the service manager gave any.

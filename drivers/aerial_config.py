@@ -149,6 +149,7 @@ class ParamTable:
 SCHEMA = {
     "link": {"host": BindAddress(), "allow_unsigned_beyond_loopback": Bool(),
              "vehicle_base_port": Num(1024, 65000, integer=True), "client_base_port": Num(1024, 65000, integer=True),
+             "receive_buffer_bytes": Num(65536, 1 << 28, integer=True),
              "signing_key_hex": SigningKey(), "signing_key_file": SigningKeyFile()},
     "vehicles": VehicleList(),
     "airframe": {"wheelbase_m": Num(0.05, 5.0), "inertia_kg_m2": Vec(3, 1e-4, 100.0), "thrust_coeff": Num(1e-9, 1e-2),

@@ -24,6 +24,16 @@ def socket_drops(sock) -> int | None:
     return struct.unpack_from("I", raw, 4 * SK_MEMINFO_DROPS)[0]
 
 
+def set_receive_buffer(sock, size_bytes: int) -> int:
+    """SO_RCVBUFFORCE (root: past net.core.rmem_max), else SO_RCVBUF; the kernel doubles it (its
+    bookkeeping: a small datagram on loopback takes ~830 bytes of it).  Returns the size it took."""
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, 33, size_bytes)          # SO_RCVBUFFORCE
+    except OSError:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size_bytes)
+    return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+
+
 def drops_or_unknown(sock) -> int:
     """socket_drops for a summary: -1 where unknown."""
     n = socket_drops(sock)

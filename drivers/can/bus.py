@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass
 
 from drivers.errors import BusInitError
-from drivers.socket_drops import next_decade, socket_drops
+from drivers.socket_drops import next_decade, set_receive_buffer, socket_drops
 
 try:  # python-can's own wire format for udp_multicast
     import msgpack
@@ -64,14 +64,6 @@ class BusStats:
 
     def as_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__slots__}
-
-
-def set_receive_buffer(sock, size_bytes: int) -> None:
-    """SO_RCVBUFFORCE (root: past net.core.rmem_max), else SO_RCVBUF; the kernel doubles it."""
-    try:
-        sock.setsockopt(socket.SOL_SOCKET, 33, size_bytes)          # SO_RCVBUFFORCE
-    except OSError:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, size_bytes)
 
 
 class ForeignAlarm:

@@ -49,6 +49,7 @@ def upgrade_recorded(cfg: dict) -> dict:
     change nothing the recording did (the log in one file, signing from the hex key)."""
     cfg["link"].setdefault("signing_key_file", "")
     cfg["link"].setdefault("allow_unsigned_beyond_loopback", False)
+    cfg["link"].setdefault("receive_buffer_bytes", 212992)  # 2026-12-17; the kernel's default it ran with
     for key in ("max_file_mb", "keep_total_mb"):            # 2026-12-16
         cfg["logging"].setdefault(key, 0.0)
     return cfg

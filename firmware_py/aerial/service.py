@@ -20,7 +20,7 @@ from drivers.mavlink_signing import now_timestamp
 from drivers.mcap_log import json_schema
 from drivers.process import DegradedLogNotice, EventLog, StopFlag
 from drivers.run_marker import RunMarker
-from drivers.socket_drops import QueueDropWatch, next_decade
+from drivers.socket_drops import QueueDropWatch, next_decade, set_receive_buffer
 from drivers.timing import CycleWaiter, TimingStats
 from firmware_py.aerial.app import AFTER_GAP, AerialApp
 from firmware_py.aerial.metrics import metrics
@@ -117,6 +117,8 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
         for i in range(app.n):
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             s.bind((host, cfg["link"]["client_base_port"] + i))
+            # room for the telemetry of a stall: a full queue drops the newest samples, not the oldest
+            rcvbuf = set_receive_buffer(s, cfg["link"]["receive_buffer_bytes"])
             s.setblocking(False)
             socks.append(s)
             peers.append((host, cfg["link"]["vehicle_base_port"] + i))
@@ -131,13 +133,17 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     foreign_due = [1] * app.n                      # the next count to alarm at, per vehicle
 
     def drain():
-        now = time.monotonic() - t0
         for i, s in enumerate(socks):
             while True:
                 try:
                     data, source = s.recvfrom(65536)
                 except BlockingIOError:
                     break
+                # each datagram's own time of reading, never earlier than its arrival: the clock
+                # map keeps the smallest (arrival - vehicle stamp), so one time from before a
+                # stall in the middle of a drain, given to what was read after it, would shift
+                # the vehicle's clock by the stall for two seconds (every sample judged that old)
+                now = time.monotonic() - t0
                 if source != peers[i]:
                     # not from the vehicle: dropped unread (with signing off it could pose as the
                     # vehicle's heartbeat or position), counted, said at the 1st, 10th, 100th, ...
@@ -166,7 +172,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     def queue_drop_alarms(now_ns: int, t: float, batch: list, force: bool = False) -> None:
         for i, n in queue_drops.poll(now_ns, force):
             text = (f"ALARM: vehicle {i + 1}: the kernel dropped {n} datagram(s) from this node's full receive "
-                    f"queue: it did not read the link in time")
+                    f"queue (SO_RCVBUF {rcvbuf} bytes): it did not read the link in time")
             batch.append(("/aerial/alarm", now_ns, {"t_s": t, "vehicle": i, "kind": "rx_queue_dropped", "count": n, "text": text}))
             log_event("warning", text)
     log_event("info", f"aerial controller: {app.n} vehicles, law {law}{' + DCC' if dcc and law == 'ntsm' else ''}, "
@@ -183,6 +189,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                            f"stop and start the service to fly again")
     k = 0
     at_stop = None
+    flown = False                                       # the trajectory has started
     try:
         while not stop.signal_name:
             n, wake, release = waiter.wait()
@@ -203,6 +210,9 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                     seen[i] = c.state
                     batch.append(("/aerial/client", wake, {"t_s": t, "sysid": i + 1, "state": c.state, "reason": c.reason}))
                     log_event("warning" if c.state == "FAULT" else "info", f"vehicle {i + 1}: {c.state} {c.reason}".rstrip())
+            if app.t_exp0 is not None and not flown:
+                flown = True
+                log_event("info", f"trajectory started ({duration_s:g} s to fly)")
             if app.rows:
                 r = app.rows[-1]
                 batch.append(("/aerial/tracking", wake, {"t_s": r["t_s"], "p_ned_m": [list(x) for x in r["p"]],
@@ -243,6 +253,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                    "at_stop": at_stop,
                    "clients": [(c.state, c.reason) for c in app.clients], "attitude_lead_s": app.leads(),
                    "rx_dropped": app.rx_dropped, "rx_queue_dropped": queue_dropped, "rx_seq_lost": app.rx_seq_lost,
+                   "receive_buffer_bytes": rcvbuf,
                    "loop_gaps": app.loop_gaps,
                    "timing": stats.summary(),
                    "metrics": metrics(app.rows, app.n, period), "log": str(logger.path),

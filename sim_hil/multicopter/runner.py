@@ -17,7 +17,7 @@ from drivers import aerial_config
 from drivers.mavlink_link import pack_next
 from drivers.mcap_log import json_schema
 from drivers.process import DegradedLogNotice, EventLog, StopFlag
-from drivers.socket_drops import QueueDropWatch
+from drivers.socket_drops import QueueDropWatch, set_receive_buffer
 from drivers.timing import CycleWaiter, TimingStats
 from sim_hil.multicopter.sim import MulticopterSim
 
@@ -42,6 +42,7 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
         for i in range(len(sim.vehicles)):
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             s.bind((host, cfg["link"]["vehicle_base_port"] + i))
+            rcvbuf = set_receive_buffer(s, cfg["link"]["receive_buffer_bytes"])
             s.setblocking(False)
             socks.append(s)
             remotes.append((host, cfg["link"]["client_base_port"] + i))
@@ -115,8 +116,8 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
                                                                   "v_ned_m_s": list(st.v), "q": list(st.q),
                                                                   "armed": v.link.armed, "mode": v.link.mode_name}))
             for i, dropped in queue_drops.poll(wake):
-                text = (f"ALARM: the kernel dropped {dropped} datagram(s) from this vehicle's full receive queue: "
-                        f"the simulator did not read the link in time")
+                text = (f"ALARM: the kernel dropped {dropped} datagram(s) from this vehicle's full receive queue "
+                        f"(SO_RCVBUF {rcvbuf} bytes): the simulator did not read the link in time")
                 batch.append(("/sim/events", wake, {"t_s": sim.t, "sysid": sim.vehicles[i].sysid, "text": text}))
                 log_event("warning", f"vehicle {sim.vehicles[i].sysid}: {text}")
             stats.record(n, wake, release, time.monotonic_ns())
@@ -131,7 +132,8 @@ def run_multicopter(config_path: str, duration_s: float, overrides: dict) -> int
                "vehicles": [{"sysid": v.sysid, "counters": v.link.counters, "mode": v.link.mode_name,
                              "failsafes": v.link.failsafe_log,
                              "armed": v.link.armed, "datagrams_in": received[i], "datagrams_out": sent[i],
-                             "datagrams_queue_dropped": queue_drops.counts[i]} for i, v in enumerate(sim.vehicles)],
+                             "datagrams_queue_dropped": queue_drops.counts[i], "receive_buffer_bytes": rcvbuf}
+                            for i, v in enumerate(sim.vehicles)],
                "stopped_by": stop.signal_name or "duration"}
     summary["log_records"] = logger.finish(summary)
     for s in socks:

@@ -538,11 +538,12 @@ class FlyingController:
     """`firmware-py run` on the aerial config as its own process, its journal read as it comes;
     returns once both clients say FLYING."""
 
-    def __init__(self, tmp_path, vport: int, cport: int, duration_s: float = 40):
+    def __init__(self, tmp_path, vport: int, cport: int, duration_s: float = 40, extra_sets=()):
         import threading
         self.p = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", os.path.join(ROOT, "config", "aerial.yaml"),
                               "--set", f"link.vehicle_base_port={vport}", "--set", f"link.client_base_port={cport}",
-                              "--set", f"logging.directory={tmp_path}", "--duration", str(duration_s)],
+                              "--set", f"logging.directory={tmp_path}", "--duration", str(duration_s),
+                              *[x for kv in extra_sets for x in ("--set", kv)]],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.lines: list = []
         self.reader = threading.Thread(target=lambda: self.lines.extend(iter(self.p.stderr.readline, "")), daemon=True)
@@ -576,16 +577,58 @@ def _mavlink_seq(frame: bytes) -> int | None:
     return None
 
 
+SMALLEST_QUEUE = "link.receive_buffer_bytes=65536"     # the smallest allowed: the kernel's 131072, ~157 datagrams
+# the vehicles wait 3 s before their offboard-loss failsafe, so a 1.5 s stall of the controller is
+# the controller's business alone
+PATIENT_VEHICLES = "simulation.px4_params={MC_ROLL_P: 12.0, MC_PITCH_P: 12.0, COM_OF_LOSS_T: 3.0}"
+
+
+def test_a_controller_stalled_for_1_5_s_loses_no_telemetry_and_flies_on(tmp_path):
+    """The controller is stopped (SIGSTOP) for 1.5 s in flight: the ~450 datagrams each vehicle
+    sends meanwhile would overflow the kernel's default receive queue (212992 bytes, ~256 of them),
+    which then drops the newest, and the controller would wake to telemetry too old to fly on.
+    The configured queue (link.receive_buffer_bytes, 524288: ~1260) holds them all: nothing is
+    lost, the first cycle after the stall reads fresh samples and both vehicles fly on."""
+    import glob
+    with vehicles(tmp_path, VPORT + 140, CPORT + 140, 60, extra_sets=(PATIENT_VEHICLES,)) as sim_p:
+        fw = FlyingController(tmp_path, VPORT + 140, CPORT + 140)
+        deadline = time.monotonic() + 15
+        while not any("trajectory started" in ln for ln in fw.lines) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(2.0)                                      # in the circle
+        fw.p.send_signal(signal.SIGSTOP)
+        stopped = time.monotonic()
+        time.sleep(1.5)
+        fw.p.send_signal(signal.SIGCONT)
+        stall_s = time.monotonic() - stopped
+        time.sleep(2.0)
+        s = fw.stop()
+        sim_summary = _finish(sim_p)
+    print("stall", round(stall_s, 3), "queue dropped", s["rx_queue_dropped"], "seq lost", s["rx_seq_lost"],
+          "SO_RCVBUF", s["receive_buffer_bytes"], "gaps", s["loop_gaps"], "at stop", s["at_stop"])
+    assert s["receive_buffer_bytes"] == 2 * 524288, s["receive_buffer_bytes"]        # the kernel doubles it
+    assert s["rx_queue_dropped"] == [0, 0] and s["rx_seq_lost"] == [0, 0], (s["rx_queue_dropped"], s["rx_seq_lost"])
+    assert s["at_stop"] == [["FLYING", ""], ["FLYING", ""]], s["at_stop"]
+    assert [v["failsafes"] for v in sim_summary["vehicles"]] == [[], []], sim_summary["vehicles"]
+    rows = [r for _, r in read_mcap(glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0]).topic("/aerial/tracking")]
+    gap = max(range(1, len(rows)), key=lambda j: rows[j]["t_s"] - rows[j - 1]["t_s"])
+    assert rows[gap]["t_s"] - rows[gap - 1]["t_s"] > 1.4, (rows[gap - 1]["t_s"], rows[gap]["t_s"])   # the stall
+    # what the first cycle after it read: the newest sample each vehicle sent, not one from the
+    # stall's first second (its age is measured from the vehicle's own stamp)
+    assert max(rows[gap]["sample_age_s"]) < 0.05, rows[gap]
+
+
 def test_a_stalled_controller_says_how_many_datagrams_its_full_receive_queues_dropped(tmp_path):
-    """The controller is stopped (SIGSTOP) for 1.5 s in flight: each vehicle's ~300 datagrams/s
-    overflow the link's default receive queue (~240 of them) and the kernel drops the rest.  When
+    """The controller, its receive queues set to the smallest allowed (~157 datagrams), is stopped
+    (SIGSTOP) for 1.5 s in flight: each vehicle's ~300 datagrams/s overflow them and the kernel
+    drops the rest.  When
     it runs again the controller says so while it flies, in the journal and on /aerial/alarm, per
     vehicle; its summary's count agrees with the vehicles' own sequence numbers: the drops are
     the gaps in the sequence the controller recorded (mod 256, MAVLink's sequence is one byte),
     and no more than the vehicle sent less what the controller received."""
     import glob
     with vehicles(tmp_path, VPORT + 90, CPORT + 90, 60) as sim_p:
-        fw = FlyingController(tmp_path, VPORT + 90, CPORT + 90)
+        fw = FlyingController(tmp_path, VPORT + 90, CPORT + 90, extra_sets=(SMALLEST_QUEUE,))
         lines = fw.lines
         time.sleep(1.0)
         fw.p.send_signal(signal.SIGSTOP)
@@ -624,7 +667,7 @@ def test_a_stalled_vehicle_says_how_many_datagrams_its_full_receive_queue_droppe
     from drivers.mavlink_link import pack_next
     from pymavlink.dialects.v20 import common as mavlink2
     sent = 2000
-    with vehicles(tmp_path, VPORT + 100, CPORT + 100, 60, stderr=subprocess.PIPE) as sim_p:
+    with vehicles(tmp_path, VPORT + 100, CPORT + 100, 60, extra_sets=(SMALLEST_QUEUE,), stderr=subprocess.PIPE) as sim_p:
         gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
         out = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sim_p.send_signal(signal.SIGSTOP)

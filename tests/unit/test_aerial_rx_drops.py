@@ -1,9 +1,11 @@
 """What the aerial controller's links deliver that is no message for it (issue 5: garbage, unknown
 ids and frames for other systems are counted, never fatal): each kind counted per vehicle and
 not passed on.  Frames are packed by independent pymavlink senders."""
+import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from drivers import aerial_config
+from drivers.errors import ConfigError
 from drivers.mavlink_signing import link
 from firmware_py.aerial.app import AerialApp
 from firmware_py.aerial.service import _why_not_up
@@ -48,3 +50,12 @@ def test_an_id_outside_the_dialect_is_counted_as_unknown():
     assert got == [] and app.rx_dropped[0] == {"bad_data": 0, "signature_refused": 0, "unknown_id": 1,
                                                "other_system": 0, "foreign_source": 0}, app.rx_dropped[0]
     assert _why_not_up(_app(signed=False)) == ": nothing was heard from them"
+
+
+@pytest.mark.parametrize("bad", [0, 65535, 1 << 29, 1.5, "big"])
+def test_a_receive_buffer_outside_its_range_is_refused_by_name(bad):
+    cfg = aerial_config.load(ROOT / "config" / "aerial.yaml")
+    cfg["link"]["receive_buffer_bytes"] = bad
+    with pytest.raises(ConfigError) as exc:
+        aerial_config.load_dict(cfg)
+    assert "link.receive_buffer_bytes" in str(exc.value) and "65536" in str(exc.value), str(exc.value)
