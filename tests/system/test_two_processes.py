@@ -206,6 +206,41 @@ def test_simulator_frozen_mid_run_faults_the_controller_within_four_periods(tmp_
     assert all(c["currents_ma"] == [0.0] * 6 and not c["energise"] for _, c in cmds[fault_at:])
 
 
+@pytest.mark.parametrize("stall_s", [0.06, 0.15])
+def test_a_stall_of_the_controller_shorter_than_the_valve_drivers_timeout_is_ridden_out(tmp_path, stall_s):
+    """The controller stopped (SIGSTOP) 3 s into the line.  60 ms -- the VM's own stalls reach
+    40-70 ms -- is short of the valve driver's 100 ms command timeout: the valves hold the last
+    command, the controller reads what queued up and finishes the line inside the +-4 cm band
+    (undisturbed: 3.3 cm; measured 3.4 cm after 30-90 ms stalls, 2026-12-17).  150 ms is past
+    it: the driver zeroes its coils and disarms, says so, and the controller FAULTs on that and
+    commands 0 mA from then on -- it never restarts the motion by itself."""
+    from drivers.mcap_read import read_mcap
+    from firmware_py.analysis import hil_summary
+    sim, fw = _start(tmp_path)
+    try:
+        _wait_for(fw, "state RUN")
+        time.sleep(3.0)
+        fw.send_signal(signal.SIGSTOP)
+        time.sleep(stall_s)
+        fw.send_signal(signal.SIGCONT)
+        fw.wait(timeout=30)
+    finally:
+        fw_sum, sim_sum, rc = _finish(sim, fw)
+    tip = hil_summary(fw_sum["log"], sim_sum["log"])["tip_error_truth"]
+    print("stall", stall_s, fw_sum["final_state"], fw_sum["reason"], "overruns", fw_sum["timing"]["overruns"],
+          "tip max", tip["max_abs_m"], "mean", tip["mean_abs_m"])
+    assert fw_sum["timing"]["overruns"] >= 1, fw_sum["timing"]          # the stall was seen as a late cycle
+    if stall_s < 0.1:
+        assert fw_sum["final_state"] == "DONE" and rc == 0, fw_sum["reason"]
+        assert tip["max_abs_m"] < 0.04, tip
+        return
+    assert fw_sum["final_state"] == "FAULT" and rc == 3, fw_sum["reason"]
+    assert "reports a command timeout" in fw_sum["reason"], fw_sum["reason"]
+    cmds = read_mcap(fw_sum["log"]).topic("/ctrl/command")
+    fault_at = next(i for i, (_, c) in enumerate(cmds) if c["state"] == 15)
+    assert all(c["currents_ma"] == [0.0] * 6 and not c["energise"] for _, c in cmds[fault_at:])
+
+
 def test_a_stalled_controller_is_told_the_kernel_dropped_its_frames(tmp_path):
     """A controller that stops reading (SIGSTOP, 0.6 s) with a receive buffer of ~160 frames:
     the simulator's frames overflow its queue and the kernel drops them.  The controller says
