@@ -11,7 +11,6 @@ loop ended; `clients`: after the Hold); states and errors go to its MCAP file.
 from __future__ import annotations
 
 import json
-import socket
 import time
 
 from drivers import aerial_config
@@ -20,9 +19,10 @@ from drivers.mavlink_signing import now_timestamp
 from drivers.mcap_log import json_schema
 from drivers.process import DegradedLogNotice, EventLog, StopFlag
 from drivers.run_marker import RunMarker
-from drivers.socket_drops import QueueDropWatch, next_decade, set_receive_buffer
+from drivers.socket_drops import QueueDropWatch
 from drivers.timing import CycleWaiter, TimingStats
 from firmware_py.aerial.app import AFTER_GAP, AerialApp
+from firmware_py.aerial.links import VehicleLinks
 from firmware_py.aerial.metrics import metrics
 
 log_event = EventLog("firmware-py")
@@ -48,7 +48,7 @@ CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:
                                         "AerialStop")}
 
 
-def hold_vehicles(app, socks, peers, drain, wait, t0: float, logger, rx_batch, limit_s: float = 0.6) -> None:
+def hold_vehicles(app, links, wait, t0: float, logger, limit_s: float = 0.6) -> None:
     """The loop has ended: every vehicle we armed or fly is asked to Hold until it accepts or its heartbeat
     says so (or limit_s runs out), so none is left on our last attitude setpoint for the
     offboard-loss failsafe's second.  The requests and the end state of each are logged.
@@ -56,13 +56,12 @@ def hold_vehicles(app, socks, peers, drain, wait, t0: float, logger, rx_batch, l
     deadline = time.monotonic() + limit_s
     while True:
         now = time.monotonic() - t0
-        drain()
-        batch, pending = rx_batch[:], False
-        rx_batch.clear()
+        links.drain()
+        batch, pending = links.take(), False
         for i, c in enumerate(app.clients):
             for m in c.stop(now):
                 data = pack_next(m, c.mav)
-                socks[i].sendto(data, peers[i])
+                links.send(i, data)
                 batch.append(("/aerial/stop", time.monotonic_ns(), {"t_s": now, "vehicle": i, "state": c.state,
                                                                     "data": data.hex()}))
             pending = pending or c.hold_unanswered
@@ -111,63 +110,22 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
         return started
     cfg, logger = started
     app = AerialApp(cfg, law, dcc, signing_timestamp=signing_ts, after_gap=AFTER_GAP[0])
-    host = cfg["link"]["host"]
-    socks, peers = [], []
+    t0 = time.monotonic()
     try:
-        for i in range(app.n):
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.bind((host, cfg["link"]["client_base_port"] + i))
-            # room for the telemetry of a stall: a full queue drops the newest samples, not the oldest
-            rcvbuf = set_receive_buffer(s, cfg["link"]["receive_buffer_bytes"])
-            s.setblocking(False)
-            socks.append(s)
-            peers.append((host, cfg["link"]["vehicle_base_port"] + i))
+        links = VehicleLinks(app, cfg["link"], t0, log_event)
     except OSError as exc:
-        log_event("error", f"cannot bind the client ports on {host}: {exc}")
+        log_event("error", f"cannot bind the client ports on {cfg['link']['host']}: {exc}")
         logger.finish({"exit": "bind failed"})
         return 4
-    t0 = time.monotonic()
-    seq = [0]
-    rx_batch = []
-
-    foreign_due = [1] * app.n                      # the next count to alarm at, per vehicle
-
-    def drain():
-        for i, s in enumerate(socks):
-            while True:
-                try:
-                    data, source = s.recvfrom(65536)
-                except BlockingIOError:
-                    break
-                # each datagram's own time of reading, never earlier than its arrival: the clock
-                # map keeps the smallest (arrival - vehicle stamp), so one time from before a
-                # stall in the middle of a drain, given to what was read after it, would shift
-                # the vehicle's clock by the stall for two seconds (every sample judged that old)
-                now = time.monotonic() - t0
-                if source != peers[i]:
-                    # not from the vehicle: dropped unread (with signing off it could pose as the
-                    # vehicle's heartbeat or position), counted, said at the 1st, 10th, 100th, ...
-                    n = app.rx_dropped[i]["foreign_source"] = app.rx_dropped[i]["foreign_source"] + 1
-                    if n >= foreign_due[i]:
-                        foreign_due[i] = next_decade(n, foreign_due[i])
-                        text = (f"ALARM: vehicle {i + 1}: {n} datagram(s) dropped from {source[0]}:{source[1]}, not the "
-                                f"vehicle's {peers[i][0]}:{peers[i][1]}: something else sends to this controller's port")
-                        rx_batch.append(("/aerial/alarm", time.monotonic_ns(),
-                                         {"t_s": now, "vehicle": i, "kind": "foreign_source", "count": n, "text": text}))
-                        log_event("warning", text)
-                    continue
-                rx_batch.append(("/mavlink/rx", time.monotonic_ns(), {"seq": seq[0], "t_s": now, "vehicle": i, "data": data.hex()}))
-                seq[0] += 1
-                for m in app.decode(i, data):
-                    app.receive(i, m, now)
+    rcvbuf = links.receive_buffer_bytes
 
     period = cfg["controller"]["period_s"]
-    waiter = CycleWaiter(period, [s.fileno() for s in socks], drain)
+    waiter = CycleWaiter(period, [s.fileno() for s in links.socks], links.drain)
     stats = TimingStats(int(round(period * 1e9)))
     stop = StopFlag()
     log_notice = DegradedLogNotice(logger, log_event, int(round(1.0 / period)))
     seen = [None] * app.n
-    queue_drops = QueueDropWatch(socks)
+    queue_drops = QueueDropWatch(links.socks)
 
     def queue_drop_alarms(now_ns: int, t: float, batch: list, force: bool = False) -> None:
         for i, n in queue_drops.poll(now_ns, force):
@@ -194,17 +152,15 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
         while not stop.signal_name:
             n, wake, release = waiter.wait()
             t = time.monotonic() - t0
-            drain()
-            batch = rx_batch[:]
-            rx_batch.clear()
-            batch.append(("/aerial/cycle", wake, {"seq": seq[0], "cycle": k, "t_s": t}))
-            seq[0] += 1
+            links.drain()
+            batch = links.take()
+            batch.append(("/aerial/cycle", wake, {"seq": links.next_seq(), "cycle": k, "t_s": t}))
             for i, out in enumerate(app.cycle(t)):
                 for m in out:
                     data = pack_next(m, app.clients[i].mav)
-                    socks[i].sendto(data, peers[i])
-                    batch.append(("/mavlink/tx", wake, {"seq": seq[0], "t_s": t, "vehicle": i, "data": data.hex()}))
-                    seq[0] += 1
+                    links.send(i, data)
+                    batch.append(("/mavlink/tx", wake, {"seq": links.next_seq(), "t_s": t, "vehicle": i,
+                                                        "data": data.hex()}))
                 c = app.clients[i]
                 if seen[i] != c.state:
                     seen[i] = c.state
@@ -234,7 +190,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                 break
         at_stop = [(c.state, c.reason) for c in app.clients]
         # a FAULT on one vehicle already asked that one to Hold; the others are still flying
-        hold_vehicles(app, socks, peers, drain, waiter.wait, t0, logger, rx_batch)
+        hold_vehicles(app, links, waiter.wait, t0, logger)
     finally:
         waiter.close()
         last: list = []                                 # drops since the last reading
@@ -259,8 +215,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                    "metrics": metrics(app.rows, app.n, period), "log": str(logger.path),
                    "stopped_by": stop.signal_name or ("fault" if exit_code else "duration")}
         summary["log_records"] = logger.finish(summary)
-        for s in socks:
-            s.close()
+        links.close()
     print(json.dumps(summary), flush=True)
     if exit_code == 0 or stop.signal_name:
         marker.clear()
