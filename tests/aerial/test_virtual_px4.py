@@ -618,6 +618,38 @@ def test_a_controller_stalled_for_1_5_s_loses_no_telemetry_and_flies_on(tmp_path
     assert max(rows[gap]["sample_age_s"]) < 0.05, rows[gap]
 
 
+def test_a_controller_stalled_past_the_offboard_loss_timeout_faults_and_never_takes_over_again(tmp_path):
+    """The same 1.5 s stop in the circle, with the vehicles' default COM_OF_LOSS_T (1 s): both
+    vehicles' failsafe takes them out of OFFBOARD while the controller is stopped.  Running again,
+    the controller reads fresh telemetry that says so, FAULTs on each vehicle ("vehicle left
+    OFFBOARD"), asks it to Hold and exits 3; it never switches a vehicle back to OFFBOARD by
+    itself: both end in Hold, not flown."""
+    with vehicles(tmp_path, VPORT + 170, CPORT + 170, 60) as sim_p:
+        fw = FlyingController(tmp_path, VPORT + 170, CPORT + 170)
+        deadline = time.monotonic() + 15
+        while not any("trajectory started" in ln for ln in fw.lines) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(2.0)
+        fw.p.send_signal(signal.SIGSTOP)
+        time.sleep(1.5)
+        fw.p.send_signal(signal.SIGCONT)
+        rc = fw.p.wait(timeout=20)
+        s = fw.stop()
+        time.sleep(0.5)
+        sim_summary = _finish(sim_p)
+    print("rc", rc, "at stop", s["at_stop"], "clients", s["clients"],
+          [(v["mode"], v["failsafes"]) for v in sim_summary["vehicles"]])
+    assert rc == 3 and s["stopped_by"] == "fault", (rc, s["stopped_by"])
+    assert [st for st, _ in s["at_stop"]] == ["FAULT", "FAULT"], s["at_stop"]
+    # what the failsafe switched to: POSCTL (main mode 3), as PX4's COM_OBL_RC_ACT 0 does
+    assert all(why == "vehicle left OFFBOARD (custom mode 0x00030000)" for _, why in s["at_stop"]), s["at_stop"]
+    for v in sim_summary["vehicles"]:
+        (f,) = v["failsafes"]                               # once, COM_OF_LOSS_T after the last setpoint
+        assert 1.0 <= f["t_s"] - f["last_setpoint_t_s"] <= 1.1, f
+        assert f["action"] == 0 and v["mode"] == "HOLD", v        # Position (COM_OBL_RC_ACT 0), then our Hold
+    assert s["rx_queue_dropped"] == [0, 0], s["rx_queue_dropped"]
+
+
 def test_a_stalled_controller_says_how_many_datagrams_its_full_receive_queues_dropped(tmp_path):
     """The controller, its receive queues set to the smallest allowed (~157 datagrams), is stopped
     (SIGSTOP) for 1.5 s in flight: each vehicle's ~300 datagrams/s overflow them and the kernel
