@@ -152,6 +152,12 @@ def bench_costs(a):
         if n == 2:
             row("plant multicopter", "2 vehicles, real-time factor (physics 1 kHz, PX4-like loops 250 Hz)",
                 r["sim_rt_factor"], "x", "target >= 50x", r["sim_rt_factor"] >= 50.0)
+    from bench.costs import aerial_drain_cost
+    for d in aerial_drain_cost(repeats=1 if a.quick else 3):
+        row("cost aerial", f"first drain after a {d['stall_s']:g} s stall of the controller, 2 vehicles "
+            f"({d['datagrams']} queued datagrams, median)", d["drain_ms"], "ms",
+            f"{d['us_per_datagram']:.1f} us per datagram; lost {d['lost']} (SO_RCVBUF {d['receive_buffer_bytes']}); "
+            f"the cycle after the stall runs this much later")
 
 
 def bench_plant(a):

@@ -251,3 +251,62 @@ def aerial_costs(n: int, duration_s: float = 10.0) -> dict:
             "cycle_max_us": max(c) / 1e3, "cycles": len(c), "sim_rt_factor": sim_s / r["sim_wall_s"],
             "clients": r["clients"],
             "parts": {k: {"p50_us": _pct(v, 0.5) / 1e3, "p99_us": _pct(v, 0.99) / 1e3} for k, v in r["parts_ns"].items()}}
+
+
+def aerial_drain_cost(stalls_s=(0.5, 1.5, 4.0), per_s: int = 300, repeats: int = 3) -> list:
+    """What the first drain after a stall of the controller costs: each of two vehicles' queues
+    holding stall x per_s datagrams of its telemetry mix (LOCAL_POSITION_NED and ATTITUDE at
+    100 Hz, ATTITUDE_QUATERNION at 50 Hz, the rest heartbeats' share), read by the controller's
+    own links (firmware_py/aerial/links.py: recv, decode, client bookkeeping, record) over real
+    loopback sockets.  The median of `repeats` per stall; the queues must hold it all
+    (link.receive_buffer_bytes), or what is lost is counted."""
+    import socket
+    import statistics
+    from pymavlink.dialects.v20 import common as mavlink2
+    from drivers.mavlink_link import pack_next
+    from drivers.socket_drops import socket_drops
+    from firmware_py.aerial.app import AerialApp
+    from firmware_py.aerial.links import VehicleLinks
+    cfg = aerial_config_for(2)
+    cfg["link"]["vehicle_base_port"], cfg["link"]["client_base_port"] = 24580 + 190, 24540 + 190
+    app = AerialApp(cfg, signing_timestamp=10**9)
+    links = VehicleLinks(app, cfg["link"], time.monotonic(), lambda *a: None)
+    vehicles = []
+    for i in range(2):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", cfg["link"]["vehicle_base_port"] + i))
+        vehicles.append((s, mavlink2.MAVLink(None, srcSystem=i + 1, srcComponent=1)))
+    out, ms = [], 0
+    try:
+        for stall in stalls_s:
+            n = int(stall * per_s)
+            times, lost = [], 0
+            for _ in range(repeats):
+                for i, (s, mav) in enumerate(vehicles):
+                    to = ("127.0.0.1", cfg["link"]["client_base_port"] + i)
+                    for k in range(n):
+                        ms += 3
+                        kind = k % 6
+                        if kind in (0, 3):
+                            m = mav.local_position_ned_encode(ms, 1.0, 2.0, -2.0, 0.1, 0.0, 0.0)
+                        elif kind in (1, 4):
+                            m = mav.attitude_encode(ms, 0.01, 0.02, 0.0, 0.0, 0.0, 0.0)
+                        elif kind == 2:
+                            m = mav.attitude_quaternion_encode(ms, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                        else:
+                            m = mav.heartbeat_encode(2, 12, 1 | 128, 6 << 16, 4)
+                        s.sendto(pack_next(m, mav), to)
+                before = [socket_drops(x) or 0 for x in links.socks]
+                t0 = time.perf_counter()
+                links.drain()
+                times.append(time.perf_counter() - t0)
+                links.take()
+                lost += sum((socket_drops(x) or 0) - b for x, b in zip(links.socks, before))
+            dt = statistics.median(times)
+            out.append({"stall_s": stall, "datagrams": 2 * n, "drain_ms": dt * 1e3, "us_per_datagram": dt * 1e6 / (2 * n),
+                        "lost": lost, "receive_buffer_bytes": links.receive_buffer_bytes})
+    finally:
+        for s, _ in vehicles:
+            s.close()
+        links.close()
+    return out
