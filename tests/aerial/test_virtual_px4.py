@@ -553,6 +553,13 @@ class FlyingController:
             time.sleep(0.1)
         assert self.flying == 2, self.lines
 
+    def in_the_circle(self, after_s: float = 2.0) -> None:
+        """Returns after_s after the controller said the trajectory started (or 15 s at most)."""
+        deadline = time.monotonic() + 15
+        while not any("trajectory started" in ln for ln in self.lines) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(after_s)
+
     @property
     def flying(self) -> int:
         return sum("FLYING" in ln for ln in self.lines)
@@ -592,10 +599,7 @@ def test_a_controller_stalled_for_1_5_s_loses_no_telemetry_and_flies_on(tmp_path
     import glob
     with vehicles(tmp_path, VPORT + 140, CPORT + 140, 60, extra_sets=(PATIENT_VEHICLES,)) as sim_p:
         fw = FlyingController(tmp_path, VPORT + 140, CPORT + 140)
-        deadline = time.monotonic() + 15
-        while not any("trajectory started" in ln for ln in fw.lines) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        time.sleep(2.0)                                      # in the circle
+        fw.in_the_circle()
         fw.p.send_signal(signal.SIGSTOP)
         stopped = time.monotonic()
         time.sleep(1.5)
@@ -626,10 +630,7 @@ def test_a_controller_stalled_past_the_offboard_loss_timeout_faults_and_never_ta
     itself: both end in Hold, not flown."""
     with vehicles(tmp_path, VPORT + 170, CPORT + 170, 60) as sim_p:
         fw = FlyingController(tmp_path, VPORT + 170, CPORT + 170)
-        deadline = time.monotonic() + 15
-        while not any("trajectory started" in ln for ln in fw.lines) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        time.sleep(2.0)
+        fw.in_the_circle()
         fw.p.send_signal(signal.SIGSTOP)
         time.sleep(1.5)
         fw.p.send_signal(signal.SIGCONT)
