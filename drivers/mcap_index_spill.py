@@ -15,6 +15,7 @@ memory growth.
 from __future__ import annotations
 
 import errno
+import os
 import tempfile
 
 from mcap.data_stream import RecordBuilder
@@ -46,16 +47,21 @@ class SpilledChunkIndexes:
         rb = RecordBuilder()
         index.write(rb)
         data = rb.end()
+        failure = None
         try:
             n = self._file.write(data)
-        except OSError:
-            n = -1
+        except OSError as exc:
+            n, failure = -1, exc
         if n != len(data):
             # the summary must never hold half a record: drop this one and report the error
-            # to the writer's flush(), which degrades the log
+            # to the writer's flush(), which degrades the log.  The error is the kernel's own
+            # (a short write is the disk filling up, reported as such), so the journal and the
+            # summary name the cause the same way whichever write meets the full disk first
             self._file.truncate(self._good_bytes)
             self._file.seek(self._good_bytes)
-            raise OSError(errno.ENOSPC, "no space left for the MCAP chunk index")
+            if failure is not None:
+                raise failure
+            raise OSError(errno.ENOSPC, f"{os.strerror(errno.ENOSPC)} (chunk index: {n} of {len(data)} bytes written)")
         self._good_bytes += n
         self._count += 1
 

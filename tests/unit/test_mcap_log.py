@@ -1,3 +1,4 @@
+import errno
 import os
 import signal
 import time
@@ -116,12 +117,18 @@ def test_a_failed_index_write_leaves_whole_records(tmp_path):
 
         def __getattr__(self, name):
             return getattr(real, name)
-    store._file = Short()
-    try:
-        store.append(rec)
-        raise AssertionError("a short write must raise")
-    except OSError as exc:
-        assert "no space" in str(exc)
+    class Full(Short):                # a file whose write fails as the kernel's does on a full disk
+        def write(self, data):
+            real.write(data[:3])
+            raise OSError(errno.ENOSPC, "No space left on device")
+    for broken in (Short(), Full()):
+        store._file = broken
+        try:
+            store.append(rec)
+            raise AssertionError("a short or failed write must raise")
+        except OSError as exc:
+            # the same words as any other write on the full disk: the journal names one cause
+            assert exc.errno == errno.ENOSPC and "No space left on device" in str(exc), exc
     store._file = real
     rb = RecordBuilder()
     rec.write(rb)
