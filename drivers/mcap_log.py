@@ -321,6 +321,8 @@ class McapLogger:
     def degraded(self) -> bool:
         """True once the writer could not write (disk full...); `error` then says why.  Cheap
         enough to ask once a second from the loop."""
+        if self._degraded is None:            # finished: the answer was kept when the IPC was freed
+            return self._degraded_at_finish
         if not self._degraded.is_set():
             if self._finished is not None or self._proc.is_alive():
                 return False
@@ -342,7 +344,7 @@ class McapLogger:
         try:
             self._q.put_nowait(batch)
             self.enqueued += len(batch)
-        except queue.Full:
+        except (queue.Full, AttributeError):     # AttributeError: after finish() the queue is gone
             self.dropped += len(batch)
 
     def finish(self, summary: dict | None = None, timeout_s: float = 10.0) -> dict:
@@ -377,7 +379,30 @@ class McapLogger:
         # writer it blocks on a full pipe for ever)
         self._q.cancel_join_thread()
         self._finished = dict(result, records_dropped=self.dropped, path=self.path)
+        self._release_ipc(wait_for_feeder=self._proc.exitcode == 0)
         return self._finished
+
+    def _release_ipc(self, wait_for_feeder: bool) -> None:
+        """Free the queues' and the event's semaphores now, not at some unknown later moment.
+
+        Left alive, they are freed whenever this logger is, which can be by the cyclic collector
+        (an owner in a reference cycle), and that collection can start inside any allocation,
+        also inside another semaphore's call into multiprocessing's resource tracker (at exit it
+        unregisters them one by one).  The tracker refuses that re-entrant call: the semaphore is
+        unlinked but stays registered, and the tracker warns at exit of a 'leaked semaphore' it
+        cannot find (ENOENT), as `sim-hil excavator` did after some SIGTERMs.  The record queue's
+        feeder thread holds two of them until it ends, so it is joined first."""
+        self._degraded_at_finish = self.degraded
+        q, self._q = self._q, None
+        q.close()
+        feeder = getattr(q, "_thread", None)      # mp.Queue's private feeder; None if never started
+        if feeder is not None and wait_for_feeder:
+            # a writer that finished read the pipe to the end, so the feeder has ended or ends at
+            # once; a dead writer's full pipe keeps it blocked, and its two semaphores then live
+            # to the exit as before
+            feeder.join(timeout=1.0)
+        self._result_q.close()
+        self._result_q = self._degraded = None
 
 
 class NullLogger:

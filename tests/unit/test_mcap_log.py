@@ -234,3 +234,49 @@ def test_an_owner_on_a_disk_full_from_the_start_says_so_and_still_exits(tmp_path
         subprocess.run(["umount", "-l", str(d)])
     assert out["degraded_at"] is not None and "No space left on device" in out["error"], out
     assert "No space left on device" in out["res"]["writer_error"], out
+
+
+# The leaked-semaphore warning (`sim-hil excavator`, 2 of ~9 demo runs): multiprocessing's resource
+# tracker refuses a re-entrant call, and a semaphore freed by a garbage collection that starts inside
+# another semaphore's tracker call (at exit they are unregistered one by one) stays registered after
+# its unlink.  So finish() frees every semaphore of the logger itself, while its owner still holds
+# it: none is left for a later collection or for the record queue's feeder thread to drop.  The
+# owner counts them, then collects only inside the tracker's locked section up to its exit, the
+# timing that made the warning.
+TRACKER_OWNER = r"""
+import gc, sys
+from multiprocessing import resource_tracker
+from multiprocessing.synchronize import SemLock
+from drivers.mcap_log import McapLogger, json_schema
+gc.disable()
+log = McapLogger(sys.argv[1], {"/x": json_schema({"k": "integer"}, "X")}, {})
+print(sum(isinstance(o, SemLock) for o in gc.get_objects()))
+for k in range(200):
+    log.log_batch([("/x", k, {"k": k})])
+print(log.finish()["records_written"], log.degraded)
+print(sum(isinstance(o, SemLock) for o in gc.get_objects()))
+log.log_batch([("/x", 200, {"k": 200})])      # after finish: counted as dropped, no error
+print(log.dropped)
+owner_cycle = [log]
+owner_cycle.append(owner_cycle)
+del log, owner_cycle
+alive = resource_tracker.ResourceTracker._check_alive
+def collect_then_check(self):
+    gc.collect()
+    return alive(self)
+resource_tracker.ResourceTracker._check_alive = collect_then_check
+"""
+
+
+def test_finish_frees_the_loggers_semaphores_so_the_exit_leaks_none(tmp_path):
+    import subprocess
+    import sys
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    r = subprocess.run([sys.executable, "-c", TRACKER_OWNER, str(tmp_path / "t.mcap")], capture_output=True,
+                       text=True, timeout=60, cwd=root, env=dict(os.environ, PYTHONPATH=root))
+    out = r.stdout.split()
+    assert r.returncode == 0 and len(out) == 5, (r.stdout, r.stderr[-2000:])
+    # a record queue (3), a result queue (3) and an event (5: its lock, its condition's three, its
+    # flag) while it runs; none once finished
+    assert out == ["11", "200", "False", "0", "1"], (r.stdout, r.stderr[-2000:])
+    assert "leaked" not in r.stderr and "resource_tracker" not in r.stderr, r.stderr[-2000:]
