@@ -383,15 +383,17 @@ class McapLogger:
         return self._finished
 
     def _release_ipc(self, wait_for_feeder: bool) -> None:
-        """Free the queues' and the event's semaphores now, not at some unknown later moment.
-
-        Left alive, they are freed whenever this logger is, which can be by the cyclic collector
-        (an owner in a reference cycle), and that collection can start inside any allocation,
-        also inside another semaphore's call into multiprocessing's resource tracker (at exit it
-        unregisters them one by one).  The tracker refuses that re-entrant call: the semaphore is
-        unlinked but stays registered, and the tracker warns at exit of a 'leaked semaphore' it
-        cannot find (ENOENT), as `sim-hil excavator` did after some SIGTERMs.  The record queue's
-        feeder thread holds two of them until it ends, so it is joined first."""
+        """Free the queues' and the event's semaphores now, in this thread, not at some unknown
+        later moment.  `sim-hil excavator` warned after some SIGTERMs of '1 leaked semaphore' the
+        resource tracker could not find (ENOENT): a semaphore unlinked but never unregistered.
+        Two ways lead there, and both are closed by this:
+        - freed by the cyclic collector (an owner in a reference cycle), in a collection that
+          starts inside another semaphore's call into the tracker (at exit it unregisters them
+          one by one): the tracker refuses the re-entrant call after the unlink;
+        - freed by the record queue's feeder, a daemon thread that holds two of them until it
+          ends: woken at exit, it can unlink one and be frozen by the interpreter's shutdown
+          before it unregisters it.
+        So the feeder is joined first, and then every reference is dropped."""
         self._degraded_at_finish = self.degraded
         q, self._q = self._q, None
         q.close()
