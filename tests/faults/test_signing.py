@@ -219,7 +219,11 @@ def test_a_controller_restarted_a_day_behind_is_taken_back_with_keys_from_files(
     rep = subprocess.run([os.path.join(bindir, "firmware-py"), "replay", runs[1]["log"], "--json"],
                          capture_output=True, text=True, timeout=120)
     r = json.loads(rep.stdout)
-    assert r["mismatched_cycles"] == 0 and r["cycles"] >= 150, r        # 3 s of 20 ms cycles and more
+    # every cycle the run had, replayed to the bit.  (Not a count from the 20 ms period: a loaded
+    # machine misses releases, 129 of them once with a CPU hog beside the suite, and the run then
+    # has fewer cycles than its 3 s would hold; the log says how many it had)
+    assert r["mismatched_cycles"] == 0 and r["cycles"] == runs[1]["timing"]["cycles"] > 0, (r, runs[1]["timing"])
+    assert r["cycles_after_a_gap_not_replayed"] == 0 and r["recording_complete"], r
 
 
 def _with_host(host, **link):
