@@ -193,7 +193,14 @@ def test_a_controller_restarted_a_day_behind_is_taken_back_with_keys_from_files(
     runs = []
     try:
         assert sim.stdout.readline().strip() == "READY"
-        for n, clock in enumerate(({}, {"FAKETIME": "-1d", "DONT_FAKE_MONOTONIC": "1", "LD_PRELOAD": FAKETIME_LIB})):
+        # the monotonic clock stays real, and so must the deadlines of waits on it: libfaketime's
+        # "monotonic fix" (on by default with this glibc) reads them as faked, so the GIL's timed
+        # waits return at once and the threads spin.  With it on, the day-behind controller had
+        # 25 loop gaps of up to 0.32 s in a 4.5 s flight, ~4.5x the futex calls and 3x the CPU; off,
+        # none (2026-12-17)
+        day_behind = {"FAKETIME": "-1d", "DONT_FAKE_MONOTONIC": "1", "FAKETIME_FORCE_MONOTONIC_FIX": "0",
+                      "LD_PRELOAD": FAKETIME_LIB}
+        for n, clock in enumerate(({}, day_behind)):
             fw = run_child([os.path.join(bindir, "firmware-py"), "run", "--config", config, "--duration", "3", *ports,
                             "--set", f"link.signing_key_file={own_key}", "--set", f"logging.directory={tmp_path / str(n)}"],
                            env=dict(os.environ, **clock), capture_output=True, text=True, timeout=120)
