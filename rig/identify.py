@@ -69,7 +69,7 @@ def run_hil(config_path: str, task: str, timeout_s: float, sets=(), sim_sets=(),
     fw = r["firmware"]
     if fw["final_state"] != "DONE":
         raise IdentificationError(f"the controller did not finish the {task} task over the bus: "
-                                  f"{fw['final_state']} ({fw.get('reason')}); log {fw.get('log')}")
+                                  f"{fw['final_state']} ({fw.get('reason')}); logs {fw.get('log')} {r['sim'].get('log')}")
     log = read_mcap(fw["log"])
     t_run = {c["cycle"]: c["t_run_s"] for _, c in log.topic("/ctrl/control") if "t_run_s" in c}
     cycles = sorted((t_run[i["cycle"]], tuple(i["angle_rad"][:3]), tuple(i["rate_rad_s"][:3]), tuple(i["pressure_pa"][:6]))

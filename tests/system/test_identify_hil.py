@@ -1,44 +1,20 @@
 """Issue 4 over the bus: `firmware-py identify --hil` as two real processes on udp_multicast
 (sim-hil excavator, firmware-py run flying trajectory.task), the identification computed from
 what the controller logged.  True values come from the plant's configuration."""
-import glob
 import os
 import re
 
 import pytest
 
-from firmware_py.analysis import hil_summary
 from firmware_py.ident.gravity import NAMES, IdentificationError, true_parameters
 from rig.cells import with_overrides
 from rig.identify import (collect_hil, collect_lockstep, estimate, payload_truth, pose_sequence,
                           track_payload_hil)
 from tests.conftest import CONFIG
+from tests.machine_stall import fault_was_a_machine_stall
 
 pytestmark = pytest.mark.system
 PORT = 43125          # the tests' own multicast port: a `make run` meanwhile is not heard
-
-
-# what the controller says when this VM stalls it or the simulator: it now and then stalls a whole
-# process for 50-70 ms (../shared/reference/realtime.md), which the 3-cycle freshness limit and the
-# 5-overruns-in-a-row limit rightly refuse (a clean CI run on 2026-12-16 met the second: compute
-# times of 4, 19 and 13 ms in five consecutive cycles, 14 s into the 140 s of poses)
-_MACHINE_STALL = ("missing for", "loop overruns in a row")
-
-
-def _commands_stalled(exc: IdentificationError) -> bool:
-    """A valve driver's command timeout is the machine's doing when the controller's own command
-    log has a gap of about the timeout just before every onset (firmware_py.analysis, as the demo
-    reports it).  A CI run on 2026-12-17 met one: both processes stopped ~100 ms at the same moment
-    (the simulator caught up 53 ticks at once, the controller 9 cycles), 11 s into the slow motion."""
-    text = str(exc)
-    m = re.search(r"log (\S+\.mcap)$", text)
-    if "reports a command timeout" not in text or not m:
-        return False
-    sims = sorted(glob.glob(os.path.join(os.path.dirname(m[1]), "*_sim_*.mcap")), key=os.path.getmtime)
-    if not sims:
-        return False
-    metrics = hil_summary(m[1], sims[-1])
-    return metrics["controller_command_gaps_near_timeout"] > 0 and metrics["driver_timeouts_unexplained"] == 0
 
 
 def _twice(fn):
@@ -48,7 +24,8 @@ def _twice(fn):
     try:
         return fn()
     except IdentificationError as exc:
-        if not (any(sig in str(exc) for sig in _MACHINE_STALL) or _commands_stalled(exc)):
+        logs = re.search(r"\((.*)\); logs (\S+\.mcap) (\S+\.mcap)$", str(exc))
+        if not (logs and fault_was_a_machine_stall(*logs.groups())):
             raise
         return fn()
 

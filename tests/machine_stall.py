@@ -1,0 +1,64 @@
+"""Was a HIL run's FAULT this VM stalling a process, or a fault of ours?
+
+This machine now and then stops a whole process, or both, for 50-110 ms
+(../shared/reference/realtime.md; ci67 on 2026-12-17: the simulator woke to 53 expirations of
+its 2 ms tick and the controller to 9 of its 10 ms cycle, at the same moment).  The controller is
+right to fault on what such a stall does (sensors missing for more than 3 cycles, overruns in a
+row, the valve driver's command timeout), so a test about something else may run once more, but
+only when both processes' own logs show the stall just before the FAULT.  Anything else fails.
+"""
+import re
+
+from drivers.mcap_read import read_mcap
+from firmware_py.analysis import hil_summary
+
+
+def longest_stall_before_fault(fw_log: str, sim_log: str, window_s: float = 1.0) -> float | None:
+    """The most time either process lost in one wake (the periods it slept through, expirations
+    beyond the first, plus how far its wake latency and compute ran past one period), among the
+    wakes whose lost time overlaps the window_s before the controller's FAULT, in seconds; None
+    when the run has no FAULT.  A wake is logged when the process runs again, which after a
+    stall of both can be just after the controller, back first, faulted."""
+    fw, sim = read_mcap(fw_log), read_mcap(sim_log)
+    faults = [t for t, s in fw.topic("/ctrl/state") if s["name"] == "FAULT"]
+    if not faults:
+        return None
+    t_fault = faults[0]
+    t_from = t_fault - int(window_s * 1e9)
+    cfg = fw.metadata["config"]["resolved"]
+    periods = ((fw, "/ctrl/timing", cfg["controller"]["period_s"]),
+               (sim, "/sim/timing", 1.0 / cfg["simulation"]["ecu_rate_hz"]))
+
+    def lost_s(r: dict, period_s: float) -> float:
+        late_s = (r["wake_latency_us"] + r["compute_us"]) * 1e-6 - period_s
+        return max(0, r["expirations"] - 1) * period_s + max(0.0, late_s)
+    longest = 0.0
+    for log, topic, period_s in periods:
+        for t, r in log.topic(topic):
+            lost = lost_s(r, period_s)
+            if t >= t_from and t - lost * 1e9 <= t_fault:
+                longest = max(longest, lost)
+    return longest
+
+
+def fault_was_a_machine_stall(reason: str, fw_log: str, sim_log: str) -> bool:
+    """True when the FAULT is one a stall causes and the logs show a stall that explains it:
+    - the valve driver's command timeout: every onset after a gap of about the timeout in the
+      controller's own commands (firmware_py.analysis, as the demo reports it);
+    - a sensor's or the driver's status frames missing for more than their limit: a process lost
+      at least that limit's cycles in one wake in the second before;
+    - overruns in a row: a process lost at least one whole period in one wake (this loop computes
+      in about 0.2 ms of its 10)."""
+    if "reports a command timeout" in reason:
+        m = hil_summary(fw_log, sim_log)
+        return m["controller_command_gaps_near_timeout"] > 0 and m["driver_timeouts_unexplained"] == 0
+    cfg = read_mcap(fw_log).metadata["config"]["resolved"]["controller"]
+    limit = re.search(r"missing for \d+ cycles \(limit (\d+)\)", reason)
+    if limit:
+        least_s = int(limit[1]) * cfg["period_s"]
+    elif "loop overruns in a row" in reason:
+        least_s = cfg["period_s"]
+    else:
+        return False
+    stall_s = longest_stall_before_fault(fw_log, sim_log)
+    return stall_s is not None and stall_s >= least_s
