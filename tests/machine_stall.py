@@ -13,7 +13,7 @@ from drivers.mcap_read import read_mcap
 from firmware_py.analysis import hil_summary
 
 
-def longest_stall_before_fault(fw_log: str, sim_log: str, window_s: float = 1.0) -> float | None:
+def longest_stall_before_fault(fw_log: str, sim_log: str, window_s: float) -> float | None:
     """The most time either process lost in one wake (the periods it slept through, expirations
     beyond the first, plus how far its wake latency and compute ran past one period), among the
     wakes whose lost time overlaps the window_s before the controller's FAULT, in seconds; None
@@ -41,24 +41,43 @@ def longest_stall_before_fault(fw_log: str, sim_log: str, window_s: float = 1.0)
     return longest
 
 
+def stall_and_limit(reason: str, fw_log: str) -> tuple[float, float] | None:
+    """For a FAULT that counts cycles: (the span before it the stall must overlap, the least time
+    a process must have lost in one wake), in seconds; None for the other FAULTs.
+    - a sensor's or the driver's status frames missing for n cycles (limit m): a wake that lost at
+      least m periods, within the n + 1 periods before;
+    - n loop overruns in a row: a wake that lost at least one whole period (this loop computes in
+      about 0.2 ms of its 10), within the n + 1 periods before."""
+    period_s = read_mcap(fw_log).metadata["config"]["resolved"]["controller"]["period_s"]
+    missing = re.search(r"missing for (\d+) cycles \(limit (\d+)\)", reason)
+    if missing:
+        return (int(missing[1]) + 1) * period_s, int(missing[2]) * period_s
+    overruns = re.search(r"(\d+) loop overruns in a row", reason)
+    if overruns:
+        return (int(overruns[1]) + 1) * period_s, period_s
+    return None
+
+
 def fault_was_a_machine_stall(reason: str, fw_log: str, sim_log: str) -> bool:
-    """True when the FAULT is one a stall causes and the logs show a stall that explains it:
-    - the valve driver's command timeout: every onset after a gap of about the timeout in the
-      controller's own commands (firmware_py.analysis, as the demo reports it);
-    - a sensor's or the driver's status frames missing for more than their limit: a process lost
-      at least that limit's cycles in one wake in the second before;
-    - overruns in a row: a process lost at least one whole period in one wake (this loop computes
-      in about 0.2 ms of its 10)."""
+    """True when the FAULT is one a stall causes and the logs show a stall that explains it: for
+    the valve driver's command timeout, every onset after a gap of about the timeout in the
+    controller's own commands (firmware_py.analysis, as the demo reports it); for the FAULTs that
+    count cycles, as stall_and_limit says."""
     if "reports a command timeout" in reason:
         m = hil_summary(fw_log, sim_log)
         return m["controller_command_gaps_near_timeout"] > 0 and m["driver_timeouts_unexplained"] == 0
-    cfg = read_mcap(fw_log).metadata["config"]["resolved"]["controller"]
-    limit = re.search(r"missing for \d+ cycles \(limit (\d+)\)", reason)
-    if limit:
-        least_s = int(limit[1]) * cfg["period_s"]
-    elif "loop overruns in a row" in reason:
-        least_s = cfg["period_s"]
-    else:
+    rule = stall_and_limit(reason, fw_log)
+    if rule is None:
         return False
-    stall_s = longest_stall_before_fault(fw_log, sim_log)
-    return stall_s is not None and stall_s >= least_s
+    lost_s = longest_stall_before_fault(fw_log, sim_log, window_s=rule[0])
+    return lost_s is not None and lost_s >= rule[1]
+
+
+def run_again_after_a_stall(run, summaries=lambda result: result[:2]):
+    """run() once, and once more when its controller ended in a FAULT that a stall of this VM
+    explains (summaries(result) gives the controller's and the simulator's summaries)."""
+    result = run()
+    fw, sim = summaries(result)
+    if fw["final_state"] == "FAULT" and fault_was_a_machine_stall(fw["reason"], fw["log"], sim["log"]):
+        return run()
+    return result

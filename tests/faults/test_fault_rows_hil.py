@@ -21,6 +21,7 @@ from drivers.mcap_read import read_mcap
 from firmware_py.excavator import FAULT
 from tests.conftest import CONFIG, wait_until_started
 from tests.faults.test_fault_rows import ROWS, T
+from tests.machine_stall import run_again_after_a_stall
 from drivers.children import popen_child
 
 pytestmark = pytest.mark.system
@@ -96,8 +97,8 @@ def test_fault_row_over_the_bus_reaches_safe_within_its_deadline(tmp_path, row, 
 
 def test_unknown_ids_over_the_bus_are_counted_and_the_run_goes_on(tmp_path):
     """Row 6's other half, and the control channel's answer to a request it cannot read."""
-    fw_sum, sim_sum, fw_log, _, (bad, _) = hil_fault_run(tmp_path, {"kind": "unknown_id", "duration_s": 1.0},
-                                                       extra_requests=[b"{not json"])
+    fw_sum, sim_sum, fw_log, _, (bad, _) = run_again_after_a_stall(
+        lambda: hil_fault_run(tmp_path, {"kind": "unknown_id", "duration_s": 1.0}, extra_requests=[b"{not json"]))
     assert "error" in bad
     assert fw_sum["final_state"] == "DONE" and fw_sum["fault_bits"] == 0
     n = sim_sum["faults_applied"]["unknown_id"]
@@ -129,7 +130,7 @@ def test_frames_from_another_machine_are_dropped_alarmed_and_the_run_goes_on(tmp
                 time.sleep(0.01)
         return {"ok": True}
 
-    fw_sum, sim_sum, fw_log, sim_log, (fw_err,) = hil_fault_run(tmp_path, None, inject=inject)
+    fw_sum, sim_sum, fw_log, sim_log, (fw_err,) = run_again_after_a_stall(lambda: hil_fault_run(tmp_path, None, inject=inject))
     assert fw_sum["final_state"] == "DONE" and fw_sum["fault_bits"] == 0, fw_sum["reason"]
     for summary, log in ((fw_sum, fw_log), (sim_sum, sim_log)):
         bus = summary["frames"]["bus"]

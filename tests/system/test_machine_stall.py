@@ -14,7 +14,8 @@ import pytest
 
 from drivers.children import popen_child
 from tests.conftest import CONFIG, wait_until_started
-from tests.machine_stall import fault_was_a_machine_stall, longest_stall_before_fault
+from tests.machine_stall import (fault_was_a_machine_stall, longest_stall_before_fault, run_again_after_a_stall,
+                                 stall_and_limit)
 
 pytestmark = pytest.mark.system
 BIN = os.path.dirname(sys.executable)
@@ -74,11 +75,20 @@ CASES = [
 def test_a_stall_is_told_from_a_fault(tmp_path, act, words, stall):
     fw, sim = _run(tmp_path, act)
     assert fw["final_state"] == "FAULT" and words in fw["reason"], fw["reason"]
-    lost_s = longest_stall_before_fault(fw["log"], sim["log"])
-    if stall:
-        assert lost_s >= 0.1, lost_s        # the stopped process's first wake after SIGCONT
-    else:
-        assert lost_s < 0.03, lost_s        # what this VM's scheduling loses in a normal second
+    # the stopped process's first wake after SIGCONT lost the whole stop; without one, the
+    # 0.2 s before the FAULT hold only the few ms this VM's scheduling loses
+    lost_s = longest_stall_before_fault(fw["log"], sim["log"], window_s=0.2 if not stall else 1.0)
+    assert lost_s >= 0.2 if stall else lost_s < 0.03, lost_s
     assert fault_was_a_machine_stall(fw["reason"], fw["log"], sim["log"]) is stall
+    # the spans and the least losses, from the controller's 10 ms period and the FAULT's counts
+    assert stall_and_limit("ANG_BOOM missing for 4 cycles (limit 3)", fw["log"]) == pytest.approx((0.05, 0.03))
+    assert stall_and_limit("5 loop overruns in a row", fw["log"]) == pytest.approx((0.06, 0.01))
     # a FAULT a stall cannot cause is never one, whatever the logs show
     assert not fault_was_a_machine_stall("frame with our own id from another sender", fw["log"], sim["log"])
+    # what the HIL tests call: one more run after a stall, none after a fault (nor after DONE)
+    calls = []
+    run_again_after_a_stall(lambda: calls.append(1) or (fw, sim))
+    assert len(calls) == (2 if stall else 1)
+    calls.clear()
+    run_again_after_a_stall(lambda: calls.append(1) or ({**fw, "final_state": "DONE"}, sim))
+    assert len(calls) == 1

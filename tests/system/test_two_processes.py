@@ -24,7 +24,7 @@ from drivers.can.records import ValveCmd1
 from firmware_py.demo import run_demo
 from tests.conftest import CONFIG, DBC, lockstep_line
 from tests.injections import bad_frames, expected_counts
-from tests.machine_stall import fault_was_a_machine_stall
+from tests.machine_stall import run_again_after_a_stall
 from drivers.children import popen_child
 
 pytestmark = pytest.mark.system
@@ -36,16 +36,14 @@ PORT = 43121
 
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    """`make run`'s two processes.  Run once more, into a fresh folder, only when the controller's
-    FAULT is what a stall of this VM does and both logs show that stall (tests/machine_stall.py);
+    """`make run`'s two processes; once more, into a fresh folder, only when the controller's
+    FAULT is what a stall of this VM does and both logs show that stall (tests/machine_stall.py):
     the loop's timing has its own tests and benchmarks."""
-    for attempt in (1, 2):
+    def run():
         logs = tmp_path_factory.mktemp("logs")
         rc, result = run_demo(str(CONFIG), [f"logging.directory={logs}", f"bus.port={PORT}"], quiet=True)
-        fw = result["firmware"]
-        if rc == 0 or attempt == 2 or fw["final_state"] != "FAULT" or \
-                not fault_was_a_machine_stall(fw["reason"], fw["log"], result["sim"]["log"]):
-            return rc, result, logs
+        return rc, result, logs
+    return run_again_after_a_stall(run, lambda r: (r[1]["firmware"], r[1]["sim"]))
 
 
 def test_demo_runs_to_done_and_leaves_two_readable_mcap_files(demo):
