@@ -7,6 +7,12 @@ FAULT, or the vehicles not coming up -- every vehicle it armed or flies is asked
 (`hold_vehicles`), so none is left on the last setpoint for the offboard-loss failsafe.  It then
 prints a JSON summary with the IAE/ITAE/ISE of the run (`at_stop`: each client's state when the
 loop ended; `clients`: after the Hold); states and errors go to its MCAP file.
+
+It speaks sd_notify as the excavator controller does (docs/systemd.md): READY=1 once every
+vehicle has been heard (so `systemctl start` returns with the links up, or fails when they never
+come), STATUS= once a second with each vehicle's state, WATCHDOG=1 from this loop itself (a hung
+loop stops the pets and systemd kills it; the vehicles' offboard-loss failsafe then takes over),
+STOPPING=1 when the loop ends, before the Hold requests.
 """
 from __future__ import annotations
 
@@ -19,6 +25,7 @@ from drivers.mavlink_signing import now_timestamp
 from drivers.mcap_log import json_schema
 from drivers.process import DegradedLogNotice, EventLog, StopFlag
 from drivers.run_marker import RunMarker
+from drivers.sdnotify import Notifier
 from drivers.socket_drops import QueueDropWatch
 from drivers.timing import CycleWaiter, TimingStats
 from firmware_py.aerial.app import AFTER_GAP, AerialApp
@@ -82,6 +89,16 @@ def hold_vehicles(app, links, wait, t0: float, logger, limit_s: float = 0.6) -> 
                   else "warning", f"vehicle {i + 1}: {c.state} at stop {c.reason}".rstrip() + hold)
 
 
+def _status(app, t: float, duration_s: float, stats, stopping: bool = False) -> str:
+    """One STATUS= line for `systemctl status`: each vehicle's state, the flight's progress, what
+    the loop lost."""
+    vehicles = ", ".join(f"vehicle {i + 1} {c.state}" for i, c in enumerate(app.clients))
+    flight = ("trajectory not started" if app.t_exp0 is None
+              else f"trajectory {min(t - app.t_exp0, duration_s):.0f} of {duration_s:g} s")
+    return (f"{'stopping: ' if stopping else ''}{vehicles}; {flight}; loop gaps {app.loop_gaps['count']}, "
+            f"overruns {stats.overruns}")
+
+
 def _why_not_up(app) -> str:
     """What the links dropped, when that explains silence: frames refused by signing are the
     usual one (a wrong key, or this controller's clock more than a minute ahead of the vehicles':
@@ -123,6 +140,9 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     waiter = CycleWaiter(period, [s.fileno() for s in links.socks], links.drain)
     stats = TimingStats(int(round(period * 1e9)))
     stop = StopFlag()
+    sd = Notifier()
+    ready_sent = False
+    status_every = int(round(1.0 / period))
     log_notice = DegradedLogNotice(logger, log_event, int(round(1.0 / period)))
     seen = [None] * app.n
     queue_drops = QueueDropWatch(links.socks)
@@ -175,9 +195,16 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                                                          "p_ref_ned_m": [list(x) for x in r["p_d"]],
                                                          "sample_age_s": list(r["age_s"])}))
             queue_drop_alarms(wake, t, batch)
-            stats.record(n, wake, release, time.monotonic_ns())
+            end = time.monotonic_ns()
+            stats.record(n, wake, release, end)
             logger.log_batch(batch)
             log_notice.poll(k)
+            if not ready_sent and all(c.hb is not None for c in app.clients):
+                sd.ready(_status(app, t, duration_s, stats))
+                ready_sent = True
+            sd.pet(end)
+            if k % status_every == 0:
+                sd.status(_status(app, t, duration_s, stats))
             k += 1
             if app.faulted:
                 exit_code = 3
@@ -189,6 +216,9 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                 exit_code = 3
                 break
         at_stop = [(c.state, c.reason) for c in app.clients]
+        # the watchdog ends here: systemd now allows TimeoutStopSec for the Hold and the log
+        sd.status(_status(app, time.monotonic() - t0, duration_s, stats, stopping=True))
+        sd.stopping()
         # a FAULT on one vehicle already asked that one to Hold; the others are still flying
         hold_vehicles(app, links, waiter.wait, t0, logger)
     finally:
@@ -213,9 +243,11 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                    "loop_gaps": app.loop_gaps,
                    "timing": stats.summary(),
                    "metrics": metrics(app.rows, app.n, period), "log": str(logger.path),
-                   "stopped_by": stop.signal_name or ("fault" if exit_code else "duration")}
+                   "stopped_by": stop.signal_name or ("fault" if exit_code else "duration"),
+                   "sd_notify": {"sent": sd.sent, "errors": sd.errors, "watchdog_pets": sd.pets}}
         summary["log_records"] = logger.finish(summary)
         links.close()
+        sd.close()
     print(json.dumps(summary), flush=True)
     if exit_code == 0 or stop.signal_name:
         marker.clear()

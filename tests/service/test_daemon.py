@@ -142,6 +142,55 @@ def test_ready_watchdog_reload_and_stop_as_systemd_sees_them(tmp_path):
     assert rep["mismatched_cycles"] == 0 and rep["cycles"] > 500, rep["first_mismatch"]
 
 
+@pytest.mark.system
+def test_the_aerial_controller_speaks_sd_notify_from_its_loop(tmp_path):
+    """The aerial controller as its Type=notify unit runs it: READY=1 only once both vehicles
+    have been heard, STATUS= with each vehicle's state while they fly, WATCHDOG=1 from the 20 ms
+    loop every WATCHDOG_USEC / 2 without a hole, STOPPING=1 when the flight ends and no pet after
+    it (systemd's watchdog is off from there; the Hold requests run under TimeoutStopSec)."""
+    from tests.aerial.conftest import vehicles
+    vport, cport = 25080, 25040
+    notify = str(tmp_path / "notify")
+    rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    rx.bind(notify)
+    got = []
+    try:
+        with vehicles(tmp_path, vport, cport, 60):
+            env = dict(os.environ, NOTIFY_SOCKET=notify, WATCHDOG_USEC="200000")
+            fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG.parent / "aerial.yaml"),
+                              "--set", f"link.vehicle_base_port={vport}", "--set", f"link.client_base_port={cport}",
+                              "--set", f"logging.directory={tmp_path}", "--duration", "3"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+            deadline = time.monotonic() + 90.0
+            while time.monotonic() < deadline and fw.poll() is None:
+                _collect(rx, time.monotonic() + 0.2, got)
+            out, err = fw.communicate(timeout=30)
+            _collect(rx, time.monotonic() + 0.2, got)
+    finally:
+        rx.close()
+    assert fw.returncode == 0, err[-2000:]
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary["at_stop"] == [["FLYING", ""], ["FLYING", ""]] and summary["stopped_by"] == "duration"
+    texts = [m for _, m in got]
+    ready = [i for i, m in enumerate(texts) if m.startswith("READY=1")]
+    assert len(ready) == 1, texts
+    # both heard, neither flying yet: the setpoint stream comes before arming
+    assert "STATUS=vehicle 1 " in texts[ready[0]] and "vehicle 2 " in texts[ready[0]]
+    assert "WAIT" not in texts[ready[0]] and "FLYING" not in texts[ready[0]], texts[ready[0]]
+    assert any("vehicle 1 FLYING, vehicle 2 FLYING; trajectory 1 of 3 s" in m for m in texts), texts
+    stopping = texts.index("STOPPING=1")
+    assert "STATUS=stopping: vehicle 1 FLYING, vehicle 2 FLYING; trajectory 3 of 3 s" in texts[stopping - 1]
+    assert "WATCHDOG=1" not in texts[stopping:]
+    pets = [t for t, m in got[:stopping] if m == "WATCHDOG=1"]
+    gaps = [b - a for a, b in zip(pets, pets[1:])]
+    print(f"aerial watchdog pets {len(pets)}, gap max {max(gaps) * 1e3:.1f} ms")
+    assert len(pets) > 30 and max(gaps) < 0.2, max(gaps)      # every 100 ms, never a 200 ms hole
+    assert summary["sd_notify"]["watchdog_pets"] == len(pets) and summary["sd_notify"]["errors"] == 0
+    # the first pet comes with the loop's first cycle, before READY=1: a loop that hangs while
+    # the vehicles come up is killed too
+    assert got.index((pets[0], "WATCHDOG=1")) < ready[0]
+
+
 def _render_unit(tmp_path, aerial=False):
     """A unit as make install-service renders it, for a prefix whose venv has the binary
     (verify fails on a missing ExecStart binary)."""
@@ -178,7 +227,8 @@ def test_the_aerial_unit_verifies_clean_is_hardened_and_never_starts_by_itself(t
     assert f"LoadCredential=mavlink-key:{CONFIG.parent}/mavlink.key" in text
     assert "--set link.signing_key_file=mavlink-key" in text
     assert not any(f"@{k}@" in text for k in ("PREFIX", "CONFIG", "ETC", "DOCS")), text
-    for key in ("Type=exec", "TimeoutStopSec=", "KillMode=mixed", "LogsDirectory=", "NoNewPrivileges=yes",
+    for key in ("Type=notify", "NotifyAccess=main", "WatchdogSec=", "TimeoutStopSec=", "KillMode=mixed",
+                "LogsDirectory=", "NoNewPrivileges=yes",
                 "ProtectSystem=strict", "ProtectHome=yes", "PrivateTmp=yes", "DynamicUser=yes", "UMask=0077",
                 "IPAddressAllow=localhost"):
         assert key in text, key

@@ -169,6 +169,53 @@ def test_start_reload_watchdog_restart_and_stop_under_real_systemd(container):
 
 
 
+def _key_files(tmp_path) -> Path:
+    """The root-only credential the unit loads, and the same key for the vehicles on the host."""
+    key = os.urandom(32).hex()
+    root_only = PREFIX / "etc" / "mavlink.key"
+    root_only.write_text(key + "\n")
+    os.chmod(root_only, 0o600)
+    vehicles_key = tmp_path / "vehicles.key"
+    vehicles_key.write_text(key)
+    os.chmod(vehicles_key, 0o600)
+    return vehicles_key
+
+
+def _fly_aerial(c, tmp_path, while_flying=None) -> tuple[dict, str, list]:
+    """The vehicles on the host, `systemctl start firmware-py-aerial` (Type=notify: it returns at
+    READY=1, both vehicles heard), while_flying(c, status) once systemd's StatusText says both
+    fly, then until the unit is inactive or failed.  Returns (the unit's properties, its journal,
+    the vehicles' summaries)."""
+    vehicles_key = _key_files(tmp_path)
+    sets = [x for a in AERIAL_PORTS for x in a.split()]
+    sim = popen_child([os.path.join(BIN, "sim-hil"), "multicopter", "--config", str(ROOT / "config" / "aerial.yaml"),
+                       *sets, "--set", f"link.signing_key_file={vehicles_key}", "--set", f"logging.directory={tmp_path}"],
+                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    props = ("ActiveState", "Result", "ExecMainStatus", "NRestarts", "StatusText", "MainPID")
+    try:
+        assert sim.stdout.readline().strip() == "READY"
+        c.run("systemctl", "start", "firmware-py-aerial", timeout=120)
+        s = c.show(*props, unit="firmware-py-aerial")
+        assert s["ActiveState"] == "active" and s["StatusText"].startswith("vehicle 1 "), s
+        assert "WAIT" not in s["StatusText"], s                  # READY=1 only once both were heard
+        deadline = time.monotonic() + 120
+        acted = while_flying is None
+        while time.monotonic() < deadline:
+            s = c.show(*props, unit="firmware-py-aerial")
+            if s["ActiveState"] in ("inactive", "failed"):
+                break
+            if not acted and "vehicle 1 FLYING, vehicle 2 FLYING" in s["StatusText"]:
+                while_flying(c, s)
+                acted = True
+            time.sleep(0.2)
+        assert acted, s
+    finally:
+        sim.send_signal(signal.SIGTERM)
+        sim_out, _ = sim.communicate(timeout=30)
+    vehicles = json.loads(sim_out.strip().splitlines()[-1])["vehicles"]
+    return s, c.journal(unit="firmware-py-aerial"), vehicles
+
+
 def test_the_aerial_unit_takes_its_signing_key_as_a_credential_and_flies_once(container, tmp_path):
     """firmware-py-aerial.service as make install-service renders it (here with a 2 s flight and
     a port pair of its own appended to ExecStart), under a real systemd: without the root-only
@@ -177,43 +224,38 @@ def test_the_aerial_unit_takes_its_signing_key_as_a_credential_and_flies_once(co
     $CREDENTIALS_DIRECTORY, and the flight runs to its end: both vehicles (on the host, signing
     with the same key) flown, none of the controller's frames refused, exit 0, not restarted."""
     c = container
+    (PREFIX / "etc" / "mavlink.key").unlink(missing_ok=True)
     assert c.run("systemctl", "start", "firmware-py-aerial", check=False, timeout=60).returncode != 0
     s = c.show("ActiveState", "ExecMainStatus", unit="firmware-py-aerial")
     assert s["ActiveState"] == "failed" and s["ExecMainStatus"] == "243", s        # 243: EXIT_CREDENTIALS
     c.run("systemctl", "reset-failed", "firmware-py-aerial", check=False)
-    key = os.urandom(32).hex()
-    root_only = PREFIX / "etc" / "mavlink.key"
-    root_only.write_text(key + "\n")
-    os.chmod(root_only, 0o600)
-    vehicles_key = tmp_path / "vehicles.key"
-    vehicles_key.write_text(key)
-    os.chmod(vehicles_key, 0o600)
-    sets = [x for a in AERIAL_PORTS for x in a.split()]
-    sim = popen_child([os.path.join(BIN, "sim-hil"), "multicopter", "--config", str(ROOT / "config" / "aerial.yaml"),
-                       *sets, "--set", f"link.signing_key_file={vehicles_key}", "--set", f"logging.directory={tmp_path}"],
-                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    try:
-        assert sim.stdout.readline().strip() == "READY"
-        c.run("systemctl", "start", "firmware-py-aerial", timeout=60)
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            s = c.show("ActiveState", "Result", "ExecMainStatus", "NRestarts", unit="firmware-py-aerial")
-            if s["ActiveState"] in ("inactive", "failed"):
-                break
-            time.sleep(0.5)
-    finally:
-        sim.send_signal(signal.SIGTERM)
-        sim.communicate(timeout=30)
-    journal = c.journal(unit="firmware-py-aerial")
+    s, journal, vehicles = _fly_aerial(c, tmp_path)
     assert s["ActiveState"] == "inactive" and s["Result"] == "success" and s["ExecMainStatus"] == "0", (s, journal[-3000:])
     assert s["NRestarts"] == "0"
     summary = json.loads(next(ln for ln in reversed(journal.splitlines()) if ln.startswith("{")))
     assert summary["at_stop"] == [["FLYING", ""], ["FLYING", ""]] and summary["stopped_by"] == "duration", summary
     assert summary["clients"] == [["HOLD", ""], ["HOLD", ""]], summary
-    import glob
-    vehicles = read_mcap(glob.glob(str(tmp_path / "*_multicopter_*.mcap"))[0]).metadata["run_summary"]["vehicles"]
+    assert summary["sd_notify"]["watchdog_pets"] > 5 and summary["sd_notify"]["errors"] == 0, summary["sd_notify"]
     for v in vehicles:
         assert v["counters"]["bad_signature"] == 0 and v["counters"]["setpoints"] > 100, v["counters"]
+        assert v["failsafes"] == [], v["failsafes"]             # asked to Hold, not left to the failsafe
     logs = sorted(c.path("/var/log/private/firmware-py-aerial").glob("*_aerial_*.mcap"))
     assert len(logs) == 1
     assert read_mcap(str(logs[0])).metadata["config"]["resolved"]["link"]["signing_key_file"] == "mavlink-key"
+
+
+def test_a_hung_aerial_controller_is_killed_by_the_watchdog_and_the_vehicles_fail_safe(container, tmp_path):
+    """The aerial unit's WatchdogSec: the controller's process stopped (SIGSTOP) in flight stops
+    its loop's pets; systemd kills it ('watchdog') and, Restart=no, leaves it failed; both
+    vehicles, their setpoints gone, enter the offboard-loss failsafe after COM_OF_LOSS_T."""
+    c = container
+
+    def hang(c, s):
+        c.run("kill", "-STOP", s["MainPID"])
+    s, journal, vehicles = _fly_aerial(c, tmp_path, while_flying=hang)
+    assert s["ActiveState"] == "failed" and s["Result"] == "watchdog" and s["NRestarts"] == "0", (s, journal[-3000:])
+    assert "Watchdog timeout" in journal, journal[-3000:]
+    for v in vehicles:
+        assert len(v["failsafes"]) == 1, v["failsafes"]
+        lost_s = v["failsafes"][0]["t_s"] - v["failsafes"][0]["last_setpoint_t_s"]
+        assert 1.0 <= lost_s <= 1.1, v["failsafes"]         # within COM_OF_LOSS_T (PX4's 1 s) + 0.1 s
