@@ -81,8 +81,10 @@ def test_a_stall_is_told_from_a_fault(tmp_path, act, words, stall):
     assert lost_s >= 0.2 if stall else lost_s < 0.03, lost_s
     assert fault_was_a_machine_stall(fw["reason"], fw["log"], sim["log"]) is stall
     # the spans and the least losses, from the controller's 10 ms period and the FAULT's counts
-    assert stall_and_limit("ANG_BOOM missing for 4 cycles (limit 3)", fw["log"]) == pytest.approx((0.05, 0.03))
-    assert stall_and_limit("5 loop overruns in a row", fw["log"]) == pytest.approx((0.06, 0.01))
+    span, least, side = stall_and_limit("ANG_BOOM missing for 4 cycles (limit 3)", fw["log"])
+    assert (span, least, side) == (pytest.approx(0.05), pytest.approx(0.03), "simulator")
+    span, least, side = stall_and_limit("5 loop overruns in a row", fw["log"])
+    assert (span, least, side) == (pytest.approx(0.06), pytest.approx(0.01), "controller")
     # a FAULT a stall cannot cause is never one, whatever the logs show
     assert not fault_was_a_machine_stall("frame with our own id from another sender", fw["log"], sim["log"])
     # what the HIL tests call: one more run after a stall, none after a fault (nor after DONE)
