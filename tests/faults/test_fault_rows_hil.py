@@ -41,7 +41,8 @@ def _request(spec: bytes) -> dict:
 
 
 def hil_fault_run(tmp_path, spec: dict | None, extra_requests=(), inject=None):
-    """Both processes, one fault mid-line (spec through the control socket, or inject() called);
+    """Both processes, one fault mid-line (spec through the control socket, or inject(sim, fw)
+    called with the two processes, returning a reply like the socket's);
     returns (controller summary, simulator summary, controller log, simulator log, the replies to
     extra_requests followed by the controller's stderr)."""
     sets = ["--set", f"logging.directory={tmp_path}", "--set", f"bus.port={BUS_PORT}"]
@@ -55,7 +56,7 @@ def hil_fault_run(tmp_path, spec: dict | None, extra_requests=(), inject=None):
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         wait_until_started(fw)
         time.sleep(LINE_UNDER_WAY_S)
-        reply = _request(json.dumps(spec).encode()) if spec is not None else inject()
+        reply = _request(json.dumps(spec).encode()) if spec is not None else inject(sim, fw)
         extra = [_request(r) for r in extra_requests]
         out, fw_err = fw.communicate(timeout=40)
     finally:
@@ -122,7 +123,7 @@ def test_frames_from_another_machine_are_dropped_alarmed_and_the_run_goes_on(tmp
     valve_cmd_1 = 0x0CFF3080
     frame = pack_message(can.Message(arbitration_id=valve_cmd_1, data=bytes(8), is_extended_id=True))
 
-    def inject():
+    def inject(*_):
         with socket.socket(socket.AF_INET, socket.SOCK_RAW, socket.IPPROTO_RAW) as raw:
             raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_LOOP, 1)
             for _ in range(12):

@@ -2,78 +2,41 @@
 on real runs of the two processes: it must say yes to a FAULT a real stall caused (a process
 stopped with SIGSTOP mid-line, as the VM stops one) and no to the same FAULTs from a real fault
 with no stall (a resolver that stops sending, a valve driver that stops hearing)."""
-import json
-import os
 import signal
-import socket
-import subprocess
-import sys
 import time
 
 import pytest
 
-from drivers.children import popen_child
-from tests.conftest import CONFIG, wait_until_started
+from tests.faults.test_fault_rows_hil import hil_fault_run
 from tests.machine_stall import (fault_was_a_machine_stall, longest_stall_before_fault, run_again_after_a_stall,
                                  stall_and_limit)
 
 pytestmark = pytest.mark.system
-BIN = os.path.dirname(sys.executable)
-BUS_PORT, CONTROL_PORT = 43151, 43152
-LINE_UNDER_WAY_S = 2.0
 
 
-def _inject(spec: dict) -> None:
-    c = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    c.settimeout(2.0)
-    try:
-        c.sendto(json.dumps(spec).encode(), ("127.0.0.1", CONTROL_PORT))
-        assert json.loads(c.recv(4096)).get("ok")
-    finally:
-        c.close()
-
-
-def _stop(proc, seconds: float) -> None:
-    proc.send_signal(signal.SIGSTOP)
-    time.sleep(seconds)
-    proc.send_signal(signal.SIGCONT)
-
-
-def _run(tmp_path, act) -> tuple[dict, dict]:
-    """Both processes; act(sim, fw) once the line is under way; both summaries."""
-    sets = ["--set", f"logging.directory={tmp_path}", "--set", f"bus.port={BUS_PORT}"]
-    sim = popen_child([os.path.join(BIN, "sim-hil"), "excavator", "--config", str(CONFIG), *sets,
-                       "--set", f"simulation.fault_control_port={CONTROL_PORT}"],
-                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    fw = None
-    try:
-        assert sim.stdout.readline().strip() == "READY"
-        fw = popen_child([os.path.join(BIN, "firmware-py"), "run", "--config", str(CONFIG), *sets],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        wait_until_started(fw)
-        time.sleep(LINE_UNDER_WAY_S)
-        act(sim, fw)
-        out, _ = fw.communicate(timeout=40)
-    finally:
-        if fw is not None and fw.poll() is None:
-            fw.kill()
-        sim.send_signal(signal.SIGTERM)
-        sim_out, _ = sim.communicate(timeout=30)
-    return json.loads(out.strip().splitlines()[-1]), json.loads(sim_out.strip().splitlines()[-1])
+def _stop(seconds: float, which: str):
+    def act(sim, fw):
+        proc = sim if which == "simulator" else fw
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(seconds)
+        proc.send_signal(signal.SIGCONT)
+        return {"ok": True}
+    return act
 
 
 CASES = [
-    # (id, what happens mid-line, words of the FAULT, a stall?)
-    ("simulator stopped 0.3 s", lambda sim, fw: _stop(sim, 0.3), "missing for", True),
-    ("controller stopped 0.25 s", lambda sim, fw: _stop(fw, 0.25), "reports a command timeout", True),
-    ("resolver dropped", lambda sim, fw: _inject({"kind": "drop", "message": "ANG_BOOM"}), "missing for", False),
-    ("driver deaf", lambda sim, fw: _inject({"kind": "deaf_driver"}), "reports a command timeout", False),
+    # (id, a fault through the simulator's control socket or what is done to a process mid-line,
+    #  words of the FAULT, a stall?)
+    ("simulator stopped 0.3 s", None, _stop(0.3, "simulator"), "missing for", True),
+    ("controller stopped 0.25 s", None, _stop(0.25, "controller"), "reports a command timeout", True),
+    ("resolver dropped", {"kind": "drop", "message": "ANG_BOOM"}, None, "missing for", False),
+    ("driver deaf", {"kind": "deaf_driver"}, None, "reports a command timeout", False),
 ]
 
 
-@pytest.mark.parametrize("act, words, stall", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
-def test_a_stall_is_told_from_a_fault(tmp_path, act, words, stall):
-    fw, sim = _run(tmp_path, act)
+@pytest.mark.parametrize("spec, act, words, stall", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_a_stall_is_told_from_a_fault(tmp_path, spec, act, words, stall):
+    fw, sim = hil_fault_run(tmp_path, spec, inject=act)[:2]
     assert fw["final_state"] == "FAULT" and words in fw["reason"], fw["reason"]
     # the stopped process's first wake after SIGCONT lost the whole stop; without one, the
     # 0.2 s before the FAULT hold only the few ms this VM's scheduling loses
