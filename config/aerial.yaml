@@ -82,6 +82,11 @@ controller:
   # 3 x nominal period (30 ms at 100 Hz) is below the scheduling stalls this VM shows (cyclictest
   # max ~40 ms), which would end healthy flights; 10 loop periods it is.
   telemetry_stale_s: 0.2
+  # this many loop overruns in a row (cycles that woke past a release or ran past the period) ->
+  # every vehicle FAULT, asked to Hold, the loop ends and stops petting systemd's watchdog
+  # (reliability row 11).  One stall of the process is one overrun, however long, and is ridden
+  # out; a loop that stays late for 10 cycles (0.2 s, as long as telemetry may go stale) is not.
+  max_overruns_in_row: 10
   dcc_phi: 1.0
   nominal_mass_kg: [3.75, 3.67]
   hover_thrust: 0.5               # PX4's MPC_THR_HOVER: thrust = hover * |f| / (m g)

@@ -105,6 +105,8 @@ class AerialApp:
             self.law.hold_disturbance_when_no_sample(0.5 * ctl["period_s"])
         self.t_cycle = None
         self.loop_gaps = {"count": 0, "max_s": 0.0}
+        self.max_overruns_in_row = ctl["max_overruns_in_row"]
+        self.overruns_in_row = 0
         self.rows: list = []
         # what each vehicle's link delivered that was no message for us: counted, never passed on
         self.rx_dropped = [dict.fromkeys(RX_DROP_KINDS, 0) for _ in range(self.n)]
@@ -155,8 +157,14 @@ class AerialApp:
     def faulted(self) -> bool:
         return any(c.state == "FAULT" for c in self.clients)
 
-    def cycle(self, t: float) -> list:
+    def cycle(self, t: float, overrun: bool = False) -> list:
+        """overrun: the loop's previous cycle missed its deadline (drivers/timing.TimingStats);
+        max_overruns_in_row of them in a row FAULT every vehicle (reliability row 11)."""
         clients, n = self.clients, self.n
+        self.overruns_in_row = self.overruns_in_row + 1 if overrun else 0
+        if self.overruns_in_row >= self.max_overruns_in_row:
+            self.t_cycle = t
+            return [c.fault(t, f"{self.overruns_in_row} loop overruns in a row") for c in clients]
         period = self.ctl["period_s"]
         # the time since the last cycle: the spacing of this cycle's samples from the last's
         dt = period if self.t_cycle is None or self.after_gap != "cycle_times" else t - self.t_cycle

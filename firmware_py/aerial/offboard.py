@@ -226,6 +226,17 @@ class OffboardClient:
         """A Hold request is out that has had neither an answer nor all its tries."""
         return self.state == STOPPING or (self.fault_hold is not None and self.fault_hold[1] < 5)
 
+    def fault(self, t: float, reason: str) -> list:
+        """A FAULT the loop decided (not this vehicle's link): what to send.  A vehicle we may have
+        armed or fly is asked to Hold, as on stale telemetry; one still waiting or pre-streaming
+        only stops hearing from us."""
+        if self.state == FAULT:
+            return []
+        if self.state in (WAIT, STREAM):
+            self._go(t, FAULT, reason)
+            return []
+        return self._fault_hold(t, reason)
+
     def _fault_hold(self, t: float, reason: str) -> list:
         self._go(t, FAULT, reason)
         self.pending = None

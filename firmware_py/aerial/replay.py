@@ -50,6 +50,7 @@ def upgrade_recorded(cfg: dict) -> dict:
     cfg["link"].setdefault("signing_key_file", "")
     cfg["link"].setdefault("allow_unsigned_beyond_loopback", False)
     cfg["link"].setdefault("receive_buffer_bytes", 212992)  # 2026-12-17; the kernel's default it ran with
+    cfg["controller"].setdefault("max_overruns_in_row", 10)  # 2026-12-17; its cycles record no overrun
     for key in ("max_file_mb", "keep_total_mb"):            # 2026-12-16
         cfg["logging"].setdefault(key, 0.0)
     return cfg
@@ -108,7 +109,7 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
             continue
         if kind != "cycle":
             continue
-        out = app.cycle(r["t_s"])
+        out = app.cycle(r["t_s"], r.get("overrun", False))     # recorded since 2026-12-17
         replayed = [(i, pack(m, app.clients[i].mav)) for i, msgs in enumerate(out) for m in msgs]
         recorded = sent_after[r["seq"]]
         compared += 1

@@ -45,7 +45,8 @@ CHANNELS = {"/aerial/tracking": json_schema({"t_s": "number", "p_ned_m": "array:
                                        "MavlinkDatagram"),
             "/mavlink/tx": json_schema({"seq": "integer", "t_s": "number", "vehicle": "integer", "data": "string"},
                                        "MavlinkDatagram"),
-            "/aerial/cycle": json_schema({"seq": "integer", "cycle": "integer", "t_s": "number"}, "AerialCycle"),
+            "/aerial/cycle": json_schema({"seq": "integer", "cycle": "integer", "t_s": "number", "overrun": "boolean"},
+                                         "AerialCycle"),
             # a vehicle link's alarms: kind "rx_queue_dropped" (datagrams the kernel dropped from its
             # full receive queue, QueueDropWatch) or "foreign_source" (datagrams not from the vehicle)
             "/aerial/alarm": json_schema({"t_s": "number", "vehicle": "integer", "kind": "string", "count": "integer",
@@ -145,6 +146,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     status_every = int(round(1.0 / period))
     log_notice = DegradedLogNotice(logger, log_event, int(round(1.0 / period)))
     seen = [None] * app.n
+    overrun = False
     queue_drops = QueueDropWatch(links.socks)
 
     def queue_drop_alarms(now_ns: int, t: float, batch: list, force: bool = False) -> None:
@@ -174,8 +176,8 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
             t = time.monotonic() - t0
             links.drain()
             batch = links.take()
-            batch.append(("/aerial/cycle", wake, {"seq": links.next_seq(), "cycle": k, "t_s": t}))
-            for i, out in enumerate(app.cycle(t)):
+            batch.append(("/aerial/cycle", wake, {"seq": links.next_seq(), "cycle": k, "t_s": t, "overrun": overrun}))
+            for i, out in enumerate(app.cycle(t, overrun)):
                 for m in out:
                     data = pack_next(m, app.clients[i].mav)
                     links.send(i, data)
@@ -196,7 +198,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                                                          "sample_age_s": list(r["age_s"])}))
             queue_drop_alarms(wake, t, batch)
             end = time.monotonic_ns()
-            stats.record(n, wake, release, end)
+            overrun = stats.record(n, wake, release, end)       # the next cycle's input, as on the excavator
             logger.log_batch(batch)
             log_notice.poll(k)
             if not ready_sent and all(c.hb is not None for c in app.clients):

@@ -813,3 +813,47 @@ def test_a_half_second_stall_of_the_controller_does_not_tip_the_vehicles_over(tm
                          text=True, timeout=120)
     r = json.loads(rep.stdout)
     assert r["mismatched_cycles"] == 0 and r["cycles"] > 500, r
+
+
+def test_a_loop_kept_late_faults_both_vehicles_into_hold_and_replays(tmp_path):
+    """Reliability row 11 over the real processes: the controller's process is stopped for 50 ms
+    and let run for 3 ms, over and over in the circle, so every cycle wakes past the end of its
+    period (a wake late by less than a period is no overrun: 30 ms stops would not do).
+    After controller.max_overruns_in_row of them in a row (3 here) it FAULTs both vehicles, asks each to
+    Hold and exits 3 (under systemd its watchdog pets stop with the loop).  Patient vehicles
+    (COM_OF_LOSS_T 3 s): they hold because they were asked to, not by their failsafe.  The log
+    records each cycle's overrun flag, so the replay reaches the same FAULT bit for bit."""
+    import glob
+    from firmware_py.aerial.replay import replay_aerial
+    # 3 in a row here, not the configured 10: when a release falls inside a 3 ms run window after
+    # its cycle finished, the next cycle is on time and the count starts again (measured: 1 run in
+    # 10 never saw 10 in a row in 20 stops); this test is about what the service does with them
+    k_max = 3
+    with vehicles(tmp_path, VPORT + 210, CPORT + 210, 60, extra_sets=(PATIENT_VEHICLES,)) as sim_p:
+        fw = FlyingController(tmp_path, VPORT + 210, CPORT + 210, extra_sets=(f"controller.max_overruns_in_row={k_max}",))
+        fw.in_the_circle(1.0)
+        for _ in range(60):
+            if fw.p.poll() is not None:
+                break
+            fw.p.send_signal(signal.SIGSTOP)
+            time.sleep(0.05)
+            fw.p.send_signal(signal.SIGCONT)
+            time.sleep(0.003)
+        try:
+            rc = fw.p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            rc = None                                  # stopped below, and the flags said
+        s = fw.stop()
+        time.sleep(0.5)
+        sim_summary = _finish(sim_p)
+    path = glob.glob(str(tmp_path / "*_aerial_*.mcap"))[0]
+    log = read_mcap(path)
+    flags = [r["overrun"] for _, r in log.topic("/aerial/cycle")]
+    reason = f"{k_max} loop overruns in a row"
+    assert rc == 3 and s["at_stop"] == [["FAULT", reason], ["FAULT", reason]], (rc, s["at_stop"], flags[-40:])
+    assert s["timing"]["overruns"] >= k_max, s["timing"]
+    for v in sim_summary["vehicles"]:
+        assert v["mode"] == "HOLD" and v["failsafes"] == [], (v["mode"], v["failsafes"])
+    assert flags[-k_max:] == [True] * k_max, flags[-k_max - 2:]
+    rep = replay_aerial(log, path, None)
+    assert rep["mismatched_cycles"] == 0 and rep["cycles"] == len(flags), rep

@@ -55,3 +55,31 @@ def test_experiment_command_json(tmp_path):
             assert set(c[k]) == {"IAE", "ITAE", "ISE"} and c[k]["IAE"] > 0
     assert set(s["change_second_vs_first"]) == {"Xs1", "Ys1", "Xs2", "Ys2"}
     assert (tmp_path / "report.md").exists() and (tmp_path / "fig4_exp3.png").exists()
+
+
+def test_k_overruns_in_a_row_fault_both_vehicles_into_hold_but_isolated_ones_do_not(cfg, monkeypatch):
+    """Reliability row 11 on the aerial loop: the service hands each cycle whether the previous
+    one overran (drivers/timing.TimingStats).  Every other cycle late for 0.4 s is tolerated;
+    from 5 s into the trajectory every cycle is late, and max_overruns_in_row of them in a row
+    FAULT both vehicles, each asked to Hold and holding (no failsafe), the law no longer run."""
+    from firmware_py.aerial.app import AerialApp
+    period, k_max = cfg["controller"]["period_s"], cfg["controller"]["max_overruns_in_row"]
+    cycle, seen = AerialApp.cycle, []
+
+    def late(self, t, overrun=False):
+        if self.t_exp0 is not None:
+            k = round((t - self.t_exp0) / period)          # cycles into the trajectory
+            overrun = (100 <= k < 120 and k % 2 == 0) or k >= 250
+        seen.append((t, overrun))
+        return cycle(self, t, overrun)
+    monkeypatch.setattr(AerialApp, "cycle", late)
+    r = run(cfg, cfg["controller"], "ntsm", True, duration_s=8.0)
+    assert r["clients"] == [("FAULT", f"{k_max} loop overruns in a row")] * 2, r["clients"]
+    t_fault = {t for c in r["app"].clients for t, s, _ in c.events if s == "FAULT"}
+    assert len(t_fault) == 1                                   # both on the same cycle
+    late_from = next(t for t, o in seen if o and t - r["app"].t_exp0 >= 250 * period - 1e-9)
+    assert t_fault.pop() == pytest.approx(late_from + (k_max - 1) * period, abs=1e-9)
+    # the law ran on through the tolerated ones, up to the FAULT, and not after it
+    assert len(r["rows"]) == 250 + k_max - 1, len(r["rows"])
+    for v in r["sim"].vehicles:
+        assert v.link.mode_name == "HOLD" and v.link.failsafe_log == [], (v.link.mode_name, v.link.failsafe_log)
