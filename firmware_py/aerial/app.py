@@ -163,8 +163,10 @@ class AerialApp:
         clients, n = self.clients, self.n
         self.overruns_in_row = self.overruns_in_row + 1 if overrun else 0
         if self.overruns_in_row >= self.max_overruns_in_row:
+            # the law is not run again; a client already in FAULT goes on asking for Hold until answered
             self.t_cycle = t
-            return [c.fault(t, f"{self.overruns_in_row} loop overruns in a row") for c in clients]
+            why = f"{self.max_overruns_in_row} loop overruns in a row"
+            return [c.step(t, None) if c.state == "FAULT" else c.fault(t, why) for c in clients]
         period = self.ctl["period_s"]
         # the time since the last cycle: the spacing of this cycle's samples from the last's
         dt = period if self.t_cycle is None or self.after_gap != "cycle_times" else t - self.t_cycle

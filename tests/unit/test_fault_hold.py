@@ -129,3 +129,24 @@ def test_a_fault_before_anything_was_armed_asks_for_nothing():
         t += PERIOD_S
     assert c.state == "FAULT" and "MC_ROLL_P" in c.reason
     assert holds == 0 and not c.hold_unanswered and not _holds(c.stop(t + 1.0))
+
+
+def test_a_fault_of_the_loop_asks_a_flying_vehicle_to_hold_until_answered_and_spares_a_waiting_one():
+    """fault(): what the app calls when its loop overran max_overruns_in_row times in a row.  A
+    flying vehicle gets the Hold request at once and, unanswered, again every 0.1 s from step(),
+    five in all; a client that never armed its vehicle sends nothing."""
+    c, t = _flying_client()
+    t_fault = 0.0                                          # times below are from the FAULT
+    first = _holds(c.fault(t, "10 loop overruns in a row"))
+    assert len(first) == 1 and c.state == "FAULT" and c.reason == "10 loop overruns in a row"
+    assert c.fault(t, "again") == [] and c.reason == "10 loop overruns in a row"     # latched, once
+    sent = []
+    for k in range(1, 40):                                 # 0.78 s of cycles, no answer
+        sent += [(k * PERIOD_S, m) for m in _holds(c.step(t + k * PERIOD_S, None))]
+    times = [t_fault] + [s for s, _ in sent]
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    # 4 more, 5 in all, each at the first cycle 0.1 s or more after the last (one 20 ms cycle
+    # later where the sum of periods falls a hair short of 0.1 in floating point)
+    assert len(sent) == 4 and all(0.1 - 1e-9 <= g <= 0.1 + PERIOD_S + 1e-9 for g in gaps), times
+    waiting = OffboardClient(2, stale_s=0.2)
+    assert waiting.fault(0.0, "10 loop overruns in a row") == [] and waiting.state == "FAULT"
