@@ -143,8 +143,8 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
     stop = StopFlag()
     sd = Notifier()
     ready_sent = False
-    status_every = int(round(1.0 / period))
-    log_notice = DegradedLogNotice(logger, log_event, int(round(1.0 / period)))
+    cycles_per_s = int(round(1.0 / period))             # STATUS= and the degraded-log notice, once a second
+    log_notice = DegradedLogNotice(logger, log_event, cycles_per_s)
     seen = [None] * app.n
     overrun = False
     queue_drops = QueueDropWatch(links.socks)
@@ -205,7 +205,7 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                 sd.ready(_status(app, t, duration_s, stats))
                 ready_sent = True
             sd.pet(end)
-            if k % status_every == 0:
+            if k % cycles_per_s == 0:
                 sd.status(_status(app, t, duration_s, stats))
             k += 1
             if app.faulted:
