@@ -223,6 +223,37 @@ machines:
     controller.load_ff.open_centre.enabled: true
     controller.pid: *oc_pid       # its own commissioning chose the same gains
 
+# Protocols for the straight-line grid (firmware-py experiment excavator-straight-line --protocol
+# NAME): the same three laws under another set of controller settings, so the comparison can be
+# run the paper's way too.  A protocol changes controller keys only, never the plant or the task.
+protocols:
+  # the paper's laws with only the paper's compensators (Eqs. 25-26): no flow feed-forward.  The
+  # pressure damping stays (beyond the paper; without it the gain search stalled near 8 cm).
+  # Gains: the best of a 400-evaluation search of TDCSA-ISS under this protocol, from the
+  # configured gains (rig/tune_starts/paper-protocol-20261214.json)
+  paper_compensators:
+    controller.load_ff.mode: "off"
+    controller.boom.mbar_s2_m: 0.023864
+    controller.boom.omega_rad_s: 5.786003
+    controller.boom.kw: 0.0004
+    controller.boom.phi: 0.014619
+    controller.boom.deadzone: 0.258154
+    controller.boom.lag_comp: 0.027379
+    controller.boom.pressure_damping: 0.052128
+    controller.arm.mbar_s2_m: 0.013411
+    controller.arm.omega_rad_s: 3.144133
+    controller.arm.kw: 0.026438
+    controller.arm.phi: 1.461061
+    controller.arm.deadzone: 0.171564
+    controller.arm.lag_comp: 0.090816
+    controller.arm.pressure_damping: 0.008918
+    controller.bucket.mbar_s2_m: 0.011017
+    controller.bucket.omega_rad_s: 5.667729
+    controller.bucket.kw: 0.006564
+    controller.bucket.phi: 0.293947
+    controller.bucket.deadzone: 0.318034
+    controller.bucket.pressure_damping: 0.004709
+
 sensors:
   seed: 20021
   resolver_resolution_deg: 0.0055      # 16-bit resolver (360/65536)

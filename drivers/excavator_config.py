@@ -125,6 +125,7 @@ SCHEMA = {
                "friction_velocity_m_s": NZ, "surface_offset_m": Num(-1.0, 1.0)},
     "plant_variants": Overrides(),
     "machines": Overrides(),
+    "protocols": Overrides(),
     "digging": {"waypoints": WaypointList()},
     "faults": FaultList(),
     "identification": {"poses_deg": PoseList(), "move_s": Num(0.2, 60.0), "settle_s": Num(0.0, 60.0), "hold_s": Num(0.2, 60.0),
@@ -218,7 +219,7 @@ def _check_overlay(cfg: dict, where: str, overrides: dict) -> None:
     try:
         for key, value in overrides.items():
             varied = set_path(varied, key, value)
-        validate({**varied, "plant_variants": {}, "machines": {}}, SCHEMA)
+        validate({**varied, "plant_variants": {}, "machines": {}, "protocols": {}}, SCHEMA)
     except ConfigError as exc:
         raise ConfigError(f"{where}: {exc.key}", exc.value, exc.allowed) from None
 
@@ -264,6 +265,12 @@ def check(cfg: dict) -> dict:
                                   "(controller.load_ff.*) and of the conventional baseline commissioned on it "
                                   "(controller.pid*), not of the paper laws' gains or the task")
         _check_overlay(cfg, f"machines.{name}", ov)
+    for name, ov in cfg["protocols"].items():
+        for key in ov:
+            if not key.startswith("controller.") or key == "controller.law":
+                raise ConfigError(f"protocols.{name}", key, "keys of the controller (controller.*) other than "
+                                  "controller.law: a protocol runs all three laws on the same plant and task")
+        _check_overlay(cfg, f"protocols.{name}", ov)
     if cfg["realtime"]["prewarm_us"] * 1e-6 >= c["period_s"] / 2:
         raise ConfigError("realtime.prewarm_us", cfg["realtime"]["prewarm_us"],
                           f"less than half the control period ({c['period_s'] / 2 * 1e6:.0f} us)")

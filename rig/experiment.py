@@ -2,8 +2,10 @@
 
 Grid: {TDC, TDCSA-PDSS, TDCSA-ISS} x {-30, 0, +30 deg} x {free space, ground contact}, every
 cell with the same gains (the paper's protocol: same desired error dynamics, same switching
-gain), optionally on a named plant variant.  Cells run in worker processes (one per core);
-the report folder gets results.json, report.md and the paper-style figures.
+gain), optionally on a named plant variant and under a named protocol (`protocols:` in the
+YAML: another set of controller settings for all three laws, e.g. the paper's compensators
+alone).  Cells run in worker processes (one per core); the report folder gets results.json,
+report.md and the paper-style figures.
 """
 from __future__ import annotations
 
@@ -37,11 +39,12 @@ def cell_overrides(law: str, incline_deg: float, contact: bool, variant: dict) -
 
 
 def _run(args) -> dict:
-    base, law, inc, contact, variant_name, phase_s = args
+    base, law, inc, contact, variant_name, phase_s, protocol = args
     cfg = with_overrides(base, cell_overrides(law, inc, contact, base["plant_variants"].get(variant_name, {})))
     t0 = time.perf_counter()
     r = run_cell(cfg, phase_s=phase_s, keep_series=True)
     return {"controller": law, "incline_deg": inc, "contact": contact, "plant_variant": variant_name or "nominal",
+            "protocol": protocol or "configured",
             "max_abs_vertical_error_m": r["max_abs_m"], "mean_vertical_error_m": r["mean_m"],
             "rms_vertical_error_m": r["rms_m"], "mean_abs_vertical_error_m": r["mean_abs_m"],
             "final_state": r["final_state"], "reason": r["reason"], "chatter": r.get("chatter"),
@@ -59,9 +62,21 @@ def _bar(done: int, total: int, t0: float, stream) -> None:
     stream.flush()
 
 
+def with_protocol(base: dict, protocol: str) -> dict:
+    """The configuration under a named protocol (its controller overrides applied); "" leaves
+    the configured controller as it is."""
+    if not protocol:
+        return base
+    if protocol not in base["protocols"]:
+        from drivers.errors import ConfigError
+        raise ConfigError("--protocol", protocol, f"one of {', '.join(base['protocols']) or '(none configured)'}")
+    return with_overrides(base, base["protocols"][protocol])
+
+
 def run_grid(base: dict, laws=LAWS, inclines=INCLINES, contacts=(False, True), variant: str = "",
-             phase_s: float = 0.005, workers: int | None = None, progress=sys.stderr) -> list:
-    jobs = [(base, law, inc, c, variant, phase_s) for law in laws for c in contacts for inc in inclines]
+             phase_s: float = 0.005, workers: int | None = None, progress=sys.stderr, protocol: str = "") -> list:
+    base = with_protocol(base, protocol)
+    jobs = [(base, law, inc, c, variant, phase_s, protocol) for law in laws for c in contacts for inc in inclines]
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     results = []
     t0 = time.monotonic()
@@ -71,14 +86,14 @@ def run_grid(base: dict, laws=LAWS, inclines=INCLINES, contacts=(False, True), v
             results.append(f.result())
             if progress is not None:
                 _bar(i, len(jobs), t0, progress)
-    order = {(law, c, inc): i for i, (_, law, inc, c, _, _) in enumerate(jobs)}
+    order = {(law, c, inc): i for i, (_, law, inc, c, *_) in enumerate(jobs)}
     results.sort(key=lambda r: order[(r["controller"], r["contact"], r["incline_deg"])])
     return results
 
 
 def summary_rows(results: list) -> list:
     """The JSON rows the issue names (no time series)."""
-    keys = ("controller", "incline_deg", "contact", "plant_variant", "max_abs_vertical_error_m",
+    keys = ("controller", "incline_deg", "contact", "plant_variant", "protocol", "max_abs_vertical_error_m",
             "mean_vertical_error_m", "rms_vertical_error_m", "final_state", "reason")
     return [{k: r[k] for k in keys} for r in results]
 
@@ -91,6 +106,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--out", default=None, help="report folder (default logs/experiments/straight-line-<time>)")
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     ap.add_argument("--plant-variant", default="", help="a name under plant_variants in the config")
+    ap.add_argument("--protocol", default="", help="a name under protocols in the config: other controller "
+                    "settings for all three laws (default: the configured ones)")
     ap.add_argument("--controllers", default=",".join(LAWS))
     ap.add_argument("--inclines", default=",".join(str(i) for i in INCLINES))
     ap.add_argument("--contact", choices=("both", "free", "contact"), default="both")
@@ -108,6 +125,10 @@ def main(argv: list[str]) -> int:
         print(f"error: --plant-variant {a.plant_variant!r}: expected one of "
               f"{', '.join(base['plant_variants'])}", file=sys.stderr)
         return 2
+    if a.protocol and a.protocol not in base["protocols"]:
+        print(f"error: --protocol {a.protocol!r}: expected one of {', '.join(base['protocols']) or '(none configured)'}",
+              file=sys.stderr)
+        return 2
     laws = tuple(x for x in a.controllers.split(",") if x)
     bad = [x for x in laws if x not in LAWS]
     if bad:
@@ -123,11 +144,11 @@ def main(argv: list[str]) -> int:
         return _hil_cell(a, base, laws, inclines, contacts)
     t0 = time.monotonic()
     results = run_grid(base, laws, inclines, contacts, a.plant_variant, a.phase_s,
-                       progress=None if a.json else sys.stderr)
+                       progress=None if a.json else sys.stderr, protocol=a.protocol)
     wall = time.monotonic() - t0
     out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("straight-line-%Y%m%d-%H%M%S"))
     from rig.report import write_report
-    write_report(out, results, base, a.plant_variant, wall, plots=not a.no_plots)
+    write_report(out, results, base, a.plant_variant, wall, plots=not a.no_plots, protocol=a.protocol)
     if a.json:
         print(json.dumps(summary_rows(results), indent=1))
     else:
@@ -142,12 +163,13 @@ def _hil_cell(a, base, laws, inclines, contacts) -> int:
               file=sys.stderr)
         return 2
     from firmware_py.demo import run_demo
-    ov = cell_overrides(laws[0], inclines[0], contacts[0], base["plant_variants"].get(a.plant_variant, {}))
+    ov = {**(base["protocols"][a.protocol] if a.protocol else {}),
+          **cell_overrides(laws[0], inclines[0], contacts[0], base["plant_variants"].get(a.plant_variant, {}))}
     sets = [f"{k}={json.dumps(v)}" for k, v in ov.items()]
     rc, r = run_demo(a.config, sets, quiet=a.json)
     m = r["metrics"].get("tip_error_truth", {})
     row = {"controller": laws[0], "incline_deg": inclines[0], "contact": contacts[0],
-           "plant_variant": a.plant_variant or "nominal", "mode": "hil",
+           "plant_variant": a.plant_variant or "nominal", "protocol": a.protocol or "configured", "mode": "hil",
            "max_abs_vertical_error_m": m.get("max_abs_m"), "mean_vertical_error_m": m.get("mean_m"),
            "rms_vertical_error_m": m.get("rms_m"), "final_state": r["firmware"]["final_state"],
            "firmware_log": r["firmware"]["log"], "sim_log": r["sim"]["log"]}

@@ -36,9 +36,10 @@ def _cell(results, law, inc, contact):
     return next((r for r in results if r["controller"] == law and r["incline_deg"] == inc and r["contact"] == contact), None)
 
 
-def markdown(results: list, variant: str, wall_s: float) -> str:
+def markdown(results: list, variant: str, wall_s: float, protocol: str = "") -> str:
     from rig.experiment import PAPER
-    lines = [f"# Straight-line grid ({variant or 'nominal plant'})", "",
+    lines = [f"# Straight-line grid ({variant or 'nominal plant'}; "
+             f"{'protocol ' + protocol if protocol else 'the configured controller'})", "",
              "Lockstep (deterministic), 4 m in 8 s, errors on the simulator's ground truth: vertical "
              "distance of the bucket tip from the line over the 8 s of the line.  Paper: Lee & Chang "
              "(2002), section 4.3, Figs. 12-17.", "",
@@ -60,12 +61,14 @@ def markdown(results: list, variant: str, wall_s: float) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_report(out_dir: str, results: list, base_cfg: dict, variant: str, wall_s: float, plots: bool = True) -> None:
+def write_report(out_dir: str, results: list, base_cfg: dict, variant: str, wall_s: float, plots: bool = True,
+                 protocol: str = "") -> None:
     os.makedirs(out_dir, exist_ok=True)
     with open(os.path.join(out_dir, "results.json"), "w") as fh:
-        json.dump({"plant_variant": variant or "nominal", "wall_s": wall_s, "runs": results}, fh)
+        json.dump({"plant_variant": variant or "nominal", "protocol": protocol or "configured", "wall_s": wall_s,
+                   "runs": results}, fh)
     with open(os.path.join(out_dir, "report.md"), "w") as fh:
-        fh.write(markdown(results, variant, wall_s))
+        fh.write(markdown(results, variant, wall_s, protocol))
         if plots:
             fh.write("\n" + "\n".join(f"![{n}]({n})" for n in _plots(out_dir, results)) + "\n")
 

@@ -63,3 +63,24 @@ def test_experiment_command_refuses_an_unknown_variant():
     out = subprocess.run([exe, "experiment", "excavator-straight-line", "--plant-variant", "heavy"],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "payload_1500kg" in out.stderr
+
+
+def test_experiment_command_runs_a_named_protocol_and_refuses_an_unknown_one(tmp_path):
+    exe = os.path.join(os.path.dirname(sys.executable), "firmware-py")
+    out = subprocess.run([exe, "experiment", "excavator-straight-line", "--protocol", "paper_compensators",
+                          "--controllers", "tdcsa_iss", "--inclines", "0", "--contact", "free", "--json", "--no-plots",
+                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    (r,) = json.loads(out.stdout)
+    assert r["protocol"] == "paper_compensators" and r["final_state"] == 4, r
+    assert "protocol paper_compensators" in (tmp_path / "report.md").read_text().splitlines()[0]
+    assert json.loads((tmp_path / "results.json").read_text())["protocol"] == "paper_compensators"
+    # the configured controller is another run: the feed-forward changes the error (3.5 against 6.5 cm)
+    conf = subprocess.run([exe, "experiment", "excavator-straight-line", "--controllers", "tdcsa_iss", "--inclines", "0",
+                           "--contact", "free", "--json", "--no-plots", "--out", str(tmp_path / "c")],
+                          capture_output=True, text=True, timeout=120)
+    (c,) = json.loads(conf.stdout)
+    assert c["protocol"] == "configured" and c["max_abs_vertical_error_m"] < r["max_abs_vertical_error_m"], (c, r)
+    bad = subprocess.run([exe, "experiment", "excavator-straight-line", "--protocol", "paper"],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--protocol 'paper'" in bad.stderr and "paper_compensators" in bad.stderr

@@ -87,3 +87,52 @@ def test_iss_has_the_smallest_mean_error_at_zero_incline(grid):
 def test_iss_has_the_smallest_dc_bin_of_the_psd_at_zero_incline(grid):
     dc = {law: welch_psd(cell(grid, law, 0.0)["vertical_error_m"], 100.0)[1][0] for law in LAWS}
     assert dc["tdcsa_iss"] < min(dc["tdc"], dc["tdcsa_pdss"]), dc
+
+
+# The same grid under the paper's protocol (`--protocol paper_compensators`: the three laws with
+# only the paper's compensators, no flow feed-forward, gains searched for it).  The paper's
+# ordering of the three laws shows there; its bounds do not.
+GAP_PAPER_ISS = "without the flow feed-forward TDCSA-ISS reaches 6.6 / 6.5 / 4.8 cm in free space (docs/excavator-experiments.md)"
+GAP_PAPER_PSD = ("without the flow feed-forward the lowest Welch bin (0-0.4 Hz) of TDCSA-ISS at 0 deg is 7 % above "
+                 "TDCSA-PDSS's, though its mean error is the smallest of the three (+0.72 against +0.94 and +1.62 cm)")
+GAP_PAPER_TDC = "without the flow feed-forward TDC is worst at -30 deg (11.7 cm), not at +30 deg (8.2 cm)"
+
+
+@pytest.fixture(scope="module")
+def paper_grid(base_cfg):
+    return run_grid(base_cfg, progress=None, protocol="paper_compensators")
+
+
+def test_the_paper_protocol_runs_the_grid_without_the_flow_feed_forward(paper_grid, base_cfg):
+    assert base_cfg["protocols"]["paper_compensators"]["controller.load_ff.mode"] == "off"
+    assert len(paper_grid) == 18 and {r["protocol"] for r in paper_grid} == {"paper_compensators"}
+    for r in paper_grid:
+        assert r["final_state"] == DONE, (r["controller"], r["incline_deg"], r["contact"], r["reason"])
+
+
+def test_paper_protocol_orders_the_laws_as_the_paper(paper_grid):
+    # Figs. 12-14: TDC up to 6 cm, TDCSA-PDSS over 4 cm, TDCSA-ISS within 4 cm: ISS < PDSS < TDC
+    assert _worst(paper_grid, "tdcsa_iss") < _worst(paper_grid, "tdcsa_pdss") < _worst(paper_grid, "tdc")
+    assert _worst(paper_grid, "tdcsa_pdss") > BOUND_M                # Fig. 13: over +-4 cm
+
+
+def test_paper_protocol_iss_has_the_smallest_mean_error_at_zero_incline(paper_grid):
+    dc = {law: abs(cell(paper_grid, law, 0.0)["mean_vertical_error_m"]) for law in LAWS}
+    assert dc["tdcsa_iss"] < min(dc["tdc"], dc["tdcsa_pdss"]), dc
+
+
+@pytest.mark.xfail(strict=True, reason=GAP_PAPER_PSD)
+def test_paper_protocol_iss_has_the_smallest_dc_bin_of_the_psd_at_zero_incline(paper_grid):
+    psd = {law: welch_psd(cell(paper_grid, law, 0.0)["vertical_error_m"], 100.0)[1][0] for law in LAWS}
+    assert psd["tdcsa_iss"] < min(psd["tdc"], psd["tdcsa_pdss"]), psd
+
+
+@pytest.mark.xfail(strict=True, reason=GAP_PAPER_ISS)
+def test_paper_protocol_iss_within_four_centimetres(paper_grid):
+    assert _worst(paper_grid, "tdcsa_iss") <= BOUND_M
+
+
+@pytest.mark.xfail(strict=True, reason=GAP_PAPER_TDC)
+def test_paper_protocol_tdc_is_worst_on_the_rising_slope(paper_grid):
+    tdc = {inc: cell(paper_grid, "tdc", inc)["max_abs_vertical_error_m"] for inc in INCLINES}
+    assert tdc[30.0] >= 1.5 * tdc[-30.0], tdc

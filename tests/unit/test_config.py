@@ -60,6 +60,18 @@ def test_machines_change_plant_and_valve_datasheet_only(base_cfg):
     assert base_cfg["machines"]["open_centre"]["controller.load_ff.open_centre.enabled"] is True
 
 
+def test_protocols_change_controller_keys_only(base_cfg):
+    # a protocol runs the three laws on the same plant and task: a plant key, or the law itself, is refused
+    for key, value in (("hydraulics.pump.q_max_m3_s", 3.0e-3), ("controller.law", "tdc"), ("trajectory.incline_deg", 5.0)):
+        bad = set_path(base_cfg, "protocols.paper_compensators", {key: value})
+        with pytest.raises(ConfigError, match=rf"protocols.paper_compensators.*{key}.*keys of the controller"):
+            excavator_config.check(bad)
+    # a value out of range inside a protocol names the protocol and the key
+    bad = set_path(base_cfg, "protocols.paper_compensators", {"controller.load_ff.mode": "feedback"})
+    with pytest.raises(ConfigError, match=r"protocols.paper_compensators: controller.load_ff.mode"):
+        excavator_config.check(bad)
+
+
 # A key given twice in one mapping: YAML loaders keep the last one silently.  Until 2026-12-16 a
 # second `controller:` block appended to a file replaced the whole first one and a gain pasted
 # twice loaded its second value, without a word.
