@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import statistics
@@ -17,6 +18,7 @@ import time
 from rig.cells import ROOT
 
 ROWS: list = []
+RUN_OVERHEAD_S = 2.5      # one controller run's start and stop beyond its ~10 s of loop (measured 2026-12-17: 229 s for the --quick loop cells)
 
 
 def row(bench, figure, value, unit, target="", met=None):
@@ -39,9 +41,20 @@ def bench_loop(a):
         if rate >= 500:       # the rig's plant real time too (FIFO 70): does the loop then finish?
             plan.append((rate, True, True, a.matrix_s, True))
     ct_cache = {}
-    for rate, hog, rt, dur, sim_rt in plan:
+    # what the cells will take, said before the first (the 10-minute row alone runs 20 minutes
+    # before it prints a figure): cyclictest once per (rate, hog, duration), then the controller
+    # runs of about 10 s of loop each, ~RUN_OVERHEAD_S more for their start and stop
+    ct_keys = {(rate, hog, dur) for rate, hog, _, dur, _ in plan}
+    est_s = sum(k[2] for k in ct_keys) + sum(math.ceil(dur / 10.0) * (10.0 + RUN_OVERHEAD_S) for *_, dur, _ in plan)
+    print(f"  {len(plan)} cells, about {est_s / 60:.0f} min (each: cyclictest, then the two processes)",
+          file=sys.stderr, flush=True)
+    for i, (rate, hog, rt, dur, sim_rt) in enumerate(plan, 1):
         tag = (f"{rate} Hz, {'hog on the other core' if hog else 'idle'}, {'rt options' if rt else 'no rt options'}"
                + (", simulator FIFO 70" if sim_rt else ""))
+        ct_due = (rate, hog, dur) not in ct_cache
+        print(f"  [{i}/{len(plan)}] {tag}: " + (f"cyclictest {dur:.0f} s, then " if ct_due else "")
+              + f"{math.ceil(dur / 10.0)} controller run(s) of ~10 s ({time.strftime('%H:%M:%S')})",
+              file=sys.stderr, flush=True)
         with cpu_hog(1, hog):
             key = (rate, hog, dur)
             if key not in ct_cache:
@@ -255,8 +268,10 @@ def main(argv: list[str]) -> int:
         return 2
     t0 = time.monotonic()
     for n in names:
-        print(f"running {n} ...", file=sys.stderr, flush=True)
+        t_n = time.monotonic()
+        print(f"running {n} ... ({time.strftime('%H:%M:%S')})", file=sys.stderr, flush=True)
         BENCHES[n](a)
+        print(f"{n}: {time.monotonic() - t_n:.0f} s", file=sys.stderr, flush=True)
     lines = ["| benchmark | figure | value | unit | detail / target | verdict |", "|---|---|---:|---|---|---|"]
     lines += [f"| {r['bench']} | {r['figure']} | {r['value']:.4g} | {r['unit']} | {r['target']} | {r['verdict']} |"
               for r in ROWS]
