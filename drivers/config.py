@@ -132,7 +132,13 @@ class Text:
 @dataclass(frozen=True)
 class Overrides:
     """A mapping of names to sets of dotted-key overrides (`{name: {a.b.c: value}}`); whether the
-    keys exist and the values are allowed is checked against the whole schema by the caller."""
+    keys exist and the values are allowed is checked against the whole schema by the caller.
+
+    absent_is_empty: a file without the section has no named sets (rather than being refused).
+    Such a section only offers options (`--plant-variant NAME`...), none of which runs unless
+    asked for by name, so an operator's file kept from before the section existed still loads
+    after an upgrade; a misspelt section name is still refused as an unknown key."""
+    absent_is_empty: bool = False
 
     def check(self, key: str, value: Any) -> Any:
         if not isinstance(value, dict):
@@ -144,6 +150,18 @@ class Overrides:
                 if not isinstance(k, str) or "." not in k:
                     raise ConfigError(f"{key}.{name}", k, "dotted keys such as machine.links.bucket.mass_kg")
         return copy.deepcopy(value)
+
+
+def named_set(option: str, name: str, sets: dict, section: str, also: str = "") -> dict:
+    """The overrides of the set `name` from an Overrides section ("" -> none); an unknown name is
+    a ConfigError naming the option and what the section defines (or that it defines none).
+    also: a further allowed value the caller handles itself, e.g. "none"."""
+    if not name:
+        return {}
+    if name not in sets:
+        defined = ", ".join(sets) or "it defines none"
+        raise ConfigError(option, name, f"{also + ' or ' if also else ''}a name under {section} in the config ({defined})")
+    return sets[name]
 
 
 # logging.max_file_mb: cut a run's log into parts of about this size, 0: one file;
@@ -175,6 +193,9 @@ def validate(data: Any, schema: Any, path: str = "") -> Any:
         for key, sub in schema.items():
             full = f"{path}.{key}".lstrip(".")
             if key not in data:
+                if getattr(sub, "absent_is_empty", False):
+                    out[key] = {}
+                    continue
                 raise ConfigError(full, "<missing>", "a value is required")
             out[key] = validate(data[key], sub, full)
         return out

@@ -86,10 +86,8 @@ def machine_config(cfg: dict, machine: str) -> dict:
     datasheet changed together); "" is the configured machine."""
     if not machine:
         return cfg
-    from drivers.errors import ConfigError
-    if machine not in cfg["machines"]:
-        raise ConfigError("--machine", machine, "a name under machines in the config: " + (", ".join(cfg["machines"]) or "none"))
-    return with_overrides(cfg, cfg["machines"][machine])
+    from drivers.config import named_set
+    return with_overrides(cfg, named_set("--machine", machine, cfg["machines"], "machines"))
 
 
 def run_experiment(cfg: dict, inclines=(-30.0, 0.0, 30.0), machine: str = "") -> dict:

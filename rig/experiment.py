@@ -16,6 +16,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from drivers import excavator_config
+from drivers.config import named_set
 from rig.cells import ROOT, run_cell, with_overrides
 
 LAWS = ("tdc", "tdcsa_pdss", "tdcsa_iss")
@@ -67,10 +68,7 @@ def with_protocol(base: dict, protocol: str) -> dict:
     the configured controller as it is."""
     if not protocol:
         return base
-    if protocol not in base["protocols"]:
-        from drivers.errors import ConfigError
-        raise ConfigError("--protocol", protocol, f"one of {', '.join(base['protocols']) or '(none configured)'}")
-    return with_overrides(base, base["protocols"][protocol])
+    return with_overrides(base, named_set("--protocol", protocol, base["protocols"], "protocols"))
 
 
 def run_grid(base: dict, laws=LAWS, inclines=INCLINES, contacts=(False, True), variant: str = "",
@@ -121,13 +119,11 @@ def main(argv: list[str]) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if a.plant_variant and a.plant_variant not in base["plant_variants"]:
-        print(f"error: --plant-variant {a.plant_variant!r}: expected one of "
-              f"{', '.join(base['plant_variants'])}", file=sys.stderr)
-        return 2
-    if a.protocol and a.protocol not in base["protocols"]:
-        print(f"error: --protocol {a.protocol!r}: expected one of {', '.join(base['protocols']) or '(none configured)'}",
-              file=sys.stderr)
+    try:
+        named_set("--plant-variant", a.plant_variant, base["plant_variants"], "plant_variants")
+        named_set("--protocol", a.protocol, base["protocols"], "protocols")
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     laws = tuple(x for x in a.controllers.split(",") if x)
     bad = [x for x in laws if x not in LAWS]

@@ -235,10 +235,8 @@ def recursive_report(cfg: dict, plant_cfg: dict, groups0: dict, hil_config: str 
     hil_config, over the bus; scored against the plant's configuration before and after."""
     rc = cfg["identification"]["recursive"]
     variant = rc["change_variant"]
-    if variant not in cfg["plant_variants"]:
-        from drivers.errors import ConfigError
-        raise ConfigError("identification.recursive.change_variant", variant, "one of " + ", ".join(cfg["plant_variants"]))
-    change = cfg["plant_variants"][variant]
+    from drivers.config import named_set
+    change = named_set("identification.recursive.change_variant", variant, cfg["plant_variants"], "plant_variants")
     if hil_config:
         run = track_payload_hil(hil_config, cfg, groups0, variant, rc["change_at_s"], sim_sets)
     else:
@@ -356,13 +354,13 @@ def main(argv: list[str]) -> int:
     from drivers.errors import ConfigError
     try:
         cfg = excavator_config.load(a.config)
-        if a.plant_variant and a.plant_variant not in cfg["plant_variants"]:
-            raise ConfigError("--plant-variant", a.plant_variant, "one of " + ", ".join(cfg["plant_variants"]))
-        plant_cfg = with_overrides(cfg, cfg["plant_variants"].get(a.plant_variant, {}))
+        from drivers.config import named_set
+        variant = named_set("--plant-variant", a.plant_variant, cfg["plant_variants"], "plant_variants")
+        plant_cfg = with_overrides(cfg, variant)
         seq = pose_sequence(cfg)
         # the plant runs the variant; the controller is built from the same file (its gains
         # and geometry do not change with a payload)
-        sim_sets = [f"{k}={json.dumps(v)}" for k, v in cfg["plant_variants"].get(a.plant_variant, {}).items()]
+        sim_sets = [f"{k}={json.dumps(v)}" for k, v in variant.items()]
         rows = collect_hil(a.config, cfg, seq, sim_sets=sim_sets) if a.hil else collect_lockstep(plant_cfg, seq)
         est = estimate(cfg, rows)
         rec = (recursive_report(cfg, plant_cfg, est.theta, hil_config=a.config if a.hil else None, sim_sets=sim_sets)

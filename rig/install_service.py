@@ -6,7 +6,11 @@ is invisible to it — the service would die with 203/EXEC.  Instead, idempotent
   1. a virtual environment at <prefix>/venv from a system interpreter under /usr (default
      /usr/bin/python3), with this checkout installed into it (not editable);
   2. the configuration and the DBC in <etc> (an existing configuration is kept: it is the
-     operator's; the DBC is the protocol and is replaced);
+     operator's; the DBC is the protocol and is replaced).  Before anything is written, the
+     configuration each unit will run (a kept one, else this checkout's, with the --set overrides)
+     is loaded with this version's schema: one it refuses stops the install there, naming the
+     key, with the installed version left as it was, rather than a service that fails at its
+     next start;
   3. the units rendered from config/systemd/firmware-py.service (the excavator, started at boot)
      and firmware-py-aerial.service (one flight per start, its MAVLink signing key a systemd
      credential from <etc>/mavlink.key), each gated by `systemd-analyze verify` (stderr must be
@@ -102,6 +106,46 @@ def install_config(etc: Path, name: str = "excavator.yaml") -> Path:
     return cfg
 
 
+def _sets(text: str) -> list[str]:
+    """The KEY=VALUE of each `--set KEY=VALUE` in a unit's ExecStart or in extra arguments."""
+    return re.findall(r"--set\s+(\S+)", text)
+
+
+def check_configs(etc: Path, extra_sets=(), aerial_args=()) -> list[tuple[Path, bool]]:
+    """Each configuration the services will run, loaded as they will load it: the operator's kept
+    file in <etc>, else this checkout's, with the --set overrides of the unit's ExecStart and of
+    this install.  Raises InstallError naming the file and the refused key; returns (path, kept)."""
+    from drivers import aerial_config
+    from drivers.config import parse_overrides
+    from drivers.errors import ConfigError
+    from drivers.process import load_config
+    excavator_sets = parse_overrides([*_sets(TEMPLATE.read_text()), *extra_sets])
+    aerial_sets = parse_overrides([*_sets(AERIAL_TEMPLATE.read_text()), *_sets(" ".join(aerial_args))])
+    # the key is a credential: the service reads it from $CREDENTIALS_DIRECTORY, a copy of
+    # <etc>/mavlink.key, which the operator may not have made yet (the unit then does not start)
+    if aerial_sets.get("link.signing_key_file") == "mavlink-key":
+        key = etc / "mavlink.key"
+        if key.exists():
+            aerial_sets["link.signing_key_file"] = str(key)
+        else:
+            del aerial_sets["link.signing_key_file"]
+    checked = []
+    for name, load in (("excavator.yaml", lambda p: load_config(str(p), excavator_sets)),
+                       ("aerial.yaml", lambda p: aerial_config.load_with(p, aerial_sets))):
+        kept = (etc / name).exists()
+        cfg = etc / name if kept else ROOT / "config" / name
+        try:
+            load(cfg)
+        except ConfigError as exc:
+            whose = "kept: it is the operator's" if kept else "this checkout's"
+            fix = (f"bring the file up to date (compare with {ROOT / 'config' / name}) or move it aside to take "
+                   "this version's" if kept else "correct it or the --set given")
+            raise InstallError(f"{cfg} ({whose}) is refused by this version: {exc}. Nothing was installed; "
+                               f"{fix}, then run the install again") from None
+        checked.append((cfg, kept))
+    return checked
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m rig.install_service")
     ap.add_argument("--prefix", default="/opt/firmware-py")
@@ -116,6 +160,9 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     prefix, etc, unit_dir = Path(a.prefix), Path(a.etc), Path(a.unit_dir)
     try:
+        for cfg_path, kept in check_configs(etc, a.set, a.aerial_arg):
+            if kept:
+                say(f"{cfg_path} (kept, the operator's) loads with this version")
         prefix.mkdir(parents=True, exist_ok=True)
         deploy_venv(prefix, a.python)
         cfg = install_config(etc)

@@ -35,12 +35,11 @@ def _plant_change(cfg: dict, codec: Codec):
     variant = s["plant_change_variant"]
     if variant == "none":
         return None
-    if variant not in cfg["plant_variants"]:
-        from drivers.errors import ConfigError
-        raise ConfigError("simulation.plant_change_variant", variant, "none or one of " + ", ".join(cfg["plant_variants"]))
+    from drivers.config import named_set
+    change = named_set("simulation.plant_change_variant", variant, cfg["plant_variants"], "plant_variants", also="none")
     choices = codec.db.get_message_by_name("CTRL_HB").get_signal_by_name("state").choices
     run_code = next(int(k) for k, v in choices.items() if str(v) == "RUN")
-    return variant, cfg["plant_variants"][variant], int(round(s["plant_change_after_run_s"] * 1e9)), run_code
+    return variant, change, int(round(s["plant_change_after_run_s"] * 1e9)), run_code
 
 
 class ExcavatorSim:

@@ -62,7 +62,7 @@ def test_experiment_command_refuses_an_unknown_variant():
     exe = os.path.join(os.path.dirname(sys.executable), "firmware-py")
     out = subprocess.run([exe, "experiment", "excavator-straight-line", "--plant-variant", "heavy"],
                          capture_output=True, text=True, timeout=60)
-    assert out.returncode == 2 and "payload_1500kg" in out.stderr
+    assert out.returncode == 2 and "'--plant-variant' = 'heavy'" in out.stderr and "payload_1500kg" in out.stderr
 
 
 def test_experiment_command_runs_a_named_protocol_and_refuses_an_unknown_one(tmp_path):
@@ -83,4 +83,4 @@ def test_experiment_command_runs_a_named_protocol_and_refuses_an_unknown_one(tmp
     assert c["protocol"] == "configured" and c["max_abs_vertical_error_m"] < r["max_abs_vertical_error_m"], (c, r)
     bad = subprocess.run([exe, "experiment", "excavator-straight-line", "--protocol", "paper"],
                          capture_output=True, text=True, timeout=60)
-    assert bad.returncode == 2 and "--protocol 'paper'" in bad.stderr and "paper_compensators" in bad.stderr
+    assert bad.returncode == 2 and "'--protocol' = 'paper'" in bad.stderr and "paper_compensators" in bad.stderr

@@ -28,6 +28,23 @@ def test_unknown_and_missing_keys(base_cfg):
         excavator_config.check(bad)
 
 
+def test_named_overlay_sections_may_be_absent_but_not_misspelt(base_cfg):
+    # an operator's file from before plant_variants / machines / protocols existed still loads,
+    # offering none; every other key stays required, and a misspelt section is still refused
+    old = {k: v for k, v in base_cfg.items() if k not in ("plant_variants", "machines", "protocols")}
+    loaded = excavator_config.check(old)
+    assert loaded["plant_variants"] == loaded["machines"] == loaded["protocols"] == {}
+    assert loaded["controller"] == base_cfg["controller"]
+    # asked for by name, a set the file does not define says so
+    from rig.experiment import with_protocol
+    with pytest.raises(ConfigError, match=r"'--protocol' = 'paper_compensators'.*under protocols.*it defines none"):
+        with_protocol(loaded, "paper_compensators")
+    with pytest.raises(ConfigError, match="'protocol'.*no such key.*protocols"):
+        excavator_config.check(dict(old, protocol={}))
+    with pytest.raises(ConfigError, match="'digging'.*required"):
+        excavator_config.check({k: v for k, v in old.items() if k != "digging"})
+
+
 def test_choice_and_cross_field_rules(base_cfg):
     with pytest.raises(ConfigError, match="socketcan, udp_multicast, virtual"):
         excavator_config.check(set_path(base_cfg, "bus.interface", "serial"))
