@@ -6,6 +6,7 @@ import sys
 
 from drivers.config import cli_number, override_arg
 from drivers.config import parse_overrides as _overrides
+from drivers.config_check import is_aerial
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -19,6 +20,11 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--no-dcc", action="store_true", help="aerial configs: switch the deviation coupling off")
     r.add_argument("--duration", type=cli_number("seconds", 0.0), default=None,
                    help="aerial configs: seconds of the trajectory (default 40)")
+    ck = sub.add_parser("check-config", help="load and check a configuration as run would, opening nothing "
+                                             "(before a reload or a start); exit 0 if run would take it, else 2")
+    ck.add_argument("--config", default="config/excavator.yaml")
+    ck.add_argument("--dbc", default=None, help="DBC file (default: excavator.dbc beside the config)")
+    ck.add_argument("--set", type=override_arg, action="append", metavar="KEY=VALUE", help="an override run is given too")
     d = sub.add_parser("demo", help="run simulator + controller as two processes and summarise the run")
     d.add_argument("--config", default="config/excavator.yaml")
     d.add_argument("--set", type=override_arg, action="append", metavar="KEY=VALUE", help="override a config key (both processes)")
@@ -65,6 +71,16 @@ def main(argv: list[str] | None = None) -> int:
         from rig.experiment import main as experiment_main
         return experiment_main(argv[2:])
     args = ap.parse_args(argv)
+    if args.cmd == "check-config":
+        from drivers.config_check import check_file
+        from drivers.errors import ConfigError
+        from firmware_py.hardware.excavator_can import bus_names
+        try:
+            print(f"OK: {check_file(args.config, _overrides(args.set), args.dbc, bus_names)}")
+        except ConfigError as exc:
+            print(f"error: {args.config}: {exc}", file=sys.stderr)
+            return 2
+        return 0
     if args.cmd == "demo":
         from firmware_py.demo import main_demo
         return main_demo(args.config, args.set or [], args.json)
@@ -83,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "replay":
         from firmware_py.replay import main as replay_main
         return replay_main(args.mcap, _overrides(args.set), args.json)
-    if args.cmd == "run" and _is_aerial(args.config):
+    if args.cmd == "run" and is_aerial(args.config):
         from firmware_py.aerial.service import run_aerial
         return run_aerial(args.config, _overrides(args.set), args.law or "ntsm", not args.no_dcc,
                           40.0 if args.duration is None else args.duration)
@@ -99,15 +115,3 @@ def main(argv: list[str] | None = None) -> int:
         return run(args.config, args.dbc, _overrides(args.set))
     return 2
 
-
-def _is_aerial(path: str) -> bool:
-    """An aerial configuration describes vehicles; the excavator's describes a machine."""
-    from drivers.config import read_yaml
-    try:
-        return "vehicles" in read_yaml(path)
-    except Exception:
-        return False       # let the excavator loader report what is wrong with the file
-
-
-if __name__ == "__main__":
-    sys.exit(main())

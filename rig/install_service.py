@@ -112,13 +112,13 @@ def _sets(text: str) -> list[str]:
 
 
 def check_configs(etc: Path, extra_sets=(), aerial_args=()) -> list[tuple[Path, bool]]:
-    """Each configuration the services will run, loaded as they will load it: the operator's kept
-    file in <etc>, else this checkout's, with the --set overrides of the unit's ExecStart and of
-    this install.  Raises InstallError naming the file and the refused key; returns (path, kept)."""
-    from drivers import aerial_config
+    """Each configuration the services will run, loaded as they will load it (`firmware-py
+    check-config`): the operator's kept file in <etc>, else this checkout's, with the --set
+    overrides of the unit's ExecStart and of this install.  Raises InstallError naming the file and the refused key; returns (path, kept)."""
     from drivers.config import parse_overrides
+    from drivers.config_check import check_file
     from drivers.errors import ConfigError
-    from drivers.process import load_config
+    from firmware_py.hardware.excavator_can import bus_names
     excavator_sets = parse_overrides([*_sets(TEMPLATE.read_text()), *extra_sets])
     aerial_sets = parse_overrides([*_sets(AERIAL_TEMPLATE.read_text()), *_sets(" ".join(aerial_args))])
     # the key is a credential: the service reads it from $CREDENTIALS_DIRECTORY, a copy of
@@ -130,8 +130,10 @@ def check_configs(etc: Path, extra_sets=(), aerial_args=()) -> list[tuple[Path, 
         else:
             del aerial_sets["link.signing_key_file"]
     checked = []
-    for name, load in (("excavator.yaml", lambda p: load_config(str(p), excavator_sets)),
-                       ("aerial.yaml", lambda p: aerial_config.load_with(p, aerial_sets))):
+    # the DBC is this checkout's: the install replaces the one in <etc>
+    dbc = str(ROOT / "config" / "excavator.dbc")
+    for name, load in (("excavator.yaml", lambda p: check_file(p, excavator_sets, dbc, bus_names)),
+                       ("aerial.yaml", lambda p: check_file(p, aerial_sets))):
         kept = (etc / name).exists()
         cfg = etc / name if kept else ROOT / "config" / name
         try:
