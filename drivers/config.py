@@ -152,6 +152,30 @@ class Overrides:
         return copy.deepcopy(value)
 
 
+def output_path(option: str, path: str, folder: bool = False) -> str:
+    """An output named on the command line, made ready before the work it records is done (an
+    identification or a grid that ran for minutes, then died on a path it cannot write, lost it):
+    its folder (the path itself when folder) is created if needed and must be writable; else a
+    ConfigError naming the option and the path."""
+    import os
+    where = path if folder else (os.path.dirname(path) or ".")
+    if os.path.exists(where) and not os.path.isdir(where):
+        raise ConfigError(option, path, f"a path in a folder ({where} is a file)")
+    try:
+        os.makedirs(where, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(option, path, f"a path whose folder can be made ({where}: {exc.strerror})") from None
+    if not folder and os.path.isdir(path):
+        raise ConfigError(option, path, "a file path, not a folder")
+    import tempfile
+    try:        # a file made and removed again: access() says yes to root even where nothing can be made
+        with tempfile.TemporaryFile(dir=where):
+            pass
+    except OSError as exc:
+        raise ConfigError(option, path, f"a path this user can write (no file can be made in {where}: {exc.strerror})") from None
+    return path
+
+
 def named_set(option: str, name: str, sets: dict, section: str, also: str = "") -> dict:
     """The overrides of the set `name` from an Overrides section ("" -> none); an unknown name is
     a ConfigError naming the option and what the section defines (or that it defines none).

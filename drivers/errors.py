@@ -13,6 +13,11 @@ class ConfigError(HilError):
         self.key, self.value, self.allowed = key, value, allowed
         super().__init__(f"config key '{key}' = {value!r}: expected {allowed}")
 
+    def __reduce__(self):
+        # rebuilt from its three parts: the default (the formatted message as the only argument)
+        # fails in __init__, and a refusal raised in a worker process then broke the whole pool
+        return (ConfigError, (self.key, self.value, self.allowed))
+
 
 class BusInitError(HilError):
     """The bus could not be opened (fatal at start-up)."""

@@ -10,7 +10,7 @@ import time
 
 from drivers import aerial_config
 from drivers.errors import ConfigError
-from drivers.config import override_arg, parse_overrides
+from drivers.config import cli_number, output_path, override_arg, parse_overrides
 from rig.aerial import EXPERIMENTS, PAPER, change, run_experiments
 from rig.cells import ROOT
 from drivers.children import popen_child, run_child
@@ -94,7 +94,7 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="firmware-py experiment aerial-collaborative")
     ap.add_argument("--config", default=str(ROOT / "config" / "aerial.yaml"))
     ap.add_argument("--experiments", default="exp1,exp2,exp3")
-    ap.add_argument("--duration", type=float, default=40.0, help="seconds of the trajectory per run")
+    ap.add_argument("--duration", type=cli_number("seconds", 0.0), default=40.0, help="seconds of the trajectory per run")
     ap.add_argument("--seeds", type=int, default=5,
                     help="fly each configuration with this many simulator seeds (the configured one and the "
                          "following), report the mean (lockstep only)")
@@ -105,8 +105,11 @@ def main(argv: list[str]) -> int:
                     help="override a config key for every run (with --hil: in both processes), "
                          "e.g. controller.attitude_lead_s=from_vehicle")
     a = ap.parse_args(argv)
+    out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("aerial-%Y%m%d-%H%M%S"))
     try:
         cfg = aerial_config.load_with(a.config, parse_overrides(a.set))
+        if not a.hil:
+            output_path("--out", out, folder=True)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -124,8 +127,6 @@ def main(argv: list[str]) -> int:
     results = run_experiments(cfg, names, a.duration, a.seeds)
     wall = time.monotonic() - t0
     summary = summarise(results)
-    out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("aerial-%Y%m%d-%H%M%S"))
-    os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "results.json"), "w") as fh:
         json.dump({"summary": summary, "runs": results}, fh)
     md = markdown(summary, wall)

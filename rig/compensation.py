@@ -211,7 +211,10 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--machine", default="", help="a name under machines in the config (default: the configured machine)")
     a = ap.parse_args(argv)
     from drivers.errors import ConfigError
+    out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("compensation-%Y%m%d-%H%M%S"))
     try:
+        from drivers.config import output_path
+        output_path("--out", out, folder=True)
         cfg = excavator_config.load(a.config)
         t0 = time.monotonic()
         r = run_experiment(cfg, machine=a.machine)
@@ -219,8 +222,6 @@ def main(argv: list[str]) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     r["wall_s"] = time.monotonic() - t0
-    out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("compensation-%Y%m%d-%H%M%S"))
-    os.makedirs(out, exist_ok=True)
     if not a.no_plots:
         write_report(out, r)
     series = r.pop("series")

@@ -16,7 +16,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from drivers import excavator_config
-from drivers.config import named_set
+from drivers.config import named_set, output_path, set_path
 from rig.cells import ROOT, run_cell, with_overrides
 
 LAWS = ("tdc", "tdcsa_pdss", "tdcsa_iss")
@@ -119,9 +119,12 @@ def main(argv: list[str]) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("straight-line-%Y%m%d-%H%M%S"))
     try:
         named_set("--plant-variant", a.plant_variant, base["plant_variants"], "plant_variants")
         named_set("--protocol", a.protocol, base["protocols"], "protocols")
+        if not a.hil:
+            output_path("--out", out, folder=True)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -136,13 +139,23 @@ def main(argv: list[str]) -> int:
         print(f"error: --inclines {a.inclines!r}: expected a comma list of degrees", file=sys.stderr)
         return 2
     contacts = {"both": (False, True), "free": (False,), "contact": (True,)}[a.contact]
+    period_s = base["controller"]["period_s"]
+    if not 0.0 <= a.phase_s < period_s:     # a phase is within one period; 5 s would start the loop late
+        print(f"error: --phase-s {a.phase_s:g}: expected seconds in [0, {period_s:g}) (controller.period_s)",
+              file=sys.stderr)
+        return 2
+    try:
+        for inc in inclines:    # refused here with the key and range, before any cell starts
+            excavator_config.check(set_path(base, "trajectory.incline_deg", inc))
+    except ConfigError as exc:
+        print(f"error: --inclines: {exc}", file=sys.stderr)
+        return 2
     if a.hil:
         return _hil_cell(a, base, laws, inclines, contacts)
     t0 = time.monotonic()
     results = run_grid(base, laws, inclines, contacts, a.plant_variant, a.phase_s,
                        progress=None if a.json else sys.stderr, protocol=a.protocol)
     wall = time.monotonic() - t0
-    out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("straight-line-%Y%m%d-%H%M%S"))
     from rig.report import write_report
     write_report(out, results, base, a.plant_variant, wall, plots=not a.no_plots, protocol=a.protocol)
     if a.json:

@@ -353,8 +353,11 @@ def main(argv: list[str]) -> int:
     a = ap.parse_args(argv)
     from drivers.errors import ConfigError
     try:
+        from drivers.config import named_set, output_path
+        output_path("--out", a.out)
+        if a.recursive:
+            output_path("--plot", a.plot)
         cfg = excavator_config.load(a.config)
-        from drivers.config import named_set
         variant = named_set("--plant-variant", a.plant_variant, cfg["plant_variants"], "plant_variants")
         plant_cfg = with_overrides(cfg, variant)
         seq = pose_sequence(cfg)

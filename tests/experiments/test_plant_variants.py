@@ -84,3 +84,25 @@ def test_experiment_command_runs_a_named_protocol_and_refuses_an_unknown_one(tmp
     bad = subprocess.run([exe, "experiment", "excavator-straight-line", "--protocol", "paper"],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "'--protocol' = 'paper'" in bad.stderr and "paper_compensators" in bad.stderr
+
+
+def test_bad_options_are_refused_by_name_before_anything_runs(tmp_path):
+    """Each refused in a second or two with exit 2 and what is allowed; until 2026-12-17 an incline
+    out of range broke the process pool with a traceback, a phase of 5 s ran a line that never
+    finished, and an unwritable --out was found after the whole identification had run."""
+    exe = os.path.join(os.path.dirname(sys.executable), "firmware-py")
+    (tmp_path / "file").write_text("")
+    cases = [
+        (["experiment", "excavator-straight-line", "--inclines", "95", "--controllers", "tdc", "--contact", "free"],
+         "'trajectory.incline_deg' = 95.0: expected a number in [-60.0, 60.0]"),
+        (["experiment", "excavator-straight-line", "--phase-s", "5"], "--phase-s 5: expected seconds in [0, 0.01)"),
+        (["experiment", "excavator-straight-line", "--out", str(tmp_path / "file" / "r")], "'--out'"),
+        (["experiment", "excavator-compensation", "--out", str(tmp_path / "file" / "r")], "'--out'"),
+        (["experiment", "aerial-collaborative", "--duration", "0"], "'0': expected seconds > 0"),
+        (["identify", "--out", str(tmp_path / "file" / "x.yaml")], "'--out'"),
+        (["identify", "--recursive", "--plot", str(tmp_path)], "'--plot'"),
+    ]
+    for args, said in cases:
+        out = subprocess.run([exe, *args], capture_output=True, text=True, timeout=60)
+        assert out.returncode == 2 and said in out.stderr and "Traceback" not in out.stderr, (args, out.stderr[-600:])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]

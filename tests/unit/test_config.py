@@ -142,3 +142,24 @@ def test_a_malformed_override_is_a_usage_error_that_names_it(item, named, allowe
     with pytest.raises(argparse.ArgumentTypeError, match=allowed.replace("[", r"\[")):
         override_arg(item)
     assert override_arg("bus.channel=vcan0") == "bus.channel=vcan0"
+
+
+def test_a_config_error_survives_pickling_so_a_worker_process_can_report_it():
+    # a refusal raised in a grid worker crossed back as "ConfigError.__init__() missing 2 required
+    # positional arguments" and broke the whole process pool (until 2026-12-17)
+    import pickle
+    err = pickle.loads(pickle.dumps(ConfigError("trajectory.incline_deg", 95.0, "a number in [-60.0, 60.0]")))
+    assert (err.key, err.value, err.allowed) == ("trajectory.incline_deg", 95.0, "a number in [-60.0, 60.0]")
+    assert str(err) == "config key 'trajectory.incline_deg' = 95.0: expected a number in [-60.0, 60.0]"
+
+
+def test_an_output_path_is_made_ready_or_refused_before_the_work(tmp_path):
+    from drivers.config import output_path
+    assert output_path("--out", str(tmp_path / "a" / "b" / "x.yaml")) and (tmp_path / "a" / "b").is_dir()
+    assert output_path("--out", str(tmp_path / "rep"), folder=True) and (tmp_path / "rep").is_dir()
+    assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == []          # the probe file is gone
+    (tmp_path / "f").write_text("")
+    with pytest.raises(ConfigError, match=r"'--out'.*a path in a folder \(.*/f is a file\)"):
+        output_path("--out", str(tmp_path / "f" / "x.yaml"))
+    with pytest.raises(ConfigError, match=r"'--plot'.*a file path, not a folder"):
+        output_path("--plot", str(tmp_path / "rep"))
