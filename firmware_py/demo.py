@@ -100,8 +100,25 @@ def format_summary(r: dict) -> str:
 
 
 def main_demo(config: str, extra: list[str], as_json: bool) -> int:
+    # refused here, once, with the key, rather than by both children and then a traceback
+    from drivers.config import parse_overrides
+    from drivers.config_check import check_file, is_aerial
+    from drivers.errors import ConfigError
+    if is_aerial(config):
+        print(f"error: {config} is an aerial configuration; the demo runs the excavator (the aerial flight over "
+              "MAVLink: sim-hil multicopter --config FILE, then firmware-py run --config FILE)", file=sys.stderr)
+        return 2
+    try:
+        check_file(config, parse_overrides(extra))
+    except ConfigError as exc:
+        print(f"error: {config}: {exc}", file=sys.stderr)
+        return 2
     t0 = time.monotonic()
-    rc, result = run_demo(config, extra)
+    try:
+        rc, result = run_demo(config, extra)
+    except (RuntimeError, ValueError, subprocess.TimeoutExpired) as exc:
+        print(f"error: the demo did not run: {exc}", file=sys.stderr)
+        return 1
     result["wall_s"] = time.monotonic() - t0
     print(json.dumps(result) if as_json else format_summary(result))
     return rc

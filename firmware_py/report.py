@@ -34,14 +34,20 @@ def _sim_log_for(fw_path: str) -> str | None:
 
 
 def write_report(fw_path: str, out_dir: str, sim_path: str | None = None) -> dict:
+    from drivers.config import output_path
     fw = read_mcap(fw_path)
-    if "/aerial/tracking" in fw.topics:
+    aerial = "/aerial/tracking" in fw.topics
+    meta = fw.metadata.get("config")
+    if not aerial and (not meta or "resolved" not in meta):
+        raise ValueError("no recorded configuration (metadata 'config'); is this a controller log "
+                         "(logs/*_firmware_*.mcap)?")
+    output_path("--out", out_dir, folder=True)      # only once the log is known to be one
+    if aerial:
         from firmware_py.aerial.report import write_aerial_report
         return write_aerial_report(fw, fw_path, out_dir)
     sink = FigureSink(out_dir)
     plt, save, figs = sink.plt, sink.save, sink.written
-    cfg = json.loads(fw.metadata["config"]["resolved"]) if isinstance(fw.metadata["config"]["resolved"], str) \
-        else fw.metadata["config"]["resolved"]
+    cfg = json.loads(meta["resolved"]) if isinstance(meta["resolved"], str) else meta["resolved"]
     sim_path = sim_path or _sim_log_for(fw_path)
     sim = read_mcap(sim_path) if sim_path else None
     # the cycles that ran the law; a valves-neutral hold (identification poses) logs only its time
@@ -145,8 +151,16 @@ def write_report(fw_path: str, out_dir: str, sim_path: str | None = None) -> dic
 
 
 def main(path: str, out: str | None) -> int:
+    from drivers.errors import ConfigError
+    out = out or os.path.splitext(path)[0] + "_report"
+    if not os.path.isfile(path):
+        print(f"error: {path}: no such file (a controller log, logs/*_firmware_*.mcap)", file=sys.stderr)
+        return 2
     try:
-        r = write_report(path, out or os.path.splitext(path)[0] + "_report")
+        r = write_report(path, out)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     except (OSError, KeyError, ValueError) as exc:
         print(f"error: {path}: {exc}", file=sys.stderr)
         return 2

@@ -444,3 +444,18 @@ def test_report_writes_the_plots_and_a_summary_with_the_runs_figures(demo, tmp_p
     line = next(ln for ln in md.splitlines() if ln.startswith("- sensor samples (ANG_BOOM"))
     shares = [float(x) for x in re.findall(r"([0-9.]+) %", line)]
     assert len(shares) == 3 and sum(shares) == pytest.approx(100.0, abs=0.2), line
+
+
+def test_report_refuses_a_file_that_is_no_log_and_an_out_it_cannot_make_and_leaves_nothing(demo, tmp_path):
+    _, r, _ = demo
+    exe = os.path.join(BIN, "firmware-py")
+    (tmp_path / "notes.txt").write_text("not an MCAP file\n")
+    (tmp_path / "plain").write_text("")
+    cases = [([str(tmp_path / "missing.mcap")], "no such file"),
+             ([str(CONFIG)], "is this a controller log"),
+             ([r["firmware"]["log"], "--out", str(tmp_path / "plain" / "rep")], "'--out'")]
+    for args, said in cases:
+        out = subprocess.run([exe, "report", *args], capture_output=True, text=True, timeout=120)
+        assert out.returncode == 2 and said in out.stderr and "Traceback" not in out.stderr, (args, out.stderr[-500:])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt", "plain"]
+    assert not CONFIG.with_name("excavator_report").exists()      # no report folder beside the non-log

@@ -53,3 +53,12 @@ def test_a_dbc_without_a_message_the_controller_uses_is_refused_by_name(tmp_path
     assert out.returncode == 2 and "missing: CTRL_HB)" in out.stderr, out.stderr
     out = _check("--dbc", str(tmp_path / "none.dbc"))
     assert out.returncode == 2 and "'--dbc'" in out.stderr and "No such file" in out.stderr, out.stderr
+
+
+def test_the_demo_refuses_a_bad_override_or_an_aerial_file_once_without_starting_anything():
+    out = subprocess.run([EXE, "demo", "--set", "controller.law=foo"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "'controller.law' = 'foo': expected one of tdc" in out.stderr, out.stderr
+    assert "Traceback" not in out.stderr and "sim-hil" not in out.stderr        # the simulator was not started
+    out = subprocess.run([EXE, "demo", "--config", str(ROOT / "config" / "aerial.yaml")], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2 and "is an aerial configuration; the demo runs the excavator" in out.stderr
