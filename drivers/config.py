@@ -211,7 +211,10 @@ def validate(data: Any, schema: Any, path: str = "") -> Any:
             raise ConfigError(path or "<root>", data, "a mapping with keys " + ", ".join(schema))
         unknown = sorted(set(data) - set(schema))
         if unknown:
-            raise ConfigError(f"{path}.{unknown[0]}".lstrip("."), data[unknown[0]],
+            value = data[unknown[0]]
+            if isinstance(value, (dict, list)):     # a whole section would bury the message
+                value = f"<a mapping of {len(value)} keys>" if isinstance(value, dict) else f"<a list of {len(value)} items>"
+            raise ConfigError(f"{path}.{unknown[0]}".lstrip("."), value,
                               "no such key; allowed here: " + ", ".join(schema))
         out = {}
         for key, sub in schema.items():

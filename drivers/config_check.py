@@ -18,6 +18,23 @@ def is_aerial(path: str | Path) -> bool:
         return False       # let the excavator loader report what is wrong with the file
 
 
+def wrong_kind(path: str | Path, want: str) -> str | None:
+    """Why the file at path is not a configuration for `want` ("excavator" or "aerial"), or None
+    (also when it cannot be read: the loader then says what is wrong with it)."""
+    from drivers.config import read_yaml
+    try:
+        raw = read_yaml(path)
+    except Exception:
+        return None
+    if not isinstance(raw, dict):
+        return None
+    kind = "aerial" if "vehicles" in raw else "excavator" if "machine" in raw else None
+    if kind is None or kind == want:
+        return None
+    shipped = "config/aerial.yaml" if want == "aerial" else "config/excavator.yaml"
+    return f"{path} is an {kind} configuration; this needs an {want} one (such as {shipped})"
+
+
 def check_file(config_path: str | Path, overrides: dict, dbc_path: str | None = None, bus_names=None) -> str:
     """One line saying what the file configures; ConfigError naming the key (or the DBC) when
     `run` would refuse it.  bus_names(cfg): the DBC messages the controller uses, each of which

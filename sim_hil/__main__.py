@@ -41,6 +41,12 @@ def main(argv: list[str] | None = None) -> int:
         return _accuracy(args.mcap, args.config)
     if args.cmd == "play":
         return _play(args)
+    if args.cmd in ("excavator", "multicopter"):
+        from drivers.config_check import wrong_kind
+        why = wrong_kind(args.config, "aerial" if args.cmd == "multicopter" else "excavator")
+        if why:
+            print(f"<3>sim-hil {args.cmd}: configuration refused: {why}", file=sys.stderr)
+            return 2
     if args.cmd == "multicopter":
         from sim_hil.multicopter.runner import run_multicopter
         return run_multicopter(args.config, args.duration, _overrides(args.set))

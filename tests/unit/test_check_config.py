@@ -62,3 +62,21 @@ def test_the_demo_refuses_a_bad_override_or_an_aerial_file_once_without_starting
     out = subprocess.run([EXE, "demo", "--config", str(ROOT / "config" / "aerial.yaml")], capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 2 and "is an aerial configuration; the demo runs the excavator" in out.stderr
+
+
+def test_a_configuration_of_the_other_kind_is_refused_by_what_it_is():
+    sim = os.path.join(os.path.dirname(sys.executable), "sim-hil")
+    for cmd, cfg, said in (("excavator", "aerial.yaml", "is an aerial configuration; this needs an excavator one"),
+                           ("multicopter", "excavator.yaml", "is an excavator configuration; this needs an aerial one")):
+        out = subprocess.run([sim, cmd, "--config", str(ROOT / "config" / cfg)], capture_output=True, text=True,
+                             timeout=60)
+        assert out.returncode == 2 and said in out.stderr, out.stderr
+
+
+def test_an_unknown_section_is_named_without_its_whole_contents(tmp_path):
+    # a section pasted from the other kind of file: its key, not pages of its values
+    raw = read_yaml(CONFIG)
+    raw["airframe"] = read_yaml(ROOT / "config" / "aerial.yaml")["airframe"]
+    (tmp_path / "mixed.yaml").write_text(yaml.safe_dump(raw))
+    out = _check("--config", str(tmp_path / "mixed.yaml"), "--dbc", str(DBC))
+    assert out.returncode == 2 and "'airframe' = '<a mapping of 8 keys>': expected no such key" in out.stderr, out.stderr
