@@ -40,6 +40,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "accuracy":
         return _accuracy(args.mcap, args.config)
     if args.cmd == "play":
+        dirs = [d for d in args.directions.split(",") if d]
+        if not dirs or any(d not in ("rx", "tx") for d in dirs):
+            print(f"error: --directions {args.directions!r}: expected rx, tx or rx,tx", file=sys.stderr)
+            return 2
         return _play(args)
     if args.cmd in ("excavator", "multicopter"):
         from drivers.config_check import wrong_kind

@@ -82,3 +82,9 @@ def test_a_malformed_override_is_a_usage_error_not_a_traceback(node):
         r = _run(argv, "--set", item)
         assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
         assert "argument --set" in r.stderr and allowed in r.stderr, r.stderr[-2000:]
+
+
+def test_play_refuses_directions_it_does_not_know_rather_than_playing_nothing():
+    """`--directions up` played 0 frames and exited 0 until 2026-12-17."""
+    r = _run(["sim-hil", "play", "x.mcap", "--directions"], "up")
+    assert r.returncode == 2 and "--directions 'up': expected rx, tx or rx,tx" in r.stderr, r.stderr[-2000:]
