@@ -15,6 +15,7 @@ import statistics
 import sys
 import time
 
+from drivers.config import cli_number
 from rig.cells import ROOT
 
 ROWS: list = []
@@ -255,10 +256,16 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("names", nargs="*", help=f"benchmarks to run (default all): {', '.join(BENCHES)}")
     ap.add_argument("--quick", action="store_true", help="short runs (10 s) to try the suite; not for the record")
-    ap.add_argument("--duration-s", type=float, default=600.0, help="the 100 Hz + hog target run (default 600)")
-    ap.add_argument("--matrix-s", type=float, default=30.0, help="every other loop-timing cell (default 30)")
+    ap.add_argument("--duration-s", type=cli_number("seconds", 0.0), default=600.0,
+                    help="the 100 Hz + hog target run (default 600)")
+    ap.add_argument("--matrix-s", type=cli_number("seconds", 0.0), default=30.0,
+                    help="every other loop-timing cell (default 30)")
     ap.add_argument("--loop-rates", default="100,500,1000", help="loop-timing rates, Hz (the 10-minute row needs 100)")
     a = ap.parse_args(argv)
+    from bench.loop import RATES
+    if not all(x.strip() in {str(r) for r in RATES} for x in a.loop_rates.split(",")):
+        # refused before anything runs: a bad rate used to surface after the 10-minute row
+        ap.error(f"--loop-rates {a.loop_rates!r}: expected a comma list of {', '.join(map(str, RATES))}")
     if a.quick:
         a.duration_s, a.matrix_s = 10.0, 10.0
     names = a.names or list(BENCHES)

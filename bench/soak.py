@@ -25,6 +25,7 @@ from bench.loop import RT_OPTIONS, SIM_RT
 from firmware_py.demo import _bin, _last_json
 from rig.cells import ROOT
 from drivers.children import popen_child
+from drivers.config import cli_number
 
 PORT = 43151
 
@@ -92,11 +93,18 @@ def soak(duration_s: float, sample_s: float = 10.0, warm_s: float = 60.0, timeou
             "simulator_period_max_us": sim_sum["timing"]["period_us"]["max"], "stderr_tail": err[-600:]}
 
 
+def _timeout_cycles(text: str) -> int:
+    """0 (the configured timeout) or what controller.sensor_timeout_cycles allows, 1..1000."""
+    if not text.strip().isdigit() or int(text) > 1000:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected 0 (the configured) or 1..1000 cycles")
+    return int(text)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.soak")
-    ap.add_argument("--duration-s", type=float, default=3600.0)
-    ap.add_argument("--sample-s", type=float, default=10.0)
-    ap.add_argument("--sensor-timeout-cycles", type=int, default=0,
+    ap.add_argument("--duration-s", type=cli_number("seconds", 0.0), default=3600.0)
+    ap.add_argument("--sample-s", type=cli_number("seconds", 0.0), default=10.0)
+    ap.add_argument("--sensor-timeout-cycles", type=_timeout_cycles, default=0,
                     help="raise the controller's resolver timeout (0: the configured 3) so that one stall of the "
                          "simulator does not end the hour; misses are counted either way")
     a = ap.parse_args(argv)

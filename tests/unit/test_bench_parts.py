@@ -2,6 +2,8 @@
 to the controller's interfaces could otherwise break it unseen (the MCAP writer bench once stopped
 a 30-minute run at its last part).  Only what each part produces is checked here; its figures
 belong to `make bench`."""
+from pathlib import Path
+
 import pytest
 
 from bench.costs import aerial_costs, excavator_cycle_costs
@@ -36,3 +38,17 @@ def test_the_cycle_cost_bench_times_the_cycles_before_the_run():
 def test_the_aerial_cost_bench_runs_two_vehicles():
     r = aerial_costs(2, duration_s=2.0)
     assert r["vehicles"] == 2 and r["cycles"] > 50 and r["cycle_p50_us"] > 0.0
+
+
+def test_bad_bench_options_are_refused_before_anything_runs():
+    """`bench loop --duration-s -5` started the whole loop bench until 2026-12-17."""
+    import subprocess
+    import sys
+    root = Path(__file__).resolve().parents[2]
+    for args, said in ((["bench", "loop", "--duration-s", "-5"], "'-5': expected seconds > 0"),
+                       (["bench", "loop", "--matrix-s", "0"], "'0': expected seconds > 0"),
+                       (["bench", "loop", "--loop-rates", "100,250"], "expected a comma list of 100, 500, 1000"),
+                       (["bench.soak", "--duration-s", "0"], "'0': expected seconds > 0"),
+                       (["bench.soak", "--sensor-timeout-cycles", "5000"], "expected 0 (the configured) or 1..1000")):
+        out = subprocess.run([sys.executable, "-m", *args], cwd=root, capture_output=True, text=True, timeout=60)
+        assert out.returncode == 2 and said in out.stderr, (args, out.stderr[-500:])
