@@ -15,6 +15,7 @@ import argparse
 import itertools
 import json
 import os
+import sys
 from concurrent.futures import ProcessPoolExecutor
 
 from drivers import excavator_config
@@ -42,7 +43,12 @@ def main(argv=None) -> int:
     ap.add_argument("--machine", default="", help="a name under machines in the config")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    cfg = machine_config(excavator_config.load(a.config), a.machine)
+    from drivers.errors import ConfigError
+    try:
+        cfg = machine_config(excavator_config.load(a.config), a.machine)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     # the load the feed-forward is given: the plant's true gravity groups (the experiment itself
     # identifies them; the grid only has to rank baselines)
     groups = true_parameters(cfg["machine"])

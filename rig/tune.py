@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 import random
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -82,6 +83,55 @@ def objective(args) -> tuple:
     return worst + 0.5 * sum(rms) / len(rms) + penalty, detail
 
 
+def _prepare(a):
+    """The base configuration, the fixed overrides, the cells, the searched names and the start
+    point; ConfigError / ValueError on a bad option, before any evaluation."""
+    import yaml
+    from drivers.config import named_set, output_path
+    output_path("--out", a.out)
+    base = excavator_config.load(a.config)
+    fixed = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
+    base = with_overrides(base, fixed)
+    if a.start:
+        with open(a.start) as fh:
+            base = with_overrides(base, json.load(fh)["gains"])
+    cells = []
+    variants = [""] + [v for v in a.variants.split(",") if v]
+    for inc in (float(x) for x in a.inclines.split(",")):
+        for contact in (c == "contact" for c in a.contact.split(",")):
+            for ph in (float(x) for x in a.phases.split(",")):
+                for var in variants:
+                    ov = {"trajectory.incline_deg": inc, "ground.contact": contact}
+                    ov.update(named_set("--variants", var, base["plant_variants"], "plant_variants"))
+                    cells.append({"name": f"{inc:+.0f}{'c' if contact else ''}/{ph}/{var or 'nominal'}",
+                                  "phase_s": ph, "overrides": ov})
+    names = [(ax, k) for ax in AXES for k in LOG_KEYS + tuple(LIN_KEYS)
+             if not (ax == "bucket" and k == "lag_comp") and (a.ff or k != FF_KEY)
+             and k not in a.exclude.split(",")]
+    if a.ff:
+        EXTRA[LEAD[0]] = LEAD[1]
+    for spec in a.search:
+        path, rng_ = spec.split("=", 1)
+        EXTRA[path] = tuple(float(v) for v in rng_.split(":"))
+    names += [("*", path) for path in EXTRA]
+    c = base["controller"]
+
+    def start_value(ax: str, k: str) -> float:
+        if ax == "*":
+            node = base
+            for part in k.split("."):
+                if not isinstance(node, dict) or part not in node:
+                    from drivers.errors import ConfigError
+                    raise ConfigError("--search", k, "an existing numeric configuration key")
+                node = node[part]
+            return float(node)
+        if k in LOG_KEYS:
+            return math.log(c[ax][k])
+        return c["load_ff"]["gain"][ax] if k == FF_KEY else c[ax][k]
+    x = [start_value(ax, k) for ax, k in names]
+    return base, fixed, cells, names, x
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m rig.tune")
     ap.add_argument("--config", default=str(ROOT / "config" / "excavator.yaml"))
@@ -107,45 +157,12 @@ def main(argv=None) -> int:
     ap.add_argument("--start", help="a previous --out file to start from")
     ap.add_argument("--out", default="logs/tune.json")
     a = ap.parse_args(argv)
-    import yaml
-    base = excavator_config.load(a.config)
-    fixed = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
-    base = with_overrides(base, fixed)
-    if a.start:
-        with open(a.start) as fh:
-            base = with_overrides(base, json.load(fh)["gains"])
-    cells = []
-    variants = [""] + [v for v in a.variants.split(",") if v]
-    for inc in (float(x) for x in a.inclines.split(",")):
-        for contact in (c == "contact" for c in a.contact.split(",")):
-            for ph in (float(x) for x in a.phases.split(",")):
-                for var in variants:
-                    ov = {"trajectory.incline_deg": inc, "ground.contact": contact}
-                    if var:
-                        ov.update(base["plant_variants"][var])
-                    cells.append({"name": f"{inc:+.0f}{'c' if contact else ''}/{ph}/{var or 'nominal'}",
-                                  "phase_s": ph, "overrides": ov})
-    names = [(ax, k) for ax in AXES for k in LOG_KEYS + tuple(LIN_KEYS)
-             if not (ax == "bucket" and k == "lag_comp") and (a.ff or k != FF_KEY)
-             and k not in a.exclude.split(",")]
-    if a.ff:
-        EXTRA[LEAD[0]] = LEAD[1]
-    for spec in a.search:
-        path, rng_ = spec.split("=", 1)
-        EXTRA[path] = tuple(float(v) for v in rng_.split(":"))
-    names += [("*", path) for path in EXTRA]
-    c = base["controller"]
-
-    def start_value(ax: str, k: str) -> float:
-        if ax == "*":
-            node = base
-            for part in k.split("."):
-                node = node[part]
-            return float(node)
-        if k in LOG_KEYS:
-            return math.log(c[ax][k])
-        return c["load_ff"]["gain"][ax] if k == FF_KEY else c[ax][k]
-    x = [start_value(ax, k) for ax, k in names]
+    from drivers.errors import ConfigError
+    try:
+        base, fixed, cells, names, x = _prepare(a)
+    except (ConfigError, ValueError, KeyError, OSError, TypeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     rng = random.Random(a.seed)
     sigma = a.sigma
     t0 = time.monotonic()
