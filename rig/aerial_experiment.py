@@ -108,8 +108,6 @@ def main(argv: list[str]) -> int:
     out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("aerial-%Y%m%d-%H%M%S"))
     try:
         cfg = aerial_config.load_with(a.config, parse_overrides(a.set))
-        if not a.hil:
-            output_path("--out", out, folder=True)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -123,6 +121,11 @@ def main(argv: list[str]) -> int:
         return 2
     if a.hil:
         return _hil(a, cfg, names)
+    try:
+        output_path("--out", out, folder=True)      # last: a refused option leaves no empty folder
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     t0 = time.monotonic()
     results = run_experiments(cfg, names, a.duration, a.seeds)
     wall = time.monotonic() - t0

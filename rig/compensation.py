@@ -214,8 +214,9 @@ def main(argv: list[str]) -> int:
     out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("compensation-%Y%m%d-%H%M%S"))
     try:
         from drivers.config import output_path
-        output_path("--out", out, folder=True)
         cfg = excavator_config.load(a.config)
+        machine_config(cfg, a.machine)          # an unknown machine refused before the folder is made
+        output_path("--out", out, folder=True)
         t0 = time.monotonic()
         r = run_experiment(cfg, machine=a.machine)
     except (ConfigError, IdentificationError, RuntimeError, ValueError) as exc:

@@ -123,8 +123,6 @@ def main(argv: list[str]) -> int:
     try:
         named_set("--plant-variant", a.plant_variant, base["plant_variants"], "plant_variants")
         named_set("--protocol", a.protocol, base["protocols"], "protocols")
-        if not a.hil:
-            output_path("--out", out, folder=True)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -152,6 +150,11 @@ def main(argv: list[str]) -> int:
         return 2
     if a.hil:
         return _hil_cell(a, base, laws, inclines, contacts)
+    try:
+        output_path("--out", out, folder=True)      # last: a refused option leaves no empty folder
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     t0 = time.monotonic()
     results = run_grid(base, laws, inclines, contacts, a.plant_variant, a.phase_s,
                        progress=None if a.json else sys.stderr, protocol=a.protocol)

@@ -114,7 +114,8 @@ def _sets(text: str) -> list[str]:
 def check_configs(etc: Path, extra_sets=(), aerial_args=()) -> list[tuple[Path, bool]]:
     """Each configuration the services will run, loaded as they will load it (`firmware-py
     check-config`): the operator's kept file in <etc>, else this checkout's, with the --set
-    overrides of the unit's ExecStart and of this install.  Raises InstallError naming the file and the refused key; returns (path, kept)."""
+    overrides of the unit's ExecStart and of this install.  Raises InstallError naming the file
+    and the refused key; returns (path, kept) for each."""
     from drivers.config import parse_overrides
     from drivers.config_check import check_file
     from drivers.errors import ConfigError

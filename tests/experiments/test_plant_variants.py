@@ -93,9 +93,14 @@ def test_bad_options_are_refused_by_name_before_anything_runs(tmp_path):
     exe = os.path.join(os.path.dirname(sys.executable), "firmware-py")
     (tmp_path / "file").write_text("")
     cases = [
-        (["experiment", "excavator-straight-line", "--inclines", "95", "--controllers", "tdc", "--contact", "free"],
-         "'trajectory.incline_deg' = 95.0: expected a number in [-60.0, 60.0]"),
-        (["experiment", "excavator-straight-line", "--phase-s", "5"], "--phase-s 5: expected seconds in [0, 0.01)"),
+        (["experiment", "excavator-straight-line", "--inclines", "95", "--controllers", "tdc", "--contact", "free",
+          "--out", str(tmp_path / "never")], "'trajectory.incline_deg' = 95.0: expected a number in [-60.0, 60.0]"),
+        (["experiment", "excavator-straight-line", "--phase-s", "5", "--out", str(tmp_path / "never")],
+         "--phase-s 5: expected seconds in [0, 0.01)"),
+        (["experiment", "excavator-compensation", "--machine", "nope", "--out", str(tmp_path / "never")],
+         "'--machine' = 'nope'"),
+        (["experiment", "aerial-collaborative", "--experiments", "exp9", "--out", str(tmp_path / "never")],
+         "--experiments 'exp9'"),
         (["experiment", "excavator-straight-line", "--out", str(tmp_path / "file" / "r")], "'--out'"),
         (["experiment", "excavator-compensation", "--out", str(tmp_path / "file" / "r")], "'--out'"),
         (["experiment", "aerial-collaborative", "--duration", "0"], "'0': expected seconds > 0"),
@@ -105,4 +110,4 @@ def test_bad_options_are_refused_by_name_before_anything_runs(tmp_path):
     for args, said in cases:
         out = subprocess.run([exe, *args], capture_output=True, text=True, timeout=60)
         assert out.returncode == 2 and said in out.stderr and "Traceback" not in out.stderr, (args, out.stderr[-600:])
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]       # no report folder for a refused run
