@@ -9,18 +9,9 @@ from pathlib import Path
 from drivers.errors import ConfigError
 
 
-def is_aerial(path: str | Path) -> bool:
-    """An aerial configuration describes vehicles; the excavator's describes a machine."""
-    from drivers.config import read_yaml
-    try:
-        return "vehicles" in read_yaml(path)
-    except Exception:
-        return False       # let the excavator loader report what is wrong with the file
-
-
-def wrong_kind(path: str | Path, want: str) -> str | None:
-    """Why the file at path is not a configuration for `want` ("excavator" or "aerial"), or None
-    (also when it cannot be read: the loader then says what is wrong with it)."""
+def config_kind(path: str | Path) -> str | None:
+    """"aerial" (the file describes vehicles), "excavator" (a machine), or None when it is
+    neither or cannot be read (the loader then says what is wrong with it)."""
     from drivers.config import read_yaml
     try:
         raw = read_yaml(path)
@@ -28,7 +19,16 @@ def wrong_kind(path: str | Path, want: str) -> str | None:
         return None
     if not isinstance(raw, dict):
         return None
-    kind = "aerial" if "vehicles" in raw else "excavator" if "machine" in raw else None
+    return "aerial" if "vehicles" in raw else "excavator" if "machine" in raw else None
+
+
+def is_aerial(path: str | Path) -> bool:
+    return config_kind(path) == "aerial"
+
+
+def wrong_kind(path: str | Path, want: str) -> str | None:
+    """Why the file at path is not a configuration for `want` ("excavator" or "aerial"), or None."""
+    kind = config_kind(path)
     if kind is None or kind == want:
         return None
     shipped = "config/aerial.yaml" if want == "aerial" else "config/excavator.yaml"

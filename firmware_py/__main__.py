@@ -115,3 +115,6 @@ def main(argv: list[str] | None = None) -> int:
         return run(args.config, args.dbc, _overrides(args.set))
     return 2
 
+
+if __name__ == "__main__":
+    sys.exit(main())
