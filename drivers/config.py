@@ -188,6 +188,18 @@ def named_set(option: str, name: str, sets: dict, section: str, also: str = "") 
     return sets[name]
 
 
+def number_list(option: str, text: str, what: str) -> tuple:
+    """A comma list of numbers from a command-line option ("-30,0,30"); anything else is a
+    ConfigError naming the option and the unit expected."""
+    try:
+        values = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        values = ()
+    if not values:
+        raise ConfigError(option, text, f"a comma list of {what}")
+    return values
+
+
 # logging.max_file_mb: cut a run's log into parts of about this size, 0: one file;
 # logging.keep_total_mb: the directory's run logs kept under this total, oldest deleted first,
 # 0: keep everything (drivers/mcap_log.py)

@@ -16,7 +16,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from drivers import excavator_config
-from drivers.config import named_set, output_path, set_path
+from drivers.config import named_set, number_list, output_path, set_path
 from rig.cells import ROOT, run_cell, with_overrides
 
 LAWS = ("tdc", "tdcsa_pdss", "tdcsa_iss")
@@ -132,9 +132,9 @@ def main(argv: list[str]) -> int:
         print(f"error: --controllers {bad[0]!r}: expected a comma list of {', '.join(LAWS)}", file=sys.stderr)
         return 2
     try:
-        inclines = tuple(float(x) for x in a.inclines.split(",") if x)
-    except ValueError:
-        print(f"error: --inclines {a.inclines!r}: expected a comma list of degrees", file=sys.stderr)
+        inclines = number_list("--inclines", a.inclines, "degrees")
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     contacts = {"both": (False, True), "free": (False,), "contact": (True,)}[a.contact]
     period_s = base["controller"]["period_s"]

@@ -87,7 +87,7 @@ def _prepare(a):
     """The base configuration, the fixed overrides, the cells, the searched names and the start
     point; ConfigError / ValueError on a bad option, before any evaluation."""
     import yaml
-    from drivers.config import named_set, output_path
+    from drivers.config import named_set, number_list, output_path
     output_path("--out", a.out)
     base = excavator_config.load(a.config)
     fixed = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
@@ -97,9 +97,10 @@ def _prepare(a):
             base = with_overrides(base, json.load(fh)["gains"])
     cells = []
     variants = [""] + [v for v in a.variants.split(",") if v]
-    for inc in (float(x) for x in a.inclines.split(",")):
+    phases = number_list("--phases", a.phases, "seconds")
+    for inc in number_list("--inclines", a.inclines, "degrees"):
         for contact in (c == "contact" for c in a.contact.split(",")):
-            for ph in (float(x) for x in a.phases.split(",")):
+            for ph in phases:
                 for var in variants:
                     ov = {"trajectory.incline_deg": inc, "ground.contact": contact}
                     ov.update(named_set("--variants", var, base["plant_variants"], "plant_variants"))
@@ -111,8 +112,15 @@ def _prepare(a):
     if a.ff:
         EXTRA[LEAD[0]] = LEAD[1]
     for spec in a.search:
-        path, rng_ = spec.split("=", 1)
-        EXTRA[path] = tuple(float(v) for v in rng_.split(":"))
+        from drivers.errors import ConfigError
+        path, _, rng_ = spec.partition("=")
+        try:
+            bounds = number_list("--search", rng_.replace(":", ","), "bounds")
+        except ConfigError:
+            bounds = ()
+        if not path or len(bounds) != 2 or bounds[0] >= bounds[1]:
+            raise ConfigError("--search", spec, "PATH=LO:HI with LO < HI (e.g. controller.boom.lam=1:20)")
+        EXTRA[path] = bounds
     names += [("*", path) for path in EXTRA]
     c = base["controller"]
 

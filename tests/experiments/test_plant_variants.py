@@ -8,7 +8,7 @@ import pytest
 
 from firmware_py.excavator import DONE
 from rig.experiment import INCLINES, run_grid
-from rig.cells import with_overrides
+from rig.cells import ROOT, with_overrides
 
 @pytest.fixture(scope="module")
 def variants(base_cfg):
@@ -107,7 +107,15 @@ def test_bad_options_are_refused_by_name_before_anything_runs(tmp_path):
         (["identify", "--out", str(tmp_path / "file" / "x.yaml")], "'--out'"),
         (["identify", "--recursive", "--plot", str(tmp_path)], "'--plot'"),
     ]
+    cases.append((["experiment", "excavator-straight-line", "--inclines", "abc", "--out", str(tmp_path / "never")],
+                  "'--inclines' = 'abc': expected a comma list of degrees"))
+    # the gain search's own tool: its list options once said Python's "could not convert string"
+    tune = [sys.executable, "-m", "rig.tune", "--evals", "1", "--out", str(tmp_path / "never.json")]
+    cases += [(tune + ["--inclines", "abc"], "'--inclines' = 'abc': expected a comma list of degrees"),
+              (tune + ["--phases", "0.002,x"], "'--phases' = '0.002,x': expected a comma list of seconds"),
+              (tune + ["--search", "controller.boom.lam=20:1"], "expected PATH=LO:HI with LO < HI")]
     for args, said in cases:
-        out = subprocess.run([exe, *args], capture_output=True, text=True, timeout=60)
+        cmd = args if args[0] == sys.executable else [exe, *args]
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=60, cwd=ROOT)
         assert out.returncode == 2 and said in out.stderr and "Traceback" not in out.stderr, (args, out.stderr[-600:])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]       # no report folder for a refused run

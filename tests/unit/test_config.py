@@ -163,3 +163,12 @@ def test_an_output_path_is_made_ready_or_refused_before_the_work(tmp_path):
         output_path("--out", str(tmp_path / "f" / "x.yaml"))
     with pytest.raises(ConfigError, match=r"'--plot'.*a file path, not a folder"):
         output_path("--plot", str(tmp_path / "rep"))
+
+
+def test_a_number_list_option_is_read_or_refused_by_name():
+    from drivers.config import number_list
+    assert number_list("--inclines", "-30,0, 30", "degrees") == (-30.0, 0.0, 30.0)
+    assert number_list("--phases", "0.002,", "seconds") == (0.002,)     # a trailing comma is no entry
+    for text in ("", ",", "abc", "1,two"):
+        with pytest.raises(ConfigError, match=f"'--inclines' = '{text}': expected a comma list of degrees"):
+            number_list("--inclines", text, "degrees")
