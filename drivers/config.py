@@ -200,6 +200,16 @@ def number_list(option: str, text: str, what: str) -> tuple:
     return values
 
 
+def name_list(option: str, text: str, allowed) -> tuple:
+    """A comma list of names from a command-line option, each one of `allowed`; the first that
+    is not is a ConfigError naming the option and the names allowed."""
+    names = tuple(x.strip() for x in text.split(",") if x.strip())
+    bad = [x for x in names if x not in allowed] or ([] if names else [text])
+    if bad:
+        raise ConfigError(option, bad[0], "a comma list of " + ", ".join(allowed))
+    return names
+
+
 # logging.max_file_mb: cut a run's log into parts of about this size, 0: one file;
 # logging.keep_total_mb: the directory's run logs kept under this total, oldest deleted first,
 # 0: keep everything (drivers/mcap_log.py)

@@ -10,7 +10,7 @@ import time
 
 from drivers import aerial_config
 from drivers.errors import ConfigError
-from drivers.config import cli_number, output_path, override_arg, parse_overrides
+from drivers.config import cli_number, name_list, output_path, override_arg, parse_overrides
 from rig.aerial import EXPERIMENTS, PAPER, change, run_experiments
 from rig.cells import ROOT
 from drivers.children import popen_child, run_child
@@ -108,13 +108,9 @@ def main(argv: list[str]) -> int:
     out = a.out or str(ROOT / "logs" / "experiments" / time.strftime("aerial-%Y%m%d-%H%M%S"))
     try:
         cfg = aerial_config.load_with(a.config, parse_overrides(a.set))
+        names = name_list("--experiments", a.experiments, EXPERIMENTS)
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
-    names = tuple(x for x in a.experiments.split(",") if x)
-    bad = [x for x in names if x not in EXPERIMENTS]
-    if bad:
-        print(f"error: --experiments {bad[0]!r}: expected a comma list of {', '.join(EXPERIMENTS)}", file=sys.stderr)
         return 2
     if a.seeds < 1:
         print(f"error: --seeds {a.seeds}: expected 1 or more", file=sys.stderr)

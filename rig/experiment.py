@@ -16,7 +16,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from drivers import excavator_config
-from drivers.config import named_set, number_list, output_path, set_path
+from drivers.config import name_list, named_set, number_list, output_path, set_path
 from rig.cells import ROOT, run_cell, with_overrides
 
 LAWS = ("tdc", "tdcsa_pdss", "tdcsa_iss")
@@ -126,12 +126,8 @@ def main(argv: list[str]) -> int:
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    laws = tuple(x for x in a.controllers.split(",") if x)
-    bad = [x for x in laws if x not in LAWS]
-    if bad:
-        print(f"error: --controllers {bad[0]!r}: expected a comma list of {', '.join(LAWS)}", file=sys.stderr)
-        return 2
     try:
+        laws = name_list("--controllers", a.controllers, LAWS)
         inclines = number_list("--inclines", a.inclines, "degrees")
     except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -100,7 +100,7 @@ def test_bad_options_are_refused_by_name_before_anything_runs(tmp_path):
         (["experiment", "excavator-compensation", "--machine", "nope", "--out", str(tmp_path / "never")],
          "'--machine' = 'nope'"),
         (["experiment", "aerial-collaborative", "--experiments", "exp9", "--out", str(tmp_path / "never")],
-         "--experiments 'exp9'"),
+         "'--experiments' = 'exp9': expected a comma list of exp1, exp2, exp3"),
         (["experiment", "excavator-straight-line", "--out", str(tmp_path / "file" / "r")], "'--out'"),
         (["experiment", "excavator-compensation", "--out", str(tmp_path / "file" / "r")], "'--out'"),
         (["experiment", "aerial-collaborative", "--duration", "0"], "'0': expected seconds > 0"),

@@ -172,3 +172,11 @@ def test_a_number_list_option_is_read_or_refused_by_name():
     for text in ("", ",", "abc", "1,two"):
         with pytest.raises(ConfigError, match=f"'--inclines' = '{text}': expected a comma list of degrees"):
             number_list("--inclines", text, "degrees")
+
+
+def test_a_name_list_option_is_read_or_refused_by_name():
+    from drivers.config import name_list
+    assert name_list("--controllers", "tdc, tdcsa_iss", ("tdc", "tdcsa_pdss", "tdcsa_iss")) == ("tdc", "tdcsa_iss")
+    for text, bad in (("tdc,lqr", "lqr"), ("", ""), (",", ",")):
+        with pytest.raises(ConfigError, match=f"'--controllers' = '{bad}': expected a comma list of tdc, tdcsa_pdss"):
+            name_list("--controllers", text, ("tdc", "tdcsa_pdss", "tdcsa_iss"))
