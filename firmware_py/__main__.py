@@ -12,7 +12,8 @@ from drivers.config_check import is_aerial
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="firmware-py", description="HIL controller service")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run", help="run the excavator controller loop on the configured bus")
+    r = sub.add_parser("run", help="run the control loop: the excavator over CAN, or with an aerial config "
+                                   "the vehicles over MAVLink")
     r.add_argument("--config", default="config/excavator.yaml")
     r.add_argument("--dbc", default=None, help="DBC file (default: excavator.dbc beside the config)")
     r.add_argument("--set", type=override_arg, action="append", metavar="KEY=VALUE", help="override a config key, e.g. bus.channel=vcan0")
