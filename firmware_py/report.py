@@ -11,7 +11,7 @@ import sys
 
 from drivers.geometry import FrontGeometry
 from drivers.mcap_read import read_mcap
-from firmware_py.analysis import hil_summary, sample_delivery
+from firmware_py.analysis import hil_summary, run_window_ns, sample_delivery
 from firmware_py.plotting import FigureSink, state_timeline
 from firmware_py.trajectory.straight_line import StraightLine
 
@@ -81,10 +81,18 @@ def write_report(fw_path: str, out_dir: str, sim_path: str | None = None) -> dic
         ax.grid(alpha=0.3)
         save(fig, "tip_path.png")
         fig, ax = plt.subplots(figsize=(8, 3))
-        ax.axhspan(-4, 4, color="0.93")
-        ax.plot(t, [line.vertical_error_m(*r["tip_meas_m"]) * 100 for r in ctl], "C0", lw=1)
+        ax.axhspan(-4, 4, color="0.93", label="the paper's ±4 cm")
+        ax.plot(t, [line.vertical_error_m(*r["tip_meas_m"]) * 100 for r in ctl], "C0", lw=1, label="as the controller measured")
+        window = run_window_ns(states, cfg["trajectory"]["duration_s"])
+        if sim is not None and window is not None:
+            gt = [(tl, g) for tl, g in sim.topic("/sim/ground_truth") if window[0] <= tl <= window[0] + (t[-1] + 1) * 1e9]
+            ax.plot([(tl - window[0]) / 1e9 for tl, _ in gt],
+                    [line.vertical_error_m(g["tip_x_m"], g["tip_y_m"]) * 100 for _, g in gt], "C1", lw=0.8, label="true")
+        # the summary's figures cover the line only; what follows is the hold before DONE
+        ax.axvline(cfg["trajectory"]["duration_s"], color="0.4", lw=0.8, ls=":", label="end of the line")
         ax.set_xlabel("time in RUN (s)")
         ax.set_ylabel("vertical error (cm)")
+        ax.legend(fontsize=7, loc="lower left")
         ax.grid(alpha=0.3)
         save(fig, "vertical_error.png")
     if cmds:
