@@ -13,7 +13,7 @@ import math
 from drivers.mavlink_link import SeqLoss, parse_datagram
 from drivers.mavlink_signing import is_signature_reject, signing_key
 from firmware_py.aerial.laws import NtsmDcc, NtsmGains, PidGains, TdePid, force_to_attitude
-from firmware_py.aerial.offboard import FLYING, OffboardClient
+from firmware_py.aerial.offboard import FLYING, OF_LOSS_PARAM, OffboardClient
 
 G = 9.81
 # the vehicle parameters the attitude lead is read from (from_vehicle), and the values accepted:
@@ -75,13 +75,18 @@ AFTER_GAP = ("cycle_times", "restart", "none")
 
 class AerialApp:
     def __init__(self, cfg: dict, law_name: str = "ntsm", dcc: bool = True, takeoff_s: float = 8.0,
-                 signing_timestamp: int = 0, after_gap: str = "cycle_times"):
+                 signing_timestamp: int = 0, after_gap: str = "cycle_times", loss_timeout_from_vehicle: bool = True):
         ctl = cfg["controller"]
         self.ctl = ctl
         self.n = len(cfg["vehicles"])
         self.signing_key = signing_key(cfg["link"])
         lead = ctl["attitude_lead_s"]
         wanted = {name: LEAD_PARAM_RANGE for name in LEAD_PARAMS} if lead == "from_vehicle" else {}
+        if loss_timeout_from_vehicle:
+            # the vehicle's offboard-loss timeout, so a stall of ours past it faults at once; PX4
+            # allows 0-60 s, and one under two of our periods could not be held by this stream at all.
+            # False only to replay a recording made before 2026-12-17, which never asked for it.
+            wanted[OF_LOSS_PARAM] = (2 * ctl["period_s"], 60.0)
         self.clients = [OffboardClient(i + 1, stale_s=ctl["telemetry_stale_s"], signing_key=self.signing_key,
                                        signing_timestamp=signing_timestamp, params_wanted=wanted) for i in range(self.n)]
         self.lead_setting = lead
@@ -124,7 +129,7 @@ class AerialApp:
     def leads(self) -> list:
         """Every vehicle's (roll, pitch) lead in s, None for one whose gains have not arrived."""
         return [self.lead_s(i) if self.lead_setting != "from_vehicle" or
-                len(c.params) == len(LEAD_PARAMS) else None for i, c in enumerate(self.clients)]
+                all(p in c.params for p in LEAD_PARAMS) else None for i, c in enumerate(self.clients)]
 
     def decode(self, i: int, data: bytes) -> list:
         """Vehicle i's datagram parsed by the same MAVLink link that signs what goes to it: an

@@ -12,6 +12,9 @@ When the controller itself stops (SIGTERM), a vehicle it armed or flies is asked
 (`stop`), not left on its last setpoint until the offboard-loss failsafe (COM_OF_LOSS_T).
 Parameters the controller needs from the vehicle (`params_wanted`: name -> allowed range) are read
 with PARAM_REQUEST_READ while the setpoints pre-stream; it does not arm before it has them all.
+With the vehicle's COM_OF_LOSS_T among them, a gap in our own setpoint stream longer than it (this
+process stalled) is a FAULT at the first cycle after it: the vehicle has failed safe by then, and
+waiting for its 1 Hz heartbeat to say so would stream to it for up to a second more.
 """
 from __future__ import annotations
 
@@ -28,6 +31,7 @@ OFFBOARD_MODE = 6 << 16
 WAIT, STREAM, ARMING, SWITCHING, FLYING, FAULT = "WAIT", "STREAM", "ARMING", "SWITCHING", "FLYING", "FAULT"
 STOPPING, HOLD = "STOPPING", "HOLD"
 HOLD_MODE = (3 << 24) | (4 << 16)        # PX4 custom mode AUTO (4) . LOITER (3): Hold
+OF_LOSS_PARAM = "COM_OF_LOSS_T"          # PX4's offboard-loss timeout (s): no setpoint for this long, failsafe
 
 
 class OffboardClient:
@@ -57,6 +61,7 @@ class OffboardClient:
         self._param_asks: dict = {}                        # name -> (last request t, requests)
         self.fault_hold = None     # the FAULT's Hold request while unanswered: (last sent t, tries)
         self.fault_hold_answer = None   # how it was answered: "heartbeat" or the COMMAND_ACK result
+        self.last_setpoint_t = None     # when the loop last streamed a setpoint to this vehicle
 
     def _go(self, t, state, reason=""):
         self.state, self.t_state, self.reason = state, t, reason
@@ -184,6 +189,12 @@ class OffboardClient:
                                                         0, 0, 0, 0, 0))
                 self._go(t, STREAM)
             return out
+        loss_s = self.params.get(OF_LOSS_PARAM)
+        if (loss_s is not None and self.state in (SWITCHING, FLYING) and self.last_setpoint_t is not None
+                and t - self.last_setpoint_t > loss_s):
+            return self._fault_hold(t, f"setpoint stream stopped for {t - self.last_setpoint_t:.2f} s (this controller "
+                                       f"stalled), longer than the vehicle's {OF_LOSS_PARAM} {loss_s:g} s: it has "
+                                       "left OFFBOARD")
         # telemetry freshness and mode, once flying
         if self.pos is None or t - self.pos[0] > self.stale_s:
             if self.state in (FLYING, SWITCHING) or (self.pos is not None and self.state != STREAM):
@@ -191,6 +202,7 @@ class OffboardClient:
         if self.state == FLYING and self.hb and self.hb[1] != OFFBOARD_MODE and t - self.t_state > 2.0:
             return self._fault_hold(t, f"vehicle left OFFBOARD (custom mode 0x{self.hb[1]:08x})")
         out.append(setpoint_msg)            # the stream comes from the loop, every period
+        self.last_setpoint_t = t
         if self.state == STREAM:
             out += self._ask_params(t)
             if self.state == FAULT:

@@ -98,7 +98,8 @@ def replay_aerial(log, path: str, overrides: dict | None = None) -> dict:
         elif kind == "tx" and cur is not None:
             sent_after[cur].append((r["vehicle"], bytes.fromhex(r["data"])))
     app = AerialApp(cfg, law, dcc, signing_timestamp=int(sw.get("signing_initial_timestamp", 0)),
-                    after_gap=sw.get("estimates_after_a_missed_cycle", "none"))   # as it ran
+                    after_gap=sw.get("estimates_after_a_missed_cycle", "none"),   # as it ran
+                    loss_timeout_from_vehicle=sw.get("offboard_loss_timeout") == "from_vehicle")
     # recordings made before 2026-12-16 sent every frame as number 0 (drivers/mavlink_link.py)
     pack = pack_next if sw.get("mavlink_seq") == "counted" else (lambda m, mav: m.pack(mav))
     mismatched, max_diff, first, compared = 0, 0.0, None, 0

@@ -122,7 +122,8 @@ def run_aerial(config_path: str, overrides: dict, law: str = "ntsm", dcc: bool =
                                                                     "signing_initial_timestamp": signing_ts,
                                                                     # replay numbers its frames as this run did
                                                                     "mavlink_seq": "counted",
-                                                                    "estimates_after_a_missed_cycle": AFTER_GAP[0]},
+                                                                    "estimates_after_a_missed_cycle": AFTER_GAP[0],
+                                                                    "offboard_loss_timeout": "from_vehicle"},
                                   CHANNELS, log_event)
     if isinstance(started, int):
         return started

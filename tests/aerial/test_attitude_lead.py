@@ -77,7 +77,8 @@ def test_from_vehicle_reads_each_gain_by_name_over_mavlink(cfg):
     assert AerialApp(c).leads() == [None, None]                   # before the vehicles answered
     assert AerialApp(with_(cfg, 0.05, {})).leads() == [(0.05, 0.05)] * 2
     for i in range(2):
-        assert app.clients[i].params == {"MC_ROLL_P": 8.0, "MC_PITCH_P": 6.5}
+        # and the offboard-loss timeout every client reads (PX4's default 1 s)
+        assert app.clients[i].params == {"MC_ROLL_P": 8.0, "MC_PITCH_P": 6.5, "COM_OF_LOSS_T": 1.0}
         assert app.lead_s(i) == (pytest.approx(1 / 8.0), pytest.approx(1 / 6.5))
         states = [s for _, s, _ in app.clients[i].events]
         assert states.index("ARMING") > states.index(STREAM)

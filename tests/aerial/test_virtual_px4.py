@@ -623,14 +623,13 @@ def test_a_controller_stalled_for_1_5_s_loses_no_telemetry_and_flies_on(tmp_path
 
 
 def test_a_controller_stalled_past_the_offboard_loss_timeout_faults_and_never_takes_over_again(tmp_path):
-    """The same 1.5 s stop in the circle, with the vehicles' default COM_OF_LOSS_T (1 s): both
-    vehicles' failsafe takes them out of OFFBOARD while the controller is stopped.  Running again,
-    the controller reads fresh telemetry that says so, FAULTs on the vehicle ("vehicle left
-    OFFBOARD"), asks both to Hold and exits 3; it never switches a vehicle back to OFFBOARD by
-    itself: both end in Hold, not flown.  Whether the other vehicle's HEARTBEAT with its new mode
-    (sent at 1 Hz) is already in the queue when the first one's stops the flight depends on where
-    the two 1 Hz phases fell (ci77: it was not); that vehicle then stops as FLYING in the
-    controller's view and goes to Hold all the same."""
+    """The same 1.5 s stop in the circle, with the vehicles' default COM_OF_LOSS_T (1 s), which the
+    controller read from each before arming: both vehicles' failsafe takes them out of OFFBOARD
+    while the controller is stopped.  Running again, its first cycle sees that its own setpoint
+    stream stopped for longer than that, FAULTs on both vehicles, asks both to Hold and exits 3;
+    it never switches a vehicle back to OFFBOARD by itself: both end in Hold, not flown.  (Until
+    2026-12-17 it waited for the vehicles' 1 Hz heartbeats to say so, and which vehicle's came
+    first decided which one faulted; ci77 failed on that.)"""
     with vehicles(tmp_path, VPORT + 170, CPORT + 170, 60) as sim_p:
         fw = FlyingController(tmp_path, VPORT + 170, CPORT + 170)
         fw.in_the_circle()
@@ -644,11 +643,10 @@ def test_a_controller_stalled_past_the_offboard_loss_timeout_faults_and_never_ta
     print("rc", rc, "at stop", s["at_stop"], "clients", s["clients"],
           [(v["mode"], v["failsafes"]) for v in sim_summary["vehicles"]])
     assert rc == 3 and s["stopped_by"] == "fault", (rc, s["stopped_by"])
-    # what the failsafe switched to: POSCTL (main mode 3), as PX4's COM_OBL_RC_ACT 0 does
-    left = ["FAULT", "vehicle left OFFBOARD (custom mode 0x00030000)"]
-    assert left in s["at_stop"] and all(v in (left, ["FLYING", ""]) for v in s["at_stop"]), s["at_stop"]
-    # the controller's last word on each: the fault, or the Hold it asked for and had acknowledged
-    assert all(c == left or c == ["HOLD", ""] for c in s["clients"]), s["clients"]
+    stalled = re.compile(r"setpoint stream stopped for 1\.[5-9]\d s \(this controller stalled\), longer than the "
+                         r"vehicle's COM_OF_LOSS_T 1 s: it has left OFFBOARD")
+    assert all(st == "FAULT" and stalled.fullmatch(why) for st, why in s["at_stop"]), s["at_stop"]
+    assert s["clients"] == s["at_stop"], s["clients"]         # still the fault after the Hold was answered
     for v in sim_summary["vehicles"]:
         (f,) = v["failsafes"]                               # once, COM_OF_LOSS_T after the last setpoint
         assert 1.0 <= f["t_s"] - f["last_setpoint_t_s"] <= 1.1, f

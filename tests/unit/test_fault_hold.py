@@ -34,16 +34,24 @@ def _holds(msgs):
             and (m.param2, m.param3) == (4.0, 3.0)]
 
 
-def _flying_client():
-    """A client brought to FLYING the way a vehicle would: heartbeat, telemetry, two accepted commands."""
-    c = OffboardClient(1, stale_s=0.2, prestream_s=0.1)
+def _param_value(name, value):
+    return _msg(_tx.param_value_encode(name.encode(), value, mav.MAV_PARAM_TYPE_REAL32, 1, 0))
+
+
+def _flying_client(vehicle_params=None):
+    """A client brought to FLYING the way a vehicle would: heartbeat, telemetry, two accepted
+    commands; vehicle_params: what the vehicle answers to the client's PARAM_REQUEST_READs."""
+    vehicle_params = vehicle_params or {}
+    c = OffboardClient(1, stale_s=0.2, prestream_s=0.1, params_wanted={n: (0.04, 60.0) for n in vehicle_params})
     t = 0.0
     c.receive(_heartbeat(0, armed=False), t)
     for _ in range(200):
         c.receive(_position(t), t)
         out = c.step(t, c.position_setpoint((0.0, 0.0, -2.0)))
         for m in out:
-            if m.get_type() == "COMMAND_LONG" and m.command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+            if m.get_type() == "PARAM_REQUEST_READ":
+                c.receive(_param_value(m.param_id, vehicle_params[m.param_id]), t)
+            elif m.get_type() == "COMMAND_LONG" and m.command == mav.MAV_CMD_COMPONENT_ARM_DISARM:
                 c.receive(_ack(m.command, mav.MAV_RESULT_ACCEPTED), t)
             elif m.get_type() == "COMMAND_LONG" and m.command == mav.MAV_CMD_DO_SET_MODE:
                 c.receive(_ack(m.command, mav.MAV_RESULT_ACCEPTED), t)
@@ -150,3 +158,31 @@ def test_a_fault_of_the_loop_asks_a_flying_vehicle_to_hold_until_answered_and_sp
     assert len(sent) == 4 and all(0.1 - 1e-9 <= g <= 0.1 + PERIOD_S + 1e-9 for g in gaps), times
     waiting = OffboardClient(2, stale_s=0.2)
     assert waiting.fault(0.0, "10 loop overruns in a row") == [] and waiting.state == "FAULT"
+
+
+@pytest.mark.parametrize("since_s, faults", [(0.5, False), (0.96, False), (1.04, True), (1.5, True)])
+def test_a_stall_of_our_own_stream_past_the_vehicles_offboard_loss_timeout_faults_at_once(since_s, faults):
+    """With the vehicle's COM_OF_LOSS_T (1.0 s) read, the first cycle more than that after the last
+    setpoint we sent FAULTs and asks for Hold, sending no setpoint: the vehicle has failed safe by
+    then, whatever its next 1 Hz heartbeat will say.  A shorter gap is ridden out."""
+    c, t = _flying_client({"COM_OF_LOSS_T": 1.0})
+    assert c.params == {"COM_OF_LOSS_T": 1.0}
+    t_resume = t + since_s
+    c.receive(_position(t_resume), t_resume)                  # fresh telemetry, queued through the stall
+    c.receive(_heartbeat(OFFBOARD_MODE), t_resume)            # its heartbeat still says OFFBOARD
+    out = c.step(t_resume, c.position_setpoint((0.0, 0.0, -2.0)))
+    if not faults:
+        assert c.state == "FLYING" and [m.get_type() for m in out] == ["SET_POSITION_TARGET_LOCAL_NED"], (c.events, out)
+        return
+    assert c.state == "FAULT" and len(_holds(out)) == 1 and len(out) == 1, (c.events, out)
+    assert c.reason == (f"setpoint stream stopped for {since_s:.2f} s (this controller stalled), longer "
+                        "than the vehicle's COM_OF_LOSS_T 1 s: it has left OFFBOARD"), c.reason
+
+
+def test_without_the_vehicles_timeout_a_stall_is_left_to_its_heartbeat():
+    """A client that never read COM_OF_LOSS_T (replaying a recording made before it did) keeps
+    streaming after the same 1.5 s gap; the heartbeat rule decides."""
+    c, t = _flying_client()
+    c.receive(_position(t + 1.5), t + 1.5)
+    out = c.step(t + 1.5, c.position_setpoint((0.0, 0.0, -2.0)))
+    assert c.state == "FLYING" and [m.get_type() for m in out] == ["SET_POSITION_TARGET_LOCAL_NED"]
