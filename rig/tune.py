@@ -88,6 +88,7 @@ def _prepare(a):
     point; ConfigError / ValueError on a bad option, before any evaluation."""
     import yaml
     from drivers.config import named_set, number_list, output_path
+    from drivers.errors import ConfigError
     output_path("--out", a.out)
     base = excavator_config.load(a.config)
     fixed = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in a.set)}
@@ -112,7 +113,6 @@ def _prepare(a):
     if a.ff:
         EXTRA[LEAD[0]] = LEAD[1]
     for spec in a.search:
-        from drivers.errors import ConfigError
         path, _, rng_ = spec.partition("=")
         try:
             bounds = number_list("--search", rng_.replace(":", ","), "bounds")
@@ -129,7 +129,6 @@ def _prepare(a):
             node = base
             for part in k.split("."):
                 if not isinstance(node, dict) or part not in node:
-                    from drivers.errors import ConfigError
                     raise ConfigError("--search", k, "an existing numeric configuration key")
                 node = node[part]
             return float(node)
