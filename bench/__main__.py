@@ -15,7 +15,8 @@ import statistics
 import sys
 import time
 
-from drivers.config import cli_number
+from drivers.config import cli_number, name_list
+from drivers.errors import ConfigError
 from rig.cells import ROOT
 
 ROWS: list = []
@@ -263,9 +264,10 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--loop-rates", default="100,500,1000", help="loop-timing rates, Hz (the 10-minute row needs 100)")
     a = ap.parse_args(argv)
     from bench.loop import RATES
-    if not all(x.strip() in {str(r) for r in RATES} for x in a.loop_rates.split(",")):
-        # refused before anything runs: a bad rate used to surface after the 10-minute row
-        ap.error(f"--loop-rates {a.loop_rates!r}: expected a comma list of {', '.join(map(str, RATES))}")
+    try:        # refused before anything runs: a bad rate used to surface after the 10-minute row
+        name_list("--loop-rates", a.loop_rates, [str(r) for r in RATES])
+    except ConfigError as exc:
+        ap.error(str(exc))
     if a.quick:
         a.duration_s, a.matrix_s = 10.0, 10.0
     names = a.names or list(BENCHES)

@@ -123,10 +123,6 @@ def main(argv: list[str]) -> int:
     try:
         named_set("--plant-variant", a.plant_variant, base["plant_variants"], "plant_variants")
         named_set("--protocol", a.protocol, base["protocols"], "protocols")
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    try:
         laws = name_list("--controllers", a.controllers, LAWS)
         inclines = number_list("--inclines", a.inclines, "degrees")
     except ConfigError as exc:
